@@ -1,0 +1,76 @@
+"""Execute one action chunk: H control steps, the operator free to take over at any step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .env import ManipulationEnv
+
+
+@dataclass
+class ChunkResult:
+    """What one decision produced (H = chunk length, A = action dim).
+
+    ``actions`` (H, A) float32: what was executed, operator steps included; steps
+    after the episode ended keep the proposed action and are False in ``valid``.
+    ``rewards`` (H,) float32, ``valid`` (H,) bool, ``intervened`` (H,) bool.
+    """
+
+    actions: np.ndarray
+    rewards: np.ndarray
+    valid: np.ndarray
+    intervened: np.ndarray
+    #: Discounted chunk return: sum_k gamma_step^k r_k over executed steps (SPEC §2).
+    chunk_return: float
+    #: The episode terminated (success or failure) inside the chunk.
+    terminated: bool
+    #: The time limit ended the episode inside the chunk.
+    truncated: bool
+    #: Control steps executed.
+    n_steps: int
+    #: Observation and info after the last executed step.
+    obs: dict
+    info: dict
+
+
+def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float = 0.99,
+                  horizon: int | None = None) -> ChunkResult:
+    """Run one decision on ``env``; ``operator`` (see experts.operator.Operator) may override steps.
+
+    ``chunk`` is the proposed (H, A) array, or a closed-loop callable ``step -> action``
+    (the scripted expert recording demonstrations), run for ``horizon`` steps.
+    """
+    a_dim = env.action_space.shape[0]
+    if callable(chunk):
+        if horizon is None:
+            raise ValueError("a closed-loop chunk (callable) needs horizon=H")
+        propose, h = chunk, horizon
+        actions = np.zeros((h, a_dim), np.float32)
+    else:
+        arr = np.asarray(chunk, dtype=np.float32)
+        if arr.ndim != 2 or arr.shape[1] != a_dim:
+            raise ValueError(f"chunk must have shape (H, {a_dim}), got {arr.shape}")
+        h = arr.shape[0]
+        actions = arr.copy()
+        propose = actions.__getitem__
+    rewards = np.zeros(h, np.float32)
+    valid = np.zeros(h, bool)
+    intervened = np.zeros(h, bool)
+    if operator is not None:
+        operator.begin_decision()
+    terminated = truncated = False
+    obs = info = None
+    ret = 0.0
+    for k in range(h):
+        proposed = np.asarray(propose(k), dtype=np.float32)
+        action, by_operator = operator.act(proposed) if operator is not None else (proposed, False)
+        obs, r, terminated, truncated, info = env.step(action)
+        actions[k] = np.clip(action, -1.0, 1.0)
+        rewards[k], valid[k], intervened[k] = r, True, by_operator
+        ret += gamma_step ** k * r
+        if terminated or truncated:
+            break
+    return ChunkResult(actions, rewards, valid, intervened, float(ret), bool(terminated), bool(truncated),
+                       int(valid.sum()), obs, info)

@@ -1,0 +1,170 @@
+"""Pick an object and put it somewhere: the skeleton of the banana, stack and five-task experts."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..envs.sim import Sim, wrap_angle
+from .base import CLOSE, OPEN, Expert, clamp_yaw, grasp_yaw
+
+HOVER = 0.07     # approach height above the grasp point (m)
+CARRY_Z = 0.14   # TCP height while carrying (m)
+CLOSE_STEPS = 4
+RELEASE_STEPS = 3
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the held object's centre must go, and its heading there."""
+
+    #: Object centre at release (m, world).
+    pos: np.ndarray
+    #: Object heading at release (rad), or None for any.
+    yaw: float | None
+    #: Rotational symmetry used to pick the closest matching heading (rad).
+    period: float = math.pi
+
+
+class PickPlaceExpert(Expert):
+    phases = ("approach", "descend", "close", "lift", "transport", "lower", "release", "retreat")
+
+    def __init__(self, env, obj: str, place: Callable[[Sim], Placement], *, grasp_period: float,
+                 grasp_z: float | None, align_tol: float = 0.008, lower_speed: float = 0.6,
+                 release: bool = True, noise: float = 0.0, seed: int | None = None):
+        """``grasp_z`` None grasps at the object's current height; ``align_tol`` is how close
+        (m) the held object must hover over its placement before going down; ``release``
+        False keeps holding at the placement (insertion)."""
+        self.obj = obj
+        self.place = place
+        self.grasp_period = grasp_period
+        self.grasp_z = grasp_z
+        self.align_tol = align_tol
+        self.lower_speed = lower_speed
+        self.release = release
+        super().__init__(env, noise, seed)
+
+    def set_target(self, obj: str, place: Callable[[Sim], Placement], grasp_period: float, grasp_z: float):
+        """Re-aim the expert (five-task: the commanded object changes per episode)."""
+        self.obj, self.place, self.grasp_period, self.grasp_z = obj, place, grasp_period, grasp_z
+
+    def infer_phase(self) -> int:
+        if self.sim.grasped(self.obj):
+            return 3
+        if self.placed():
+            return 7
+        return 0
+
+    def placed(self) -> bool:
+        """The object sits at its placement (the task's own predicate decides success)."""
+        target = self.place(self.sim)
+        return float(np.linalg.norm(self.sim.pos(self.obj)[:2] - target.pos[:2])) < 0.02 \
+            and not self.sim.finger_touching(self.obj)
+
+    # -- geometry ----------------------------------------------------------
+    def grasp_pose(self):
+        p = self.sim.pos(self.obj)
+        yaw = clamp_yaw(grasp_yaw(self.sim.yaw(self.obj), self.sim.tcp_yaw, self.grasp_period))
+        z = p[2] if self.grasp_z is None else self.grasp_z
+        return np.array([p[0], p[1], z]), yaw
+
+    def place_pose(self):
+        """TCP pose that brings the held object to its placement (uses the in-hand offset)."""
+        target = self.place(self.sim)
+        offset = self.sim.tcp - self.sim.pos(self.obj)
+        yaw = self.sim.tcp_yaw
+        if target.yaw is not None:
+            yaw = clamp_yaw(yaw + wrap_angle(target.yaw - self.sim.yaw(self.obj), target.period))
+        return target.pos + offset, yaw
+
+    # -- the state machine --------------------------------------------------
+    def policy(self) -> np.ndarray:
+        holding = self.sim.grasped(self.obj)
+        if 3 <= self.phase <= 5 and not holding:
+            self.set_phase(0)
+        handler = getattr(self, f"_{self.phases[self.phase]}")
+        return handler(holding)
+
+    def _approach(self, holding):
+        g, yaw = self.grasp_pose()
+        hover = g + [0, 0, HOVER]
+        tcp = self.sim.tcp
+        if np.linalg.norm(tcp[:2] - g[:2]) > 0.02 and tcp[2] < hover[2] - 0.02:
+            return self.toward([tcp[0], tcp[1], hover[2]], yaw, OPEN)
+        if self.near(hover, 0.012) and self.yaw_close(yaw, 0.06):
+            self.set_phase(1)
+        return self.toward(hover, yaw, OPEN)
+
+    def _descend(self, holding):
+        g, yaw = self.grasp_pose()
+        if np.linalg.norm(self.sim.tcp[:2] - g[:2]) > 0.02:
+            self.set_phase(0)
+        elif self.near(g, 0.005):
+            self.set_phase(2)
+        return self.toward(g, yaw, OPEN, max_speed=0.75)
+
+    def _close(self, holding):
+        if self.counter >= CLOSE_STEPS:
+            self.set_phase(3 if holding else 0)
+        return self.hold(CLOSE)
+
+    def _lift(self, holding):
+        tcp = self.sim.tcp
+        target = np.array([tcp[0], tcp[1], CARRY_Z])
+        if tcp[2] > CARRY_Z - 0.015:
+            self.set_phase(4)
+        return self.toward(target, None, CLOSE)
+
+    def _transport(self, holding):
+        p, yaw = self.place_pose()
+        above = np.array([p[0], p[1], max(CARRY_Z, p[2] + 0.04)])
+        if self.near(above, self.align_tol) and self.yaw_close(yaw, min(0.05, 10 * self.align_tol)):
+            self.set_phase(5)
+        return self.toward(above, yaw, CLOSE)
+
+    def _lower(self, holding):
+        p, yaw = self.place_pose()
+        if self.release and self.near(p, 0.004):
+            self.set_phase(6)
+        # Slow for the last 2 cm: touching down at speed makes the object slip in the grip.
+        touchdown = self.near(p, 0.02) and abs(p[2] - self.sim.tcp[2]) > 0.003
+        speed = min(self.lower_speed, 0.25) if touchdown else self.lower_speed
+        return self.toward(p, yaw, CLOSE, max_speed=speed)
+
+    def _release(self, holding):
+        if self.counter >= RELEASE_STEPS:
+            self.set_phase(7)
+        return self.hold(OPEN)
+
+    def _retreat(self, holding):
+        tcp = self.sim.tcp
+        return self.toward([tcp[0], tcp[1], CARRY_Z], None, OPEN)
+
+    # -- what the operator watches (no phase memory: works while the policy acts) --
+    def observed_progress(self) -> float:
+        """0..1 reaching the object, 3..4 carrying it to its placement, 7 placed."""
+        if self.sim.grasped(self.obj):
+            p, _ = self.place_pose()
+            return 3.0 + 0.99 * (1.0 - min(1.0, float(np.linalg.norm(p - self.sim.tcp)) / 0.4))
+        if self.placed():
+            return 7.0
+        g, _ = self.grasp_pose()
+        return 0.99 * (1.0 - min(1.0, float(np.linalg.norm(g - self.sim.tcp)) / 0.4))
+
+    def risk(self, memory: dict) -> str:
+        """Why the robot is about to fail, or "": the object dropped away from its
+        placement, or knocked away while nobody held it."""
+        held = self.sim.grasped(self.obj)
+        pos = self.sim.pos(self.obj)
+        was_held, last = memory.get("held", False), memory.get("pos", pos)
+        memory["held"], memory["pos"] = held, pos
+        target = self.place(self.sim).pos
+        near_goal = float(np.linalg.norm(pos[:2] - target[:2])) < 0.03
+        if was_held and not held and not near_goal:
+            return "dropped"
+        if not held and not was_held and float(np.linalg.norm(pos[:2] - last[:2])) > 0.015 and not near_goal:
+            return "knocked away"
+        return ""

@@ -1,0 +1,36 @@
+"""Plug Charger expert: align the prong over the hole from the charger's own pose, insert.
+
+It shares the pick-and-place skeleton: a dropped charger is grasped again at
+its current height; the placement is the hole with the prong seated, reached
+slowly and only after the prong hovers within 1.5 mm of the hole's axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..envs.tasks.plug import HOLE, TIP_BELOW
+from .pick_place import Placement, PickPlaceExpert
+
+
+def seated(sim):
+    # Charger origin where the prong tip rests 2 mm above the hole's floor.
+    return Placement(sim.pos("socket") + [0.0, 0.0, TIP_BELOW + 0.002], sim.yaw("socket"), math.pi)
+
+
+class PlugExpert(PickPlaceExpert):
+    def __init__(self, env, noise: float = 0.0, seed: int | None = None):
+        super().__init__(env, "charger", seated, grasp_period=math.pi, grasp_z=None,
+                         align_tol=min(HOLE) * 0.2, lower_speed=0.35, release=False,
+                         noise=noise, seed=seed)
+
+    def risk(self, memory: dict) -> str:
+        """Adds the insertion's own failure: the prong low over the socket but off its axis."""
+        why = super().risk(memory)
+        if why:
+            return why
+        depth, xy, heading, _ = self.env.task.alignment(self.sim)
+        low = depth > -0.012  # prong tip within 12 mm above the socket's top
+        if low and xy < 0.02 and (xy > 0.003 or heading > math.radians(8)) and depth < 0.005:
+            return "plug misaligned near the socket"
+        return ""

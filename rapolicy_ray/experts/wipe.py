@@ -1,0 +1,84 @@
+"""Wipe Whiteboard expert: grasp the eraser, press it on the board, sweep to the nearest mark left."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..envs.tasks.wipe import BOARD_TOP, ERASER, SUCCESS_FRACTION
+from .pick_place import Placement, PickPlaceExpert
+
+#: How far the eraser is pushed below the board surface (m): keeps contact under noise.
+PRESS = 0.0015
+
+
+class WipeExpert(PickPlaceExpert):
+    def __init__(self, env, noise: float = 0.0, seed: int | None = None):
+        super().__init__(env, "eraser", self.next_mark, grasp_period=math.pi, grasp_z=None,
+                         align_tol=0.01, lower_speed=0.5, release=False, noise=noise, seed=seed)
+
+    def next_mark(self, sim) -> Placement:
+        task = self.env.task
+        left = np.flatnonzero(~task.erased)
+        z = BOARD_TOP + ERASER[2] - PRESS
+        if len(left) == 0:
+            return Placement(np.array([*sim.pos("board")[:2], z]), None)
+        here = sim.pos("eraser")[:2]
+        nearest = left[np.argmin(np.linalg.norm(task.marks_xy[left] - here, axis=1))]
+        return Placement(np.array([*task.marks_xy[nearest], z]), None)
+
+    def placed(self) -> bool:
+        return False
+
+    @property
+    def progress(self) -> float:
+        # While wiping, the target jumps from mark to mark: count erased marks instead.
+        if self.phase >= 5:
+            return 5.0 + self.env.task.erased_fraction
+        return super().progress
+
+    def _lift(self, holding):
+        # Remember how the eraser sits in the hand: pressing with the live offset would
+        # chase the eraser as it slides up between the fingers and drive the hand down.
+        self._offset = self.sim.tcp - self.sim.pos(self.obj)
+        return super()._lift(holding)
+
+    def place_pose(self):
+        target = self.place(self.sim)
+        live = self.sim.tcp - self.sim.pos(self.obj)
+        pose = target.pos + [live[0], live[1], getattr(self, "_offset", live)[2]]
+        bottom = self.sim.pos(self.obj)[2] - ERASER[2]
+        if bottom < BOARD_TOP + 0.005:
+            # Near the board, press like a person: down until it touches, then hold that
+            # height (the eraser slides a little in the grip on contact).
+            touching = self.sim.touching(self.env.task._eraser_geoms, self.env.task._board_geom)
+            pose[2] = self.sim.tcp[2] - (0.0 if touching else 0.003)
+        return pose, self.sim.tcp_yaw
+
+    def observed_progress(self) -> float:
+        task = self.env.task
+        if task.erased.any():
+            # Between marks the target jumps: only erased marks count.
+            return 4.0 + 3.0 * task.erased_fraction
+        return super().observed_progress()
+
+    def infer_phase(self) -> int:
+        # Held on the board: keep wiping rather than lifting the eraser off.
+        if self.sim.grasped(self.obj) and self.sim.pos(self.obj)[2] - ERASER[2] < BOARD_TOP + 0.006:
+            self._offset = self.sim.tcp - self.sim.pos(self.obj)
+            return 5
+        return super().infer_phase()
+
+    def risk(self, memory: dict) -> str:
+        """Adds wiping's own failure: the eraser lifted off the board with writing left."""
+        task = self.env.task
+        memory["wiped"] = memory.get("wiped", False) or task.wiping(self.sim)
+        lifted = self.sim.pos(self.obj)[2] - ERASER[2] > BOARD_TOP + 0.01
+        if memory["wiped"] and lifted and task.erased_fraction < SUCCESS_FRACTION:
+            memory["wiped"] = False
+            return "eraser lifted off the board"
+        if task.erased.any():
+            memory["held"] = self.sim.grasped(self.obj)
+            return ""  # between marks the eraser is wherever the writing is
+        return super().risk(memory)

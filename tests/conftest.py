@@ -1,0 +1,51 @@
+import os
+
+# Headless rendering must be chosen before mujoco is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from rapolicy_ray.envs import make_env  # noqa: E402
+from rapolicy_ray.experts import make_expert  # noqa: E402
+
+ALL_TASKS = ["plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard", "five-task"]
+
+
+@pytest.fixture
+def state_env():
+    """Factory of state-only envs, closed after the test."""
+    made = []
+
+    def make(task, **changes):
+        env = make_env(task, render=False, **changes)
+        made.append(env)
+        return env
+
+    yield make
+    for env in made:
+        env.close()
+
+
+def run_expert(env, seed, operator=None, noise=0.0, policy=None):
+    """One episode with the expert (or ``policy(env) -> chunk``) proposing; returns the last info and chunks."""
+    from rapolicy_ray.envs.chunking import execute_chunk
+
+    expert = make_expert(env, noise=noise, seed=seed)
+    env.reset(seed=seed)
+    expert.reset(seed=seed)
+    if operator is not None:
+        operator.reset(seed=seed)
+    results = []
+    while True:
+        chunk = policy(env) if policy is not None else (lambda k: expert.act())
+        r = execute_chunk(env, chunk, operator, horizon=env.task.chunk_len)
+        results.append(r)
+        if r.terminated or r.truncated:
+            return r.info, results
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
