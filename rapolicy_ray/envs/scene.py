@@ -106,6 +106,8 @@ def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: s
   </contact>
   <equality>
     <weld name="hand_weld" body1="mocap" body2="hand" relpose="0 0 0 1 0 0 0" solref="0.02 1"/>
+    <!-- Fingers move together, as in a Franka hand: a held object cannot slide along the finger axis. -->
+    <joint name="finger_coupling" joint1="finger_left" joint2="finger_right" polycoef="0 1 0 0 0" solref="0.005 1"/>
   </equality>
   <actuator>
     <position name="finger_left" joint="finger_left" kp="1200" ctrlrange="0 {FINGER_RANGE}"

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from ..envs.tasks.wipe import BOARD_TOP, ERASER, SUCCESS_FRACTION
+from ..envs.tasks.wipe import BOARD, BOARD_TOP, ERASER, SUCCESS_FRACTION
 from .pick_place import Placement, PickPlaceExpert
 
 #: How far the eraser is pushed below the board surface (m): keeps contact under noise.
-PRESS = 0.0015
+PRESS = 0.0008
 
 
 class WipeExpert(PickPlaceExpert):
@@ -38,6 +38,20 @@ class WipeExpert(PickPlaceExpert):
             return 5.0 + self.env.task.erased_fraction
         return super().progress
 
+    def _close(self, holding):
+        # Re-grasped where it lay on the board: go on wiping instead of lifting it off.
+        if self.counter >= 4 and holding and self.on_board():
+            self._offset = self.sim.tcp - self.sim.pos(self.obj)
+            self.set_phase(5)
+            return self.hold(1.0)
+        return super()._close(holding)
+
+    def on_board(self) -> bool:
+        """The eraser lies flat on the board (not on the table beside it)."""
+        p, b = self.sim.pos(self.obj), self.sim.pos("board")
+        over = abs(p[0] - b[0]) < BOARD[0] and abs(p[1] - b[1]) < BOARD[1]
+        return over and abs(p[2] - ERASER[2] - BOARD_TOP) < 0.006
+
     def _lift(self, holding):
         # Remember how the eraser sits in the hand: pressing with the live offset would
         # chase the eraser as it slides up between the fingers and drive the hand down.
@@ -50,10 +64,9 @@ class WipeExpert(PickPlaceExpert):
         pose = target.pos + [live[0], live[1], getattr(self, "_offset", live)[2]]
         bottom = self.sim.pos(self.obj)[2] - ERASER[2]
         if bottom < BOARD_TOP + 0.005:
-            # Near the board, press like a person: down until it touches, then hold that
-            # height (the eraser slides a little in the grip on contact).
-            touching = self.sim.touching(self.env.task._eraser_geoms, self.env.task._board_geom)
-            pose[2] = self.sim.tcp[2] - (0.0 if touching else 0.003)
+            # Near the board, servo the felt's height (not the hand's) to just below the
+            # surface: a light press that does not push the eraser up between the fingers.
+            pose[2] = self.sim.tcp[2] + float(np.clip(BOARD_TOP - PRESS - bottom, -0.003, 0.003))
         return pose, self.sim.tcp_yaw
 
     def observed_progress(self) -> float:
@@ -65,7 +78,7 @@ class WipeExpert(PickPlaceExpert):
 
     def infer_phase(self) -> int:
         # Held on the board: keep wiping rather than lifting the eraser off.
-        if self.sim.grasped(self.obj) and self.sim.pos(self.obj)[2] - ERASER[2] < BOARD_TOP + 0.006:
+        if self.sim.grasped(self.obj) and self.on_board():
             self._offset = self.sim.tcp - self.sim.pos(self.obj)
             return 5
         return super().infer_phase()

@@ -38,8 +38,10 @@ def eraser_xml() -> str:
     return f"""
     <body name="eraser" pos="0 0 0.5">
       <freejoint name="eraser_free"/>
+      <!-- Low friction of its own: MuJoCo takes the larger of two geoms' coefficients, so the
+           felt slides on the board (0.12) while the fingers (1.6) still hold it firmly. -->
       <geom name="eraser" type="box" size="{fmt(ERASER)}" mass="0.06" rgba="0.15 0.3 0.75 1"
-            friction="1.5 0.02 0.002" condim="4"/>
+            friction="0.12 0.005 0.0005" condim="4"/>
       <geom name="eraser_felt" type="box" pos="0 0 {-ERASER[2] + 0.002}" size="{ERASER[0] + 0.0005} {ERASER[1] + 0.0005} 0.002"
             rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0" mass="0.001"/>
     </body>"""

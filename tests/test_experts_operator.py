@@ -1,0 +1,100 @@
+"""Scripted experts succeed; the simulated operator intervenes on bad policies, not on the expert."""
+
+import numpy as np
+import pytest
+
+from rapolicy_ray.envs.chunking import execute_chunk
+from rapolicy_ray.experts.operator import OperatorConfig, SimulatedOperator
+
+from .conftest import ALL_TASKS, run_expert
+
+SEEDS = range(100, 110)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_expert_succeeds_on_seeded_sample(task, state_env):
+    env = state_env(task)
+    wins = sum(run_expert(env, seed)[0]["success"] for seed in SEEDS)
+    assert wins >= 9, f"{task} expert {wins}/10"
+
+
+def test_noisy_expert_is_worse_but_still_works(state_env):
+    env = state_env("pick-banana")
+    clean = [run_expert(env, s)[1] for s in SEEDS]
+    noisy = [run_expert(env, s, noise=0.3)[1] for s in SEEDS]
+    # Noise makes episodes longer (more decisions) without breaking the controller.
+    assert sum(map(len, noisy)) > sum(map(len, clean))
+    assert sum(r[-1].info["success"] for r in noisy) >= 8
+
+
+def random_policy(seed):
+    rng = np.random.default_rng(seed)
+    return lambda env: rng.uniform(-1, 1, (env.task.chunk_len, 5)).astype(np.float32)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_operator_rarely_on_expert_often_on_random(task, state_env):
+    env = state_env(task)
+    op = SimulatedOperator(env, OperatorConfig(), seed=0)
+    on_expert = 0
+    for seed in SEEDS:
+        info, results = run_expert(env, seed, operator=op)
+        on_expert += any(r.intervened.any() for r in results)
+    on_random = 0
+    for seed in SEEDS:
+        info, results = run_expert(env, seed, operator=op, policy=random_policy(seed))
+        on_random += any(r.intervened.any() for r in results)
+    assert on_expert <= 1, f"operator took over the expert in {on_expert}/10 episodes"
+    assert on_random >= 8, f"operator took over a random policy in only {on_random}/10 episodes"
+
+
+def test_operator_decisions_are_deterministic_and_replace_actions(state_env):
+    env = state_env("stack-blocks")
+    masks = []
+    for _ in range(2):
+        op = SimulatedOperator(env, OperatorConfig(takeover_steps=8), seed=3)
+        _, results = run_expert(env, 7, operator=op, policy=random_policy(7))
+        masks.append((np.concatenate([r.intervened for r in results]),
+                      np.concatenate([r.actions for r in results]), op.reasons))
+    assert np.array_equal(masks[0][0], masks[1][0]) and masks[0][0].any()
+    assert np.array_equal(masks[0][1], masks[1][1]) and masks[0][2] == masks[1][2]
+    # An operator step executes the operator's action: its gripper command differs from a random one.
+    acts, mask = masks[0][1], masks[0][0]
+    assert np.all(np.isin(acts[mask, 4], [-1.0, 1.0]))
+
+
+def test_disabled_operator_never_acts(state_env):
+    env = state_env("pick-banana")
+    op = SimulatedOperator(env, OperatorConfig(enabled=False), seed=0)
+    _, results = run_expert(env, 1, operator=op, policy=random_policy(1))
+    assert not any(r.intervened.any() for r in results)
+
+
+def test_operator_takeover_lasts_at_most_m_steps(state_env):
+    env = state_env("pick-banana")
+    op = SimulatedOperator(env, OperatorConfig(takeover_steps=6, handback_on_subgoal=False), seed=0)
+    _, results = run_expert(env, 2, operator=op, policy=random_policy(2))
+    mask = np.concatenate([r.intervened[r.valid] for r in results])
+    runs = np.diff(np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0])))[::2]
+    assert len(runs) >= 1 and runs.max() <= 6
+
+
+def test_chunk_return_and_termination_mask(state_env):
+    env = state_env("stack-blocks")
+    info, results = run_expert(env, 100)
+    last = results[-1]
+    assert info["success"] and last.terminated and not last.truncated
+    k = last.n_steps - 1
+    assert last.rewards[k] == 10.0 and last.rewards[:k].sum() == 0
+    assert last.chunk_return == pytest.approx(10.0 * 0.99 ** k)
+    assert last.valid[: k + 1].all() and not last.valid[k + 1:].any()
+    assert all(r.chunk_return == 0 and r.n_steps == env.task.chunk_len for r in results[:-1])
+
+
+def test_chunk_shape_is_checked(state_env):
+    env = state_env("plug-charger")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(H, 5\)"):
+        execute_chunk(env, np.zeros((5, 4)))
+    with pytest.raises(ValueError, match="horizon"):
+        execute_chunk(env, lambda k: np.zeros(5))
