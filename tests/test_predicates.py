@@ -93,7 +93,7 @@ def test_wipe_needs_ninety_percent(state_env):
         env.task.set_erased(env.sim, erased)
         assert env.task.evaluate(env.sim).success is ok, f"{k}/{n} erased"
         # What the cameras see follows what is erased.
-        assert (env.sim.model.geom_rgba[env.task._mark_ids, 3] == 0).sum() == k
+        assert env.task.painted_marks() == n - k
 
 
 def test_marks_vanish_only_under_a_held_eraser_touching_the_board(state_env):
@@ -170,3 +170,25 @@ def test_five_task_reverse_stack_fails(state_env):
     park_hand(env)
     place_stack(env, top="green_block", bottom="yellow_block")
     assert settle(env)["success"]
+
+
+def test_cameras_see_the_writing_vanish():
+    from rapolicy_ray.envs import make_env
+
+    env = make_env("wipe-whiteboard", image_size=128)
+    try:
+        obs, _ = env.reset(seed=4)
+
+        def red(img):
+            return int(((img[..., 0] > 150) & (img[..., 1] < 80) & (img[..., 2] < 80)).sum())
+
+        before = red(obs["scene_rgb"])
+        half = np.zeros(wipe.N_MARKS, bool)
+        half[: wipe.N_MARKS // 2] = True
+        env.task.set_erased(env.sim, half)
+        mid = red(env.step(OPEN_STILL)[0]["scene_rgb"])
+        env.task.set_erased(env.sim, np.ones(wipe.N_MARKS, bool))
+        after = red(env.step(OPEN_STILL)[0]["scene_rgb"])
+        assert before > 20 and 0.2 * before < mid < 0.8 * before and after == 0
+    finally:
+        env.close()

@@ -28,7 +28,7 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
     """
     if n <= 0:
         raise ValueError(f"--n must be a positive number of episodes, got {n}")
-    config = EnvConfig(image_size=image_size or 96, render=bool(image_size))
+    config = EnvConfig(image_size=96, render=False) if image_size is None else EnvConfig(image_size=image_size)
     env = make_env(task, config)
     expert = make_expert(env, noise=noise, seed=seed)
     prompts = len(env.task.prompts)

@@ -17,7 +17,7 @@ class EnvConfig:
     #: Control rate (Hz); one action is one control period.
     control_hz: float = 10.0
     #: Physics step (s); control_period / timestep substeps per action.
-    timestep: float = 0.002
+    timestep: float = 0.004
     #: TCP translation for a normalised action of 1 (m per control step).
     pos_limit: float = 0.02
     #: Yaw change for a normalised action of 1 (rad per control step).

@@ -45,7 +45,7 @@ class ManipulationEnv(gym.Env):
         self.config = config or EnvConfig()
         self.render_mode = render_mode
         xml = build_mjcf(task.name, task.objects_xml(), timestep=self.config.timestep,
-                         extra_contact=task.extra_contact())
+                         extra_contact=task.extra_contact(), assets=task.assets_xml())
         self.sim = Sim(mujoco.MjModel.from_xml_string(xml))
         self.max_steps = self.config.max_steps or task.max_steps
         self._renderer: mujoco.Renderer | None = None
@@ -167,6 +167,11 @@ class ManipulationEnv(gym.Env):
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.sim.model, s, s)
             self._img_bufs = {k: np.empty((s, s, 3), np.uint8) for k in ("wrist_rgb", "scene_rgb")}
+            self.task.dirty_textures.clear()  # a new context uploads every texture
+        for tex in self.task.dirty_textures:
+            # mujoco.Renderer keeps its GL context private; re-uploading needs it.
+            mujoco.mjr_uploadTexture(self.sim.model, self._renderer._mjr_context, tex)
+        self.task.dirty_textures.clear()
         for cam, key in (("wrist", "wrist_rgb"), ("scene", "scene_rgb")):
             self._renderer.update_scene(self.sim.data, camera=cam)
             self._renderer.render(out=self._img_bufs[key])

@@ -65,7 +65,7 @@ def _gripper_xml() -> str:
     </body>"""
 
 
-def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: str = "") -> str:
+def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: str = "", assets: str = "") -> str:
     """The whole scene for one task.
 
     Args:
@@ -73,6 +73,7 @@ def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: s
         objects_xml: the task's bodies, inserted into the worldbody.
         timestep: physics step (s); the env runs ``control_period / timestep`` of them per action.
         extra_contact: extra ``<contact>`` children (pair/exclude) the task needs.
+        assets: extra ``<asset>`` children (textures, materials).
     """
     scene_cam = lookat_xyaxes((0.5, 0.0, 0.42), (-0.03, 0.0, 0.02))
     return f"""
@@ -80,13 +81,12 @@ def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: s
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{timestep}" integrator="implicitfast" cone="elliptic" impratio="3"/>
   <visual>
-    <quality shadowsize="0"/>
+    <!-- Coarse tessellation of round geoms: software rendering cost scales with triangles. -->
+    <quality shadowsize="0" numslices="12" numstacks="8"/>
     <global offwidth="640" offheight="640"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.55 0.55 0.55" specular="0 0 0"/>
   </visual>
-  <asset>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.8 0.86" rgb2="0.45 0.5 0.56" width="64" height="64"/>
-  </asset>
+  <asset>{assets}</asset>
   <default>
     <geom friction="1.0 0.01 0.001" solref="0.004 1"/>
   </default>
@@ -94,6 +94,9 @@ def build_mjcf(name: str, objects_xml: str, *, timestep: float, extra_contact: s
     <light name="top" pos="0.2 0 1.2" dir="-0.2 0 -1" directional="true" castshadow="false"
            diffuse="0.35 0.35 0.35"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="2 2 0.1" rgba="0.35 0.37 0.4 1"/>
+    <!-- A backdrop instead of a skybox: one quad is cheaper to render than the sky's cube map. -->
+    <geom name="backdrop" type="box" pos="-1.0 0 0.2" size="0.01 2 1" rgba="0.7 0.75 0.82 1"
+          contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="0 0 -0.02" size="{TABLE_HALF[0]} {TABLE_HALF[1]} 0.02"
           rgba="0.62 0.5 0.38 1"/>
     <camera name="scene" pos="0.5 0 0.42" xyaxes="{scene_cam}" fovy="55"/>

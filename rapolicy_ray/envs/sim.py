@@ -55,6 +55,7 @@ class Sim:
             int(model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"finger_{s}")])
             for s in ("left", "right")
         ]
+        self._masks: dict[tuple, np.ndarray] = {}
         self.hand_qadr = int(model.jnt_qposadr[model.body_jntadr[self.hand_id]])
         self.hand_dadr = int(model.jnt_dofadr[model.body_jntadr[self.hand_id]])
 
@@ -72,7 +73,10 @@ class Sim:
         return i
 
     def body_geoms(self, name: str) -> np.ndarray:
-        return np.flatnonzero(self.model.geom_bodyid == self.body_id(name))
+        cached = self._masks.get(name)
+        if cached is None:
+            cached = self._masks[name] = np.flatnonzero(self.model.geom_bodyid == self.body_id(name))
+        return cached
 
     # -- poses -------------------------------------------------------------
     def pos(self, body: str) -> np.ndarray:
@@ -150,12 +154,21 @@ class Sim:
         """(ncon, 2) geom ids of the active contacts."""
         return self.data.contact.geom[: self.data.ncon]
 
+    def _mask(self, geoms) -> np.ndarray:
+        key = tuple(int(g) for g in geoms)
+        mask = self._masks.get(key)
+        if mask is None:
+            mask = np.zeros(self.model.ngeom, bool)
+            mask[list(key)] = True
+            self._masks[key] = mask
+        return mask
+
     def touching(self, geoms_a, geoms_b) -> bool:
+        """Some geom of ``geoms_a`` is in contact with some geom of ``geoms_b``."""
         pairs = self.contact_pairs()
         if len(pairs) == 0:
             return False
-        a = np.isin(pairs, geoms_a)
-        b = np.isin(pairs, geoms_b)
+        a, b = self._mask(geoms_a)[pairs], self._mask(geoms_b)[pairs]
         return bool(np.any((a[:, 0] & b[:, 1]) | (a[:, 1] & b[:, 0])))
 
     def grasped(self, body: str) -> bool:

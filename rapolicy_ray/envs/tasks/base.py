@@ -47,6 +47,8 @@ class Task:
 
     def __init__(self) -> None:
         self.prompt = 0
+        #: Texture ids whose pixels the task changed; the env re-uploads them before rendering.
+        self.dirty_textures: set[int] = set()
 
     @property
     def instruction(self) -> str:
@@ -56,6 +58,10 @@ class Task:
         raise NotImplementedError
 
     def extra_contact(self) -> str:
+        return ""
+
+    def assets_xml(self) -> str:
+        """Extra ``<asset>`` children (textures, materials)."""
         return ""
 
     def reset(self, sim: Sim, rng: np.random.Generator) -> None:

@@ -4,6 +4,10 @@ The writing is a random wavy stroke of ``N_MARKS`` small red marks on a board
 lying on the table. A mark vanishes only when it lies under the eraser's
 footprint while the eraser is held (both fingers on it) and touches the board.
 Success: at least 90% of the marks erased.
+
+The marks are painted into the board's texture rather than drawn as geoms:
+software rendering pays per draw call, and 24 mark geoms cost more than the
+rest of the scene together. The env re-uploads the texture when marks vanish.
 """
 
 from __future__ import annotations
@@ -23,14 +27,23 @@ SUCCESS_FRACTION = 0.9
 MARK_RGBA = (0.85, 0.08, 0.08, 1.0)
 
 
+#: Texture resolution of the board face: 2 mm per texel.
+TEX_W, TEX_H = 140, 90
+BOARD_RGB = (247, 247, 247)
+
+
+def board_assets() -> str:
+    return f"""
+    <texture name="board_tex" type="2d" builtin="flat" rgb1="0.97 0.97 0.97" width="{TEX_W}" height="{TEX_H}"/>
+    <material name="board_mat" texture="board_tex" texrepeat="1 1" texuniform="false" specular="0"/>"""
+
+
 def board_xml() -> str:
-    marks = "".join(
-        f'<geom name="mark{i}" type="box" pos="0 0 {BOARD[2] + 0.0006}" size="{MARK} {MARK} 0.0004" '
-        f'rgba="{fmt(MARK_RGBA)}" contype="0" conaffinity="0"/>' for i in range(N_MARKS))
     return f"""
     <body name="board" pos="0.05 0 {BOARD[2]}">
       <geom name="board" type="box" size="{fmt(BOARD)}" rgba="0.97 0.97 0.97 1" friction="0.12 0.005 0.0005"/>
-      {marks}
+      <geom name="board_face" type="plane" pos="0 0 {BOARD[2] + 0.0003}" size="{BOARD[0]} {BOARD[1]} 0.01"
+            material="board_mat" contype="0" conaffinity="0"/>
     </body>"""
 
 
@@ -68,25 +81,58 @@ class WipeWhiteboard(Task):
         super().__init__()
         self.erased = np.zeros(N_MARKS, dtype=bool)
         self.marks_xy = np.zeros((N_MARKS, 2))
-        self._mark_ids: np.ndarray | None = None
+        self.local_xy = np.zeros((N_MARKS, 2))
+        self._texels: np.ndarray | None = None
 
     def objects_xml(self) -> str:
         return board_xml() + eraser_xml()
 
+    def assets_xml(self) -> str:
+        return board_assets()
+
+    def _bind(self, sim: Sim) -> None:
+        import mujoco
+
+        m = sim.model
+        self._tex_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "board_tex")
+        adr, nc = int(m.tex_adr[self._tex_id]), int(m.tex_nchannel[self._tex_id])
+        self._texels = m.tex_data[adr:adr + TEX_W * TEX_H * nc].reshape(TEX_H, TEX_W, nc)
+        self._eraser_geoms = sim.body_geoms("eraser")
+        self._board_geom = [sim.geom_id("board")]
+
+    def mark_texels(self) -> np.ndarray:
+        """(N_MARKS, 2) integer (row, column) of each mark's centre in the board texture."""
+        col = (self.local_xy[:, 0] + BOARD[0]) / (2 * BOARD[0]) * TEX_W
+        row = (BOARD[1] - self.local_xy[:, 1]) / (2 * BOARD[1]) * TEX_H  # texture rows run along -y
+        return np.stack([row, col], axis=1).astype(int).clip(0, [TEX_H - 1, TEX_W - 1])
+
+    def paint(self) -> None:
+        """Redraw the writing into the texture; the env uploads it before the next frame."""
+        tex = self._texels
+        tex[...] = BOARD_RGB[: tex.shape[2]]
+        r = max(1, int(round(MARK / (2 * BOARD[0]) * TEX_W)))
+        red = (np.array(MARK_RGBA[:3]) * 255).astype(np.uint8)[: tex.shape[2]]
+        for (row, col), gone in zip(self.mark_texels(), self.erased):
+            if not gone:
+                tex[max(0, row - r):row + r, max(0, col - r):col + r] = red
+        self.dirty_textures.add(self._tex_id)
+
+    def painted_marks(self) -> int:
+        """Marks still visible in the texture (what the cameras show)."""
+        rc = self.mark_texels()
+        return int((self._texels[rc[:, 0], rc[:, 1], 0] != BOARD_RGB[0]).sum())
+
     def reset(self, sim: Sim, rng: np.random.Generator) -> None:
-        if self._mark_ids is None:
-            self._mark_ids = np.array([sim.geom_id(f"mark{i}") for i in range(N_MARKS)])
-            self._eraser_geoms = sim.body_geoms("eraser")
-            self._board_geom = [sim.geom_id("board")]
+        if self._texels is None:
+            self._bind(sim)
         from .stack import hand_start
 
         pos, yaw = hand_start(rng)
         sim.set_hand(pos, yaw, opening=0.08)
         board = np.array([rng.uniform(0.04, 0.12), rng.uniform(-0.05, 0.05)])
         sim.set_static_pose("board", [*board, BOARD[2]])
-        local = stroke(rng)
-        sim.model.geom_pos[self._mark_ids, :2] = local
-        self.marks_xy = board + local
+        self.local_xy = stroke(rng)
+        self.marks_xy = board + self.local_xy
         # In front of the board, far enough that open fingers clear its edge at any heading.
         eraser = [board[0] - BOARD[0] - rng.uniform(0.075, 0.1), rng.uniform(-0.15, 0.15), ERASER[2]]
         sim.set_free_pose("eraser", eraser, yaw=rng.uniform(-np.pi, np.pi))
@@ -94,7 +140,7 @@ class WipeWhiteboard(Task):
 
     def set_erased(self, sim: Sim, erased: np.ndarray) -> None:
         self.erased = erased.astype(bool).copy()
-        sim.model.geom_rgba[self._mark_ids, 3] = np.where(self.erased, 0.0, 1.0)
+        self.paint()
 
     def wiping(self, sim: Sim) -> bool:
         """The eraser is held and touches the board."""
