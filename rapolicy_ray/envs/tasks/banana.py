@@ -57,11 +57,7 @@ class PickBanana(Task):
 
     def evaluate(self, sim: Sim) -> Outcome:
         inside = in_basket(sim, "banana", inner_half=BASKET_INNER, rim=BASKET_RIM)
-        released = not sim.finger_touching("banana")
-        success = self.timer.update(inside and released, sim, "banana")
-        fell = self.off_table(sim)
-        return Outcome(success=success, failure=bool(fell) and not success,
-                       reason=f"{fell} off the table" if fell else "")
+        return self.outcome(sim, self.settled(sim, "banana", inside))
 
     def privileged_state(self, sim: Sim) -> np.ndarray:
         return np.array(self.pose_features(sim, "banana") + list(sim.pos("basket")))

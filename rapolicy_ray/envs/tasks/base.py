@@ -78,6 +78,17 @@ class Task:
         raise NotImplementedError
 
     # -- helpers shared by the tasks --------------------------------------
+    def outcome(self, sim: Sim, success: bool, reason: str = "", extras: dict | None = None) -> Outcome:
+        """Success, or failure for ``reason`` (default: an object off the table)."""
+        if not reason:
+            fell = self.off_table(sim)
+            reason = f"{fell} off the table" if fell else ""
+        return Outcome(success=success, failure=bool(reason) and not success, reason=reason, extras=extras or {})
+
+    def settled(self, sim: Sim, obj: str, placed: bool) -> bool:
+        """``placed`` held, with ``obj`` released and still, for the task's timer's steps."""
+        return self.timer.update(placed and not sim.finger_touching(obj), sim, obj)
+
     def off_table(self, sim: Sim) -> str:
         """Name of an object that fell off the table, or ""."""
         for obj in self.objects:

@@ -89,10 +89,8 @@ class FiveTask(Task):
             wrong = [o for o in self.objects if self._in_basket(sim, o)]
             if stacked(sim, other, obj, BLOCK):
                 wrong.append(f"{other} stacked on {obj}")
-        success = self.timer.update(done and not sim.finger_touching(obj), sim, obj)
-        fell = self.off_table(sim)
-        reason = f"{fell} off the table" if fell else (f"wrong placement: {', '.join(wrong)}" if wrong else "")
-        return Outcome(success=success and not wrong, failure=bool(reason) and not success, reason=reason)
+        success = self.settled(sim, obj, done) and not wrong
+        return self.outcome(sim, success, reason=f"wrong placement: {', '.join(wrong)}" if wrong else "")
 
     def privileged_state(self, sim: Sim) -> np.ndarray:
         onehot = np.eye(len(self.prompts))[self.prompt]

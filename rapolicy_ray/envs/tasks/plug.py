@@ -99,11 +99,9 @@ class PlugCharger(Task):
     def evaluate(self, sim: Sim) -> Outcome:
         depth, xy, heading, tilt = self.alignment(sim)
         seated = depth >= SEAT_DEPTH and xy < SEAT_XY and heading < SEAT_ANGLE and tilt < SEAT_ANGLE
-        fell = self.off_table(sim)
         toppled = tilt > 0.6 and not sim.finger_touching("charger") and not seated
-        reason = f"{fell} off the table" if fell else ("charger dropped and toppled" if toppled else "")
-        return Outcome(success=seated, failure=bool(reason) and not seated, reason=reason,
-                       extras={"insert_depth": depth, "insert_xy_err": xy})
+        return self.outcome(sim, seated, reason="charger dropped and toppled" if toppled else "",
+                            extras={"insert_depth": depth, "insert_xy_err": xy})
 
     def privileged_state(self, sim: Sim) -> np.ndarray:
         yaw = sim.yaw("socket")

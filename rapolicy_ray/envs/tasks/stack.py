@@ -49,11 +49,7 @@ class StackBlocks(Task):
 
     def evaluate(self, sim: Sim) -> Outcome:
         on = stacked(sim, "yellow_block", "green_block", BLOCK)
-        released = not sim.finger_touching("yellow_block")
-        success = self.timer.update(on and released, sim, "yellow_block")
-        fell = self.off_table(sim)
-        return Outcome(success=success, failure=bool(fell) and not success,
-                       reason=f"{fell} off the table" if fell else "")
+        return self.outcome(sim, self.settled(sim, "yellow_block", on))
 
     def privileged_state(self, sim: Sim) -> np.ndarray:
         return np.array(self.pose_features(sim, "yellow_block") + self.pose_features(sim, "green_block"))

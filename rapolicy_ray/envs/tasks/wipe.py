@@ -164,11 +164,8 @@ class WipeWhiteboard(Task):
         return float(self.erased.mean())
 
     def evaluate(self, sim: Sim) -> Outcome:
-        success = self.erased_fraction >= SUCCESS_FRACTION
-        fell = self.off_table(sim)
-        return Outcome(success=success, failure=bool(fell) and not success,
-                       reason=f"{fell} off the table" if fell else "",
-                       extras={"erased_fraction": self.erased_fraction})
+        return self.outcome(sim, self.erased_fraction >= SUCCESS_FRACTION,
+                            extras={"erased_fraction": self.erased_fraction})
 
     def privileged_state(self, sim: Sim) -> np.ndarray:
         marks = np.concatenate([self.marks_xy, (~self.erased)[:, None].astype(float)], axis=1)
