@@ -23,6 +23,37 @@ def _render(args) -> None:
         print(path)
 
 
+def _pretrain(args) -> None:
+    from .policy.config import preset
+    from .policy.pretrain import pretrain_encoder
+
+    p = preset(args.preset)
+    if p.policy.encoder.kind == "state":
+        raise ValueError(f"preset {args.preset!r} uses the state encoder: there is nothing to pretrain")
+    pretrain_encoder(args.out, p.policy.encoder, p.pretrain, progress=not args.quiet)
+
+
+def _sft(args) -> None:
+    from .policy.config import preset
+    from .policy.workflow import run_sft
+
+    run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
+    ckpt, result = run_sft(args.task, preset(args.preset), run_dir, demos=args.demos, encoder_dir=args.encoder,
+                           demo_dir=args.demo_dir, noise=args.noise, trials=args.trials, progress=not args.quiet)
+    print(result.table())
+    print(f"checkpoint: {ckpt}")
+
+
+def _eval(args) -> None:
+    from .envs import resolve_task
+    from .policy.evaluate import evaluate
+    from .policy.policy import Policy
+
+    task = resolve_task(args.task)
+    policy = Policy.load(args.checkpoint, task=task)
+    print(evaluate(policy, task, args.trials, steps=args.flow_steps, progress=not args.quiet).table())
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rapolicy", description="RAPolicy on Ray: tasks, demos, training.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -45,6 +76,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="reset seed")
     r.add_argument("--no-gif", action="store_true", help="skip the expert-episode GIFs")
     r.set_defaults(func=_render)
+
+    e = sub.add_parser("pretrain-encoder", help="pretrain the frozen vision encoder on frames of all five scenes")
+    e.add_argument("--preset", default="default", help="debug, debug-state or default")
+    e.add_argument("--out", required=True, help="directory for encoder.json + encoder.safetensors")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.set_defaults(func=_pretrain)
+
+    s = sub.add_parser("sft", help="fine-tune the actor on demonstrations, save, evaluate")
+    s.add_argument("--task", required=True, help="the task to fine-tune on")
+    s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
+    s.add_argument("--preset", default="default", help="debug, debug-state or default")
+    s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
+    s.add_argument("--encoder", default=None, help="pretrained encoder directory (made if absent)")
+    s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
+    s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
+    s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
+    s.add_argument("--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=_sft)
+
+    v = sub.add_parser("eval", help="evaluate a checkpoint: seeded trials, no exploration noise")
+    v.add_argument("--checkpoint", required=True, help="policy checkpoint directory")
+    v.add_argument("--task", required=True, help="the task to evaluate on")
+    v.add_argument("--trials", type=int, default=20, help="trials per prompt")
+    v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    v.add_argument("--quiet", action="store_true", help="no progress bars")
+    v.set_defaults(func=_eval)
     return p
 
 

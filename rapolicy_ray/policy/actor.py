@@ -1,0 +1,89 @@
+"""The flow-matching action expert F_theta(s, z).
+
+Convention (the paper's): the flow runs from the Gaussian latent z at tau = 0
+to the action chunk at tau = 1, x_tau = (1 - tau) z + tau a, with velocity
+target a - z. ``sample`` integrates K Euler steps from the given z; K = 1 (the
+default for rollout and learning) is the closed form ``z + v(z, 0)``. z is
+always an argument so that rollout can store it; exploration noise is added by
+the rollout side, never here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from .config import ActorConfig
+
+
+def time_embedding(tau: torch.Tensor, dim: int) -> torch.Tensor:
+    """Sinusoidal embedding of tau in [0, 1]: (B,) -> (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(torch.linspace(0.0, math.log(1000.0), half, device=tau.device))
+    angles = tau[:, None] * freqs[None] * math.pi
+    return torch.cat([angles.sin(), angles.cos()], dim=1)
+
+
+class ResidualBlock(nn.Module):
+    def __init__(self, width: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.net(x)
+
+
+class FlowActor(nn.Module):
+    """Velocity field v_theta(x_tau, tau | features, proprio) over (H, A) action chunks."""
+
+    def __init__(self, feature_dim: int, proprio_dim: int, chunk_len: int, action_dim: int, config: ActorConfig):
+        super().__init__()
+        self.config = config
+        self.chunk_len, self.action_dim = chunk_len, action_dim
+        width = config.hidden
+        flat = chunk_len * action_dim
+        self.cond = nn.Sequential(nn.LayerNorm(feature_dim + proprio_dim), nn.Linear(feature_dim + proprio_dim, width))
+        self.x_in = nn.Linear(flat, width)
+        self.t_in = nn.Linear(config.time_dim, width)
+        self.blocks = nn.Sequential(*[ResidualBlock(width) for _ in range(config.blocks)])
+        self.out = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, flat))
+
+    def velocity(self, features, proprio, x, tau) -> torch.Tensor:
+        """features (B, F), proprio (B, P), x (B, H, A), tau (B,) -> v (B, H, A)."""
+        h = self.cond(torch.cat([features, proprio], dim=1)) + self.x_in(x.flatten(1))
+        h = h + self.t_in(time_embedding(tau, self.config.time_dim))
+        return self.out(self.blocks(h)).view(-1, self.chunk_len, self.action_dim)
+
+    def sample(self, features, proprio, z, steps: int | None = None) -> torch.Tensor:
+        """Integrate ``steps`` Euler steps from z (B, H, A): the noise-free action chunk."""
+        steps = steps or self.config.flow_steps
+        x = z
+        dt = 1.0 / steps
+        for k in range(steps):
+            tau = torch.full((z.shape[0],), k * dt, device=z.device, dtype=z.dtype)
+            x = x + dt * self.velocity(features, proprio, x, tau)
+        return x
+
+    forward = sample
+
+
+def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
+                       grid_fraction: float = 0.5) -> torch.Tensor:
+    """Conditional flow matching (Lipman et al. 2023) for SFT: E || v(x_tau, tau) - (a - z) ||^2.
+
+    Half the taus are drawn from the sampling grid {0, 1/K, ...} of the
+    actor's K Euler steps, the rest uniformly: rollout queries the field only
+    at the grid points, and one step from tau = 0 must land on the chunk.
+    """
+    b = actions.shape[0]
+    z = torch.randn(actions.shape, generator=generator, dtype=actions.dtype)
+    uniform = torch.rand(b, generator=generator)
+    k = actor.config.flow_steps
+    grid = torch.randint(0, k, (b,), generator=generator).float() / k
+    on_grid = torch.rand(b, generator=generator) < grid_fraction
+    tau = torch.where(on_grid, grid, uniform)
+    x = (1 - tau[:, None, None]) * z + tau[:, None, None] * actions
+    v = actor.velocity(features, proprio, x, tau)
+    return ((v - (actions - z)) ** 2).mean()

@@ -1,0 +1,146 @@
+"""Policy configuration: frozen dataclasses with one line of doc per field, and named presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """The frozen encoder ("the VLM"): cameras + instruction -> one feature vector."""
+
+    #: "vision": two CNNs + pooled MiniLM tokens; "state": the privileged state itself (tests, debugging).
+    kind: str = "vision"
+    #: Side of the camera images the CNNs read (px).
+    image_size: int = 96
+    #: CNN channel widths, one stride-2 conv per entry.
+    channels: tuple[int, ...] = (16, 32, 64, 64)
+    #: Output features per camera.
+    camera_dim: int = 128
+    #: Output features of the attention-pooled instruction.
+    language_dim: int = 64
+    #: Separate CNN per camera (True) or one shared CNN with a camera embedding (False).
+    separate_cameras: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("vision", "state"):
+            raise ValueError(f"EncoderConfig.kind must be 'vision' or 'state', got {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class ActorConfig:
+    """The flow-matching action expert F_theta(s, z)."""
+
+    #: Hidden width of the velocity MLP.
+    hidden: int = 512
+    #: Residual MLP blocks.
+    blocks: int = 3
+    #: Sinusoidal embedding size of the flow time tau.
+    time_dim: int = 32
+    #: Euler steps used by rollout and learning (1: the paper's one-step actor; 2, 3: ablations).
+    flow_steps: int = 1
+
+
+@dataclass(frozen=True)
+class SFTConfig:
+    """Supervised fine-tuning of the actor on demonstrations (flow-matching loss)."""
+
+    #: Gradient steps.
+    steps: int = 3000
+    #: Chunks per batch.
+    batch_size: int = 256
+    #: Adam learning rate.
+    lr: float = 3e-4
+    #: Weight decay (AdamW).
+    weight_decay: float = 1e-4
+    #: Seed of batch sampling, the flow noise and the initialisation.
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Pretraining of the vision encoder on a broad corpus of frames from all five scenes."""
+
+    #: Episodes per task (prompt cycled for five-task) in the corpus.
+    episodes_per_task: int = 60
+    #: Expert noise values the corpus is gathered with (each episode picks one).
+    noises: tuple[float, ...] = (0.0, 0.3, 0.6)
+    #: Keep every k-th frame (neighbouring frames are near duplicates).
+    frame_stride: int = 2
+    #: Gradient steps.
+    steps: int = 2000
+    #: Frames per batch.
+    batch_size: int = 64
+    #: Adam learning rate.
+    lr: float = 1e-3
+    #: First reset seed of the corpus (kept apart from demo and eval seeds).
+    seed: int = 100_000
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Everything that shapes the policy network; saved with every checkpoint."""
+
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    actor: ActorConfig = field(default_factory=ActorConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PolicyConfig":
+        enc = dict(d.get("encoder", {}))
+        if "channels" in enc:
+            enc["channels"] = tuple(enc["channels"])
+        return cls(encoder=_build(EncoderConfig, enc), actor=_build(ActorConfig, d.get("actor", {})))
+
+
+def _build(cls, values: dict):
+    """Construct ``cls`` from a dict, rejecting unknown keys with the closest valid name."""
+    import difflib
+
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in names:
+            close = difflib.get_close_matches(key, sorted(names), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ValueError(f"unknown {cls.__name__} key {key!r}{hint} Valid keys: {', '.join(sorted(names))}")
+    return cls(**values)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named bundle of policy, SFT and pretraining settings."""
+
+    policy: PolicyConfig
+    sft: SFTConfig
+    pretrain: PretrainConfig
+
+
+PRESETS: dict[str, Preset] = {
+    # Seconds: tiny images and networks; drives the end-to-end tests.
+    "debug": Preset(
+        PolicyConfig(EncoderConfig(image_size=32, channels=(8, 16), camera_dim=16, language_dim=8),
+                     ActorConfig(hidden=64, blocks=1, time_dim=8)),
+        SFTConfig(steps=150, batch_size=64, lr=1e-3),
+        PretrainConfig(episodes_per_task=2, noises=(0.0, 0.5), frame_stride=4, steps=60, batch_size=32),
+    ),
+    # The same tiny actor on the privileged state: no rendering, no encoder to pretrain.
+    "debug-state": Preset(
+        PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=64, blocks=1, time_dim=8)),
+        SFTConfig(steps=150, batch_size=64, lr=1e-3),
+        PretrainConfig(episodes_per_task=0),
+    ),
+    "default": Preset(PolicyConfig(), SFTConfig(), PretrainConfig()),
+}
+
+
+def preset(name: str) -> Preset:
+    if name not in PRESETS:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(PRESETS), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise ValueError(f"unknown preset {name!r}.{hint} Valid presets: {', '.join(PRESETS)}")
+    return PRESETS[name]

@@ -1,0 +1,120 @@
+"""The frozen encoder ("the VLM"): (wrist_rgb, scene_rgb, instruction) -> one feature vector.
+
+Two small CNNs (one per camera) are pretrained on a broad corpus of simulated
+frames to predict privileged object and gripper state (``rapolicy
+pretrain-encoder``), then frozen; their outputs and the attention-pooled
+instruction are concatenated. Features are what replay caches (float16).
+
+``StateEncoder`` has the same interface over the privileged state, for fast
+tests and debugging.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import torch
+from torch import nn
+
+from .config import EncoderConfig
+from .language import AttentionPool, PromptBank
+
+
+class Encoder(Protocol):
+    """What the rest of the framework needs from an encoder."""
+
+    feature_dim: int
+
+    def encode(self, observations: list[dict]) -> np.ndarray:
+        """Observations (env dicts) -> (B, feature_dim) float32 features."""
+
+
+class CameraCNN(nn.Module):
+    """Stride-2 convolutions, then a spatial soft-argmax (where things are) and a linear head."""
+
+    def __init__(self, channels: tuple[int, ...], out_dim: int):
+        super().__init__()
+        layers, c_in = [], 3
+        for c in channels:
+            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.GroupNorm(min(8, c), c), nn.SiLU()]
+            c_in = c
+        self.convs = nn.Sequential(*layers)
+        # Keypoints (x, y per channel) + pooled appearance per channel.
+        self.head = nn.Sequential(nn.Linear(3 * c_in, out_dim), nn.LayerNorm(out_dim))
+
+    def forward(self, img: torch.Tensor) -> torch.Tensor:
+        """img (B, S, S, 3) uint8 -> (B, out_dim)."""
+        x = img.permute(0, 3, 1, 2).float() / 127.5 - 1.0
+        f = self.convs(x)
+        b, c, h, w = f.shape
+        attn = f.flatten(2).softmax(-1).view(b, c, h, w)
+        ys = torch.linspace(-1, 1, h, device=f.device)
+        xs = torch.linspace(-1, 1, w, device=f.device)
+        kx = (attn.sum(2) * xs).sum(-1)
+        ky = (attn.sum(3) * ys).sum(-1)
+        return self.head(torch.cat([kx, ky, f.mean((2, 3))], dim=1))
+
+
+class VisionLanguageEncoder(nn.Module):
+    def __init__(self, config: EncoderConfig, prompts: PromptBank | None = None):
+        super().__init__()
+        self.config = config
+        self.prompts = prompts or PromptBank()
+        self.wrist = CameraCNN(config.channels, config.camera_dim)
+        self.scene = CameraCNN(config.channels, config.camera_dim) if config.separate_cameras else self.wrist
+        self.camera_embed = nn.Parameter(torch.zeros(2, config.camera_dim), requires_grad=not config.separate_cameras)
+        self.language = AttentionPool(config.language_dim)
+        self.feature_dim = 2 * config.camera_dim + config.language_dim
+
+    def forward(self, wrist: torch.Tensor, scene: torch.Tensor, prompt_idx: torch.Tensor) -> torch.Tensor:
+        fw = self.wrist(wrist) + self.camera_embed[0]
+        fs = self.scene(scene) + self.camera_embed[1]
+        fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
+        return torch.cat([fw, fs, fl], dim=1)
+
+    def encode(self, observations: list[dict]) -> np.ndarray:
+        wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in observations]))
+        scene = torch.from_numpy(np.stack([o["scene_rgb"] for o in observations]))
+        idx = self.prompts.index([o["instruction"] for o in observations])
+        self._check_size(wrist)
+        with torch.no_grad():
+            return self(wrist, scene, idx).numpy()
+
+    def encode_arrays(self, wrist: np.ndarray, scene: np.ndarray, instructions: list[str],
+                      batch: int = 256) -> np.ndarray:
+        """Frames (N, S, S, 3) uint8 -> (N, feature_dim), in batches (demo and corpus encoding)."""
+        self._check_size(torch.as_tensor(np.array(wrist[:1])))
+        idx = self.prompts.index(list(instructions))
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(wrist), batch):
+                # np.array copies: memory-mapped Arrow frames are read-only.
+                w, s = torch.from_numpy(np.array(wrist[i:i + batch])), torch.from_numpy(np.array(scene[i:i + batch]))
+                out.append(self(w, s, idx[i:i + batch]).numpy())
+        return np.concatenate(out) if out else np.zeros((0, self.feature_dim), np.float32)
+
+    def _check_size(self, img: torch.Tensor) -> None:
+        s = self.config.image_size
+        if tuple(img.shape[1:]) != (s, s, 3):
+            raise ValueError(f"encoder expects {s}x{s}x3 camera images, got {tuple(img.shape[1:])}; "
+                             f"run the env with EnvConfig(image_size={s})")
+
+
+class StateEncoder(nn.Module):
+    """The privileged state as features (no rendering): same interface, for tests and debugging."""
+
+    def __init__(self, state_dim: int):
+        super().__init__()
+        self.feature_dim = state_dim
+
+    def encode(self, observations: list[dict]) -> np.ndarray:
+        return np.stack([np.asarray(o["state"], np.float32) for o in observations])
+
+
+def freeze(module: nn.Module) -> nn.Module:
+    """Frozen from here on: eval mode, no parameter takes gradients."""
+    module.eval()
+    for p in module.parameters():
+        p.requires_grad_(False)
+    return module
