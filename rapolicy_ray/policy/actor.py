@@ -6,6 +6,12 @@ target a - z. ``sample`` integrates K Euler steps from the given z; K = 1 (the
 default for rollout and learning) is the closed form ``z + v(z, 0)``. z is
 always an argument so that rollout can store it; exploration noise is added by
 the rollout side, never here.
+
+The network predicts the clean chunk a_hat(x_tau, tau) and the velocity is
+(a_hat - x_tau) / (1 - tau), the field of the straight path through a_hat.
+Predicting v directly would make one step from z depend on the network
+cancelling z exactly; with this parameterisation one Euler step lands on
+a_hat(z, 0), the network's own output.
 """
 
 from __future__ import annotations
@@ -24,6 +30,11 @@ def time_embedding(tau: torch.Tensor, dim: int) -> torch.Tensor:
     freqs = torch.exp(torch.linspace(0.0, math.log(1000.0), half, device=tau.device))
     angles = tau[:, None] * freqs[None] * math.pi
     return torch.cat([angles.sin(), angles.cos()], dim=1)
+
+
+#: Floor of 1 - tau in the velocity: Euler steps never reach tau = 1, so only
+#: a caller asking for v at tau ~ 1 would see it.
+MIN_REMAINING = 0.05
 
 
 class ResidualBlock(nn.Module):
@@ -50,11 +61,16 @@ class FlowActor(nn.Module):
         self.blocks = nn.Sequential(*[ResidualBlock(width) for _ in range(config.blocks)])
         self.out = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, flat))
 
-    def velocity(self, features, proprio, x, tau) -> torch.Tensor:
-        """features (B, F), proprio (B, P), x (B, H, A), tau (B,) -> v (B, H, A)."""
+    def predict_chunk(self, features, proprio, x, tau) -> torch.Tensor:
+        """features (B, F), proprio (B, P), x (B, H, A), tau (B,) -> a_hat (B, H, A)."""
         h = self.cond(torch.cat([features, proprio], dim=1)) + self.x_in(x.flatten(1))
         h = h + self.t_in(time_embedding(tau, self.config.time_dim))
         return self.out(self.blocks(h)).view(-1, self.chunk_len, self.action_dim)
+
+    def velocity(self, features, proprio, x, tau) -> torch.Tensor:
+        """The flow's velocity at (x, tau): (a_hat - x) / (1 - tau), (B, H, A)."""
+        a_hat = self.predict_chunk(features, proprio, x, tau)
+        return (a_hat - x) / (1.0 - tau).clamp(min=MIN_REMAINING)[:, None, None]
 
     def sample(self, features, proprio, z, steps: int | None = None) -> torch.Tensor:
         """Integrate ``steps`` Euler steps from z (B, H, A): the noise-free action chunk."""
@@ -71,11 +87,14 @@ class FlowActor(nn.Module):
 
 def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
                        grid_fraction: float = 0.5) -> torch.Tensor:
-    """Conditional flow matching (Lipman et al. 2023) for SFT: E || v(x_tau, tau) - (a - z) ||^2.
+    """Conditional flow matching (Lipman et al. 2023) for SFT.
 
-    Half the taus are drawn from the sampling grid {0, 1/K, ...} of the
-    actor's K Euler steps, the rest uniformly: rollout queries the field only
-    at the grid points, and one step from tau = 0 must land on the chunk.
+    With v = (a_hat - x_tau) / (1 - tau) the flow-matching residual
+    v - (a - z) equals (a_hat - a) / (1 - tau); this is that loss weighted by
+    (1 - tau)^2, i.e. E || a_hat(x_tau, tau) - a ||^2, which stays bounded as
+    tau -> 1. Half the taus are drawn from the sampling grid {0, 1/K, ...} of
+    the actor's K Euler steps, the rest uniformly: rollout queries the field
+    only at the grid points, and one step from tau = 0 must land on the chunk.
     """
     b = actions.shape[0]
     z = torch.randn(actions.shape, generator=generator, dtype=actions.dtype)
@@ -85,5 +104,5 @@ def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: 
     on_grid = torch.rand(b, generator=generator) < grid_fraction
     tau = torch.where(on_grid, grid, uniform)
     x = (1 - tau[:, None, None]) * z + tau[:, None, None] * actions
-    v = actor.velocity(features, proprio, x, tau)
-    return ((v - (actions - z)) ** 2).mean()
+    a_hat = actor.predict_chunk(features, proprio, x, tau)
+    return ((a_hat - actions) ** 2).mean()

@@ -78,7 +78,7 @@ def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool
         loss.backward()
         opt.step()
         sched.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         if step % 50 == 0:
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
     policy.actor.eval()

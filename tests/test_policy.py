@@ -1,0 +1,146 @@
+"""The policy: frozen encoder, flow actor, checkpoints, SFT."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rapolicy_ray.data.demos import read_demos
+from rapolicy_ray.data.record import record_demos
+from rapolicy_ray.envs import TASKS, EnvConfig, make_env
+from rapolicy_ray.policy.actor import flow_matching_loss
+from rapolicy_ray.policy.config import preset
+from rapolicy_ray.policy.encoder import VisionLanguageEncoder
+from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.policy.language import PromptBank, token_embeddings
+from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.policy.sft import demo_dataset, one_step_error, train_sft
+
+DEBUG = preset("debug").policy
+FIVE = list(TASKS["five-task"].prompts)
+
+
+@pytest.fixture(scope="module")
+def bank():
+    """The real MiniLM token embeddings of the five-task prompts (loaded once)."""
+    return PromptBank(token_embeddings(FIVE + ["plug the charger into the socket"]))
+
+
+@pytest.fixture
+def vision_policy(bank):
+    enc = VisionLanguageEncoder(DEBUG.encoder, bank)
+    return Policy.build("plug-charger", 5, DEBUG, encoder=enc)
+
+
+def observe(task="plug-charger", seed=0, size=32, prompt=None):
+    env = make_env(task, EnvConfig(image_size=size))
+    obs, _ = env.reset(seed=seed, options={"prompt": prompt} if prompt is not None else None)
+    env.close()
+    return obs
+
+
+def test_shapes_and_dtypes(vision_policy):
+    obs = [observe(seed=s) for s in range(3)]
+    f = vision_policy.encode(obs)
+    assert f.shape == (3, vision_policy.feature_dim) and f.dtype == np.float32
+    z = np.random.default_rng(0).standard_normal((3, 5, 5)).astype(np.float32)
+    a = vision_policy.sample(f, np.stack([o["proprio"] for o in obs]), z)
+    assert a.shape == (3, 5, 5) and a.dtype == np.float32
+    assert vision_policy.act(obs[0], z[0]).shape == (5, 5)
+    with pytest.raises(ValueError, match="expects 32x32x3"):
+        vision_policy.encode([observe(size=48)])
+
+
+def test_sample_is_deterministic_given_z_and_one_step_is_euler(vision_policy):
+    actor = vision_policy.actor
+    f, p = torch.randn(4, vision_policy.feature_dim), torch.randn(4, 11)
+    z = torch.randn(4, 5, 5)
+    a1, a2 = actor.sample(f, p, z, 1), actor.sample(f, p, z, 1)
+    assert torch.equal(a1, a2)
+    assert not torch.allclose(a1, actor.sample(f, p, torch.randn(4, 5, 5), 1))
+    closed = z + actor.velocity(f, p, z, torch.zeros(4))
+    assert torch.allclose(a1, closed, atol=1e-6)
+    x = z + 0.5 * actor.velocity(f, p, z, torch.zeros(4))
+    two = x + 0.5 * actor.velocity(f, p, x, torch.full((4,), 0.5))
+    assert torch.allclose(actor.sample(f, p, z, 2), two, atol=1e-6)
+
+
+def test_flow_matching_loss_decreases_on_a_fixed_batch(vision_policy):
+    torch.manual_seed(0)
+    f, p, a = torch.randn(32, vision_policy.feature_dim), torch.randn(32, 11), torch.rand(32, 5, 5) * 2 - 1
+    opt = torch.optim.Adam(vision_policy.trainable_parameters(), lr=3e-3)
+    losses = []
+    for i in range(80):
+        loss = flow_matching_loss(vision_policy.actor, f, p, a, generator=torch.Generator().manual_seed(i % 4))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:10])
+
+
+def test_encoder_is_frozen_no_gradient_reaches_it(vision_policy):
+    obs = observe()
+    wrist = torch.from_numpy(obs["wrist_rgb"][None].copy())
+    scene = torch.from_numpy(obs["scene_rgb"][None].copy())
+    feats = vision_policy.encoder(wrist, scene, vision_policy.encoder.prompts.index([obs["instruction"]]))
+    loss = flow_matching_loss(vision_policy.actor, feats, torch.zeros(1, 11), torch.zeros(1, 5, 5))
+    loss.backward()
+    assert not feats.requires_grad
+    assert all(p.grad is None and not p.requires_grad for p in vision_policy.encoder.parameters())
+    assert all(p.grad is not None for p in vision_policy.actor.parameters())
+    enc_ids = {id(p) for p in vision_policy.encoder.parameters()}
+    assert not enc_ids & {id(p) for p in vision_policy.trainable_parameters()}
+
+
+def test_five_prompts_give_distinct_features(bank):
+    enc = VisionLanguageEncoder(DEBUG.encoder, bank)
+    obs = observe("five-task", seed=0)
+    feats = enc.encode([{**obs, "instruction": p} for p in FIVE])
+    lang = feats[:, -DEBUG.encoder.language_dim:]
+    # Same frames: only the language part may differ, and it must, for every pair,
+    # including the mirrored stacking prompts that mean pooling nearly merges.
+    assert np.allclose(feats[:, :-DEBUG.encoder.language_dim], feats[0, :-DEBUG.encoder.language_dim])
+    dists = np.linalg.norm(lang[:, None] - lang[None], axis=-1)
+    assert dists[np.triu_indices(5, 1)].min() > 0.05 * np.linalg.norm(lang, axis=1).mean()
+
+
+def test_checkpoint_round_trips_bit_for_bit_and_mismatch_raises(vision_policy, tmp_path):
+    d = vision_policy.save(tmp_path / "ckpt")
+    loaded = Policy.load(d, task="plug-charger")
+    for a, b in [(vision_policy.actor, loaded.actor), (vision_policy.encoder, loaded.encoder)]:
+        sa, sb = a.state_dict(), b.state_dict()
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    obs = observe()
+    z = np.ones((5, 5), np.float32)
+    assert np.array_equal(vision_policy.act(obs, z), loaded.act(obs, z))
+    assert not list(d.glob("*.pt")) and not list(d.glob("*.pkl"))
+
+    with pytest.raises(ValueError, match="for task 'plug-charger', not 'stack-blocks'"):
+        Policy.load(d, task="stack-blocks")
+    meta = json.loads((d / "config.json").read_text())
+    meta["policy"]["actor"]["hidden"] = 32
+    (d / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"shape mismatch: .*cond\.1\.weight"):
+        Policy.load(d)
+    meta["policy"]["actor"]["hiden"] = 32
+    (d / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="did you mean 'hidden'"):
+        Policy.load(d)
+
+
+def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
+    record_demos("pick-banana", 3, seed=0, out=tmp_path / "demos", image_size=None, progress=False)
+    p = preset("debug-state")
+    policy = Policy.build("pick-banana", 10, p.policy, state_dim=TASKS["pick-banana"].state_dim)
+    data = demo_dataset(read_demos(tmp_path / "demos"), policy)
+    assert data.actions.shape == (len(data), 10, 5)
+    before = one_step_error(policy, data)
+    losses = train_sft(policy, data, p.sft, progress=False)
+    after = one_step_error(policy, data)
+    assert after < 0.5 * before, (before, after)
+    assert np.mean(losses[-20:]) < np.mean(losses[:20])
+    result = evaluate(policy, "pick-banana", 2, progress=False)
+    assert result.trials == 2 and len(result.episode_lengths) == 2
+    assert "pick-banana" in result.table()
