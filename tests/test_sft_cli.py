@@ -1,0 +1,44 @@
+"""``rapolicy sft`` and ``rapolicy eval`` end to end on the debug preset, as a user runs them."""
+
+import json
+import subprocess
+import sys
+
+RAPOLICY = [sys.executable, "-m", "rapolicy_ray.cli"]
+
+
+def run(*args, timeout=240):
+    return subprocess.run(RAPOLICY + list(args), capture_output=True, text=True, timeout=timeout)
+
+
+def test_sft_then_eval_on_the_debug_preset(tmp_path):
+    run_dir = tmp_path / "sft" / "stack-blocks"
+    r = run("sft", "--task", "stack-blocks", "--preset", "debug", "--demos", "2", "--run-dir", str(run_dir),
+            "--encoder", str(tmp_path / "encoder"), "--trials", "2", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "pretraining the encoder" in r.stdout and "| stack-blocks |" in r.stdout
+    summary = json.loads((run_dir / "sft.json").read_text())
+    assert summary["mse_after"] < summary["mse_before"] and summary["eval"]["trials"] == 2
+    assert (tmp_path / "encoder" / "encoder.safetensors").exists()
+    assert (run_dir / "policy" / "actor.safetensors").exists()
+
+    # A second task reuses the pretrained encoder instead of training another.
+    r = run("sft", "--task", "pick-banana", "--preset", "debug", "--demos", "1", "--run-dir",
+            str(tmp_path / "sft" / "pick-banana"), "--encoder", str(tmp_path / "encoder"), "--trials", "1", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "reusing the pretrained encoder" in r.stdout
+
+    r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "stack-blocks", "--trials", "1", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "stack the yellow block on top of the green block" in r.stdout and "/1 (" in r.stdout
+
+    r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "pick-banana", "--trials", "1")
+    assert r.returncode == 2 and "is for task 'stack-blocks', not 'pick-banana'" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_bad_preset_and_missing_checkpoint_are_one_line(tmp_path):
+    r = run("sft", "--task", "stack-blocks", "--preset", "debugg", "--run-dir", str(tmp_path))
+    assert r.returncode == 2 and "Did you mean 'debug'" in r.stderr and "Traceback" not in r.stderr
+    r = run("eval", "--checkpoint", str(tmp_path / "nothing"), "--task", "stack-blocks")
+    assert r.returncode == 2 and "config.json is missing" in r.stderr
