@@ -1,0 +1,87 @@
+"""The RAPolicy losses (SPEC §4): pure functions of tensors and config, one per equation.
+
+Equation numbers are the paper's (rapolicy-paper.tex): (1) eq:q_target,
+(2) eq:q_loss, (3) eq:v_loss, (4) eq:conditional_density, (5)-(6) eq:awac_weight,
+(7) eq:actor_loss. Targets and weights are returned detached; the caller
+decides which networks produce which inputs, and the gradient-isolation tests
+check that only the intended parameters receive gradients.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Constants of the losses (SPEC §4 defaults)."""
+
+    #: Per-step discount; the chunk discount is gamma_step ** H.
+    gamma_step: float = 0.99
+    #: Expectile of the V loss.
+    expectile: float = 0.7
+    #: Temperature of the advantage weights.
+    beta: float = 0.5
+    #: Clip of the log weight: w = exp(clip(A / beta, -c, c)).
+    weight_clip: float = 3.0
+    #: Std of the Gaussian likelihood (and of the rollout's exploration noise), normalised units.
+    sigma: float = 0.1
+    #: EMA rate of the target networks V' and Q'.
+    ema: float = 0.005
+
+    def chunk_discount(self, horizon: int) -> float:
+        return self.gamma_step ** horizon
+
+
+def q_target(chunk_return: torch.Tensor, done: torch.Tensor, v_next_target: torch.Tensor,
+             chunk_discount: float) -> torch.Tensor:
+    """Eq. (1): y_Q = R_t + (1 - d_t) * gamma * V'(s_{t+1}), detached.
+
+    Bootstraps only from the target value of the recorded next state: no action
+    of the current actor is needed (replay anchoring).
+    """
+    return (chunk_return + (1.0 - done) * chunk_discount * v_next_target).detach()
+
+
+def q_loss(q1: torch.Tensor, q2: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """Eq. (2): L_Q = 1/2 * sum_i E[(Q_i(s_t, a_t^b) - y_Q)^2]."""
+    y = y.detach()
+    return 0.5 * (((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean())
+
+
+def v_loss(q_min_target: torch.Tensor, v: torch.Tensor, expectile: float) -> torch.Tensor:
+    """Eq. (3): delta = min_i Q'_i(s_t, a_t^b) - V(s_t); L_V = E[|tau - 1(delta < 0)| delta^2]."""
+    delta = q_min_target.detach() - v
+    weight = torch.abs(expectile - (delta < 0).float())
+    return (weight * delta ** 2).mean()
+
+
+def advantage_weights(q_min_target: torch.Tensor, v: torch.Tensor, beta: float, clip: float) -> torch.Tensor:
+    """Eqs. (5)-(6): A_t = min_i Q'_i(s_t, a_t^b) - V(s_t); w_t = exp(clip(A_t / beta, -c, c)), detached."""
+    adv = (q_min_target - v).detach()
+    return torch.exp(torch.clamp(adv / beta, -clip, clip))
+
+
+def gaussian_log_prob(behaviour_chunk: torch.Tensor, predicted_chunk: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Eq. (4): log p(a^b | s, z) = -1/2 e^T Sigma^-1 e - 1/2 log det(2 pi Sigma), Sigma = sigma^2 I.
+
+    e = a^b - F_theta(s, z) over the whole (H, A) chunk; returns (B,).
+    """
+    e = (behaviour_chunk - predicted_chunk).flatten(1)
+    n = e.shape[1]
+    return -0.5 * (e ** 2).sum(1) / sigma ** 2 - 0.5 * n * math.log(2 * math.pi * sigma ** 2)
+
+
+def actor_loss(weights: torch.Tensor, log_prob: torch.Tensor) -> torch.Tensor:
+    """Eq. (7): L_actor = -E[w_t log p_theta(a_t^b | s_t, z_t)], weights detached."""
+    return -(weights.detach() * log_prob).mean()
+
+
+@torch.no_grad()
+def ema_update(target: torch.nn.Module, online: torch.nn.Module, rate: float) -> None:
+    """theta' <- (1 - rate) theta' + rate theta, after every critic step (SPEC §4)."""
+    for t, o in zip(target.parameters(), online.parameters()):
+        t.lerp_(o, rate)
