@@ -1,0 +1,262 @@
+"""ReplayBuffer: the online buffer and the demo buffer over one durable column store.
+
+* Online buffer: every transition of every finished episode.
+* Demo buffer: every transition with an intervention, plus all transitions of
+  the ``top_k`` (20) fastest successful episodes; a faster success evicts the
+  slowest (SPEC §2).
+* ``sample`` draws 50:50 online/demo (online only while the demo buffer is
+  empty) from the sampling set frozen at ``begin_group``; episodes added during
+  a group join at the next ``begin_group``.
+* Durability: every finished episode is written (and fsynced) as its own Arrow
+  IPC file before ``add_episode`` returns; once ``shard_rows`` rows have
+  gathered they are sealed into one shard file and the episode files removed.
+  ``ReplayBuffer.recover(dir)`` reads shards and unsealed episodes back and
+  rebuilds both buffers exactly.
+* Optional ``capacity`` (rows): the oldest episodes are evicted first (FIFO).
+
+Transitions live in contiguous numpy columns, so a batch is one fancy index
+per column (Arrow ``take`` on chunked columns is 1000x slower, RESEARCH.md).
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, Dims, Episode, arrow_schema, dims_of, episode_columns,
+                     from_table, to_record_batch)
+
+log = logging.getLogger(__name__)
+ALL_FIELDS = ARRAY_FIELDS + EPISODE_FIELDS
+
+
+@dataclass(frozen=True)
+class GroupInfo:
+    """The sampling set frozen by ``begin_group``."""
+
+    online_size: int
+    demo_size: int
+    episodes: int
+
+
+class ColumnStore:
+    """Growable contiguous numpy columns with a FIFO-evictable prefix."""
+
+    def __init__(self, dims: Dims):
+        self.dims = dims
+        self.cols = {n: np.empty((1024, *dims.shape(n)), DTYPES[n]) for n in ALL_FIELDS}
+        self.base = 0   # global row id of cols[...][0]
+        self.n = 0      # rows held
+
+    @property
+    def end(self) -> int:
+        """Global id one past the last row."""
+        return self.base + self.n
+
+    def append(self, new: dict[str, np.ndarray]) -> int:
+        k = len(new["chunk_return"])
+        if self.n + k > len(self.cols["chunk_return"]):
+            size = max(2 * len(self.cols["chunk_return"]), self.n + k)
+            for name, a in self.cols.items():
+                grown = np.empty((size, *a.shape[1:]), a.dtype)
+                grown[: self.n] = a[: self.n]
+                self.cols[name] = grown
+        for name in ALL_FIELDS:
+            self.cols[name][self.n:self.n + k] = new[name]
+        start = self.end
+        self.n += k
+        return start
+
+    def evict_to(self, new_base: int) -> None:
+        drop = new_base - self.base
+        if drop <= 0:
+            return
+        for name, a in self.cols.items():
+            a[: self.n - drop] = a[drop:self.n]
+        self.n -= drop
+        self.base = new_base
+
+    def take(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        local = rows - self.base
+        return {name: a[local] for name, a in self.cols.items()}
+
+
+class ReplayBuffer:
+    def __init__(self, dims: Dims, directory=None, *, shard_rows: int = 8192, capacity: int | None = None,
+                 top_k: int = 20, seed: int = 0):
+        if capacity is not None and capacity <= 0:
+            raise ValueError(f"replay capacity must be a positive number of transitions or None, got {capacity}")
+        self.dims, self.shard_rows, self.capacity, self.top_k = dims, shard_rows, capacity, top_k
+        self.store = ColumnStore(dims)
+        self.schema = arrow_schema(dims)
+        self.rng = np.random.default_rng(seed)
+        self.dir = Path(directory) if directory is not None else None
+        self._episodes: dict[int, tuple[int, int]] = {}   # episode id -> (first global row, rows)
+        self._order: list[int] = []                       # episode ids, oldest first
+        self._intervention_rows: list[np.ndarray] = []
+        self._fastest: list[tuple[int, int]] = []         # max-heap of (-length, -episode_id)
+        self._next_id = 0
+        self._unsealed: list[int] = []
+        self._shards = 0
+        self._frozen_online = (0, 0)
+        self._frozen_demo = np.zeros(0, np.int64)
+        self._frozen_episodes = 0
+        if self.dir is not None:
+            (self.dir / "open").mkdir(parents=True, exist_ok=True)
+
+    # -- writing --------------------------------------------------------------
+    def add_episode(self, ep: Episode) -> int:
+        """Append a finished episode; it is durable on disk when this returns. Returns its id."""
+        if len(ep) == 0:
+            raise ValueError("an episode needs at least one transition")
+        ep.episode_id = self._next_id
+        cols = episode_columns(ep, self.dims)
+        if self.dir is not None:
+            self._write(cols, self.dir / "open" / f"episode_{ep.episode_id:09d}.arrow")
+            self._unsealed.append(ep.episode_id)
+        self._index(cols)
+        if self.dir is not None and sum(self._episodes[e][1] for e in self._unsealed) >= self.shard_rows:
+            self._seal()
+        self._evict()
+        return ep.episode_id
+
+    def _index(self, cols: dict[str, np.ndarray]) -> None:
+        eid = int(cols["episode_id"][0])
+        start = self.store.append(cols)
+        n = len(cols["chunk_return"])
+        self._episodes[eid] = (start, n)
+        self._order.append(eid)
+        self._next_id = max(self._next_id, eid + 1)
+        hits = np.flatnonzero(cols["intervened"].any(axis=1))
+        if len(hits):
+            self._intervention_rows.append(start + hits)
+        if bool(cols["success"][0]):
+            self._consider_fastest(eid, int(cols["length"][0]))
+
+    def _consider_fastest(self, eid: int, length: int) -> None:
+        # Ties keep the earlier episode: the heap's top is the slowest, newest.
+        item = (-length, -eid)
+        if len(self._fastest) < self.top_k:
+            heapq.heappush(self._fastest, item)
+        elif item > self._fastest[0]:
+            heapq.heapreplace(self._fastest, item)
+
+    def _write(self, cols: dict[str, np.ndarray], path: Path) -> None:
+        tmp = path.with_suffix(".tmp")
+        with pa.OSFile(str(tmp), "wb") as sink:
+            with pa.ipc.new_file(sink, self.schema) as w:
+                w.write_batch(to_record_batch(cols, self.schema))
+            sink.flush()
+            os.fsync(sink.fileno())
+        os.replace(tmp, path)
+
+    def _seal(self) -> None:
+        rows = np.concatenate([np.arange(s, s + n) for s, n in (self._episodes[e] for e in self._unsealed)])
+        self._write(self.store.take(rows), self.dir / f"shard_{self._shards:06d}.arrow")
+        self._shards += 1
+        for e in self._unsealed:
+            (self.dir / "open" / f"episode_{e:09d}.arrow").unlink(missing_ok=True)
+        self._unsealed = []
+
+    def _evict(self) -> None:
+        if self.capacity is None:
+            return
+        while self.store.n > self.capacity and len(self._order) > 1:
+            eid = self._order.pop(0)
+            start, n = self._episodes.pop(eid)
+            self.store.evict_to(start + n)
+        base = self.store.base
+        self._intervention_rows = [r[r >= base] for r in self._intervention_rows if (r >= base).any()]
+        self._fastest = [x for x in self._fastest if -x[1] in self._episodes]
+        heapq.heapify(self._fastest)
+
+    # -- the two buffers --------------------------------------------------------
+    def fastest_episodes(self) -> list[int]:
+        """Ids of the demo buffer's fastest successful episodes, fastest first."""
+        return [-e for _, e in sorted(self._fastest, key=lambda x: (-x[0], -x[1]))]
+
+    def demo_rows(self) -> np.ndarray:
+        parts = list(self._intervention_rows)
+        parts += [np.arange(s, s + n) for s, n in (self._episodes[e] for e in self.fastest_episodes())]
+        return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+
+    @property
+    def online_size(self) -> int:
+        return self.store.n
+
+    @property
+    def demo_size(self) -> int:
+        return len(self.demo_rows())
+
+    def begin_group(self) -> GroupInfo:
+        """Freeze the sampling set: what has arrived so far, and nothing that arrives later."""
+        self._frozen_online = (self.store.base, self.store.end)
+        self._frozen_demo = self.demo_rows()
+        self._frozen_episodes = len(self._order)
+        return GroupInfo(self.store.n, len(self._frozen_demo), self._frozen_episodes)
+
+    def sample(self, n_batches: int, batch_size: int) -> dict[str, np.ndarray]:
+        """``n_batches`` batches of ``batch_size``: arrays shaped (n_batches, batch_size, ...)."""
+        lo, hi = self._frozen_online
+        lo = max(lo, self.store.base)  # rows evicted since begin_group are gone
+        if hi <= lo:
+            raise RuntimeError("replay sampling set is empty: call begin_group() after add_episode()")
+        total = n_batches * batch_size
+        demo = self._frozen_demo[self._frozen_demo >= self.store.base]
+        n_demo = total // 2 if len(demo) else 0
+        rows = self.rng.integers(lo, hi, total - n_demo)
+        source = np.zeros(total, bool)  # True: drawn from the demo buffer
+        if n_demo:
+            rows = np.concatenate([rows, demo[self.rng.integers(0, len(demo), n_demo)]])
+            source[total - n_demo:] = True
+            if batch_size % 2 == 0:
+                # Interleave so that every batch is exactly half online, half demo.
+                order = np.arange(total).reshape(2, n_batches, batch_size // 2).transpose(1, 0, 2).reshape(-1)
+            else:
+                order = self.rng.permutation(total)
+            rows, source = rows[order], source[order]
+        out = self.store.take(rows)
+        out["is_demo"] = source
+        return {k: v.reshape(n_batches, batch_size, *v.shape[1:]) for k, v in out.items()}
+
+    # -- recovery ---------------------------------------------------------------
+    @classmethod
+    def recover(cls, directory, dims: Dims | None = None, **kwargs) -> "ReplayBuffer":
+        """Rebuild a buffer from the shards and unsealed episodes in ``directory``.
+
+        A shard or episode file that fails to read is named in a warning and
+        skipped; the rest loads.
+        """
+        d = Path(directory)
+        files = sorted(d.glob("shard_*.arrow")) + sorted((d / "open").glob("episode_*.arrow"))
+        tables = []
+        for f in files:
+            try:
+                with pa.memory_map(str(f)) as src:
+                    t = pa.ipc.open_file(src).read_all()
+                file_dims = dims_of(t.schema)
+                if dims is not None and file_dims != dims:
+                    raise ValueError(f"shape {file_dims} differs from the run's {dims}")
+                dims = file_dims
+                tables.append((f, t))
+            except (pa.ArrowInvalid, ValueError, KeyError, OSError) as e:
+                log.warning("replay: skipping unreadable %s (%s)", f, e)
+        if dims is None:
+            raise FileNotFoundError(f"no readable replay shards or episodes in {d}")
+        buf = cls(dims, d, **kwargs)
+        buf._shards = len(list(d.glob("shard_*.arrow")))
+        for f, t in tables:
+            cols = from_table(t, dims)
+            for eid in np.unique(cols["episode_id"]):
+                sel = cols["episode_id"] == eid
+                buf._index({k: v[sel] for k, v in cols.items()})
+                if f.parent.name == "open":
+                    buf._unsealed.append(int(eid))
+        buf._evict()
+        return buf

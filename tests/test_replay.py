@@ -1,0 +1,124 @@
+"""ReplayBuffer semantics on real Arrow files: 50:50, frozen sampling set, top-20, interventions, recovery."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from rapolicy_ray.replay.buffer import ReplayBuffer
+from rapolicy_ray.replay.schema import Dims, Episode
+
+DIMS = Dims(feature_dim=6, proprio_dim=3, chunk_len=4, action_dim=2)
+
+
+def episode(t, *, success=False, length=None, intervene=(), marker=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    h, a = DIMS.chunk_len, DIMS.action_dim
+    inter = np.zeros((t, h), bool)
+    for i in intervene:
+        inter[i, 1:] = True
+    feats = rng.standard_normal((t, DIMS.feature_dim)).astype(np.float16)
+    feats[:, 0] = marker
+    return Episode(features=feats, proprio=rng.standard_normal((t, 3)).astype(np.float32),
+                   actions=rng.uniform(-1, 1, (t, h, a)).astype(np.float32),
+                   latents=rng.standard_normal((t, h, a)).astype(np.float32),
+                   chunk_return=np.r_[np.zeros(t - 1), 10.0 if success else 0.0].astype(np.float32),
+                   done=np.r_[np.zeros(t - 1, bool), success], next_features=feats.copy(),
+                   next_proprio=np.zeros((t, 3), np.float32), intervened=inter,
+                   policy_version=np.full(t, 3), step=np.arange(t, dtype=np.int32),
+                   success=success, length=length or t * h, seed=seed)
+
+
+def test_batches_are_half_online_half_demo_and_online_only_without_demos():
+    buf = ReplayBuffer(DIMS)
+    for i in range(5):
+        buf.add_episode(episode(10, seed=i))
+    buf.begin_group()
+    b = buf.sample(3, 16)
+    assert b["features"].shape == (3, 16, 6) and b["actions"].shape == (3, 16, 4, 2)
+    assert not b["is_demo"].any()
+    buf.add_episode(episode(10, intervene=[2, 5], seed=9))
+    buf.begin_group()
+    b = buf.sample(4, 32)
+    assert (b["is_demo"].sum(axis=1) == 16).all()
+    assert b["intervened"][b["is_demo"]].any(axis=1).all()  # the demo half is the intervention chunks
+
+
+def test_sampling_set_is_frozen_at_begin_group():
+    buf = ReplayBuffer(DIMS)
+    buf.add_episode(episode(8, marker=1.0))
+    buf.begin_group()
+    buf.add_episode(episode(8, marker=2.0))
+    assert not (buf.sample(10, 64)["features"][..., 0] == 2.0).any()
+    info = buf.begin_group()
+    assert info.episodes == 2 and info.online_size == 16
+    assert (buf.sample(10, 64)["features"][..., 0] == 2.0).any()
+    with pytest.raises(RuntimeError, match="begin_group"):
+        ReplayBuffer(DIMS).sample(1, 4)
+
+
+def test_demo_buffer_keeps_the_twenty_fastest_successes():
+    buf = ReplayBuffer(DIMS, top_k=20)
+    lengths = np.random.default_rng(0).permutation(np.arange(30, 55))
+    ids = {buf.add_episode(episode(3, success=True, length=int(n))): int(n) for n in lengths}
+    buf.add_episode(episode(3, success=False, length=5))  # fast but failed: not a demo
+    fastest = buf.fastest_episodes()
+    assert [ids[e] for e in fastest] == sorted(lengths)[:20]
+    slowest = fastest[-1]
+    new = buf.add_episode(episode(3, success=True, length=10))
+    assert buf.fastest_episodes()[0] == new and slowest not in buf.fastest_episodes()
+    assert len(buf.fastest_episodes()) == 20 and buf.demo_size == 20 * 3
+
+
+def test_intervention_chunks_join_the_demo_buffer():
+    buf = ReplayBuffer(DIMS)
+    buf.add_episode(episode(6, intervene=[1, 4]))
+    buf.add_episode(episode(6))
+    rows = buf.demo_rows()
+    assert list(rows) == [1, 4]
+
+
+def test_persistence_round_trip(tmp_path):
+    buf = ReplayBuffer(DIMS, tmp_path, shard_rows=25)
+    for i in range(12):
+        buf.add_episode(episode(5 + i % 3, success=i % 2 == 0, length=40 - i, intervene=[0] if i % 4 == 0 else (),
+                                seed=i))
+    assert list(tmp_path.glob("shard_*.arrow")) and list((tmp_path / "open").glob("episode_*.arrow"))
+    back = ReplayBuffer.recover(tmp_path)
+    assert back.online_size == buf.online_size
+    for name, col in buf.store.cols.items():
+        assert np.array_equal(col[: buf.store.n], back.store.cols[name][: back.store.n]), name
+    assert back.fastest_episodes() == buf.fastest_episodes()
+    assert np.array_equal(back.demo_rows(), buf.demo_rows())
+    # It keeps writing where it stopped.
+    assert back.add_episode(episode(4)) == 12
+
+
+def test_corrupt_shard_is_named_and_skipped(tmp_path, caplog):
+    buf = ReplayBuffer(DIMS, tmp_path, shard_rows=10)
+    for i in range(6):
+        buf.add_episode(episode(5, seed=i))
+    shard = sorted(tmp_path.glob("shard_*.arrow"))[0]
+    shard.write_bytes(shard.read_bytes()[:100])
+    with caplog.at_level(logging.WARNING):
+        back = ReplayBuffer.recover(tmp_path)
+    assert shard.name in caplog.text
+    assert 0 < back.online_size < buf.online_size
+
+
+def test_capacity_evicts_oldest_episodes_first():
+    buf = ReplayBuffer(DIMS, capacity=20)
+    for i in range(6):
+        buf.add_episode(episode(5, marker=float(i)))
+    assert buf.online_size <= 20
+    buf.begin_group()
+    seen = set(np.unique(buf.sample(20, 64)["features"][..., 0]).tolist())
+    assert seen == {2.0, 3.0, 4.0, 5.0}
+
+
+def test_wrong_shapes_name_the_field():
+    buf = ReplayBuffer(DIMS)
+    ep = episode(4)
+    ep.latents = ep.latents[:, :2]
+    with pytest.raises(ValueError, match="latents has shape"):
+        buf.add_episode(ep)
