@@ -47,9 +47,9 @@ class SFTConfig:
     """Supervised fine-tuning of the actor on demonstrations (flow-matching loss)."""
 
     #: Gradient steps.
-    steps: int = 3000
+    steps: int = 2000
     #: Chunks per batch.
-    batch_size: int = 256
+    batch_size: int = 128
     #: Adam learning rate.
     lr: float = 3e-4
     #: Weight decay (AdamW).
