@@ -54,6 +54,53 @@ def _eval(args) -> None:
     print(evaluate(policy, task, args.trials, steps=args.flow_steps, progress=not args.quiet).table())
 
 
+def train_config_from_args(args):
+    """The TrainConfig a ``train`` command line asks for (shared with jobs/train.py)."""
+    from .train_config import Budget, train_preset
+
+    cfg = train_preset(args.preset).replace(task=args.task)
+    b = cfg.budget
+    if args.budget_minutes is not None or args.robot_minutes is not None or args.groups is not None:
+        b = Budget(online_minutes=args.budget_minutes if args.budget_minutes is not None else b.online_minutes,
+                   robot_minutes=args.robot_minutes, groups=args.groups if args.groups is not None else b.groups)
+    changes = {"budget": b}
+    if args.learner_workers is not None:
+        changes["learner_workers"] = args.learner_workers
+    if args.rollout_actors is not None:
+        changes["rollout_actors"] = args.rollout_actors
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    return cfg.replace(**changes)
+
+
+def add_train_arguments(t) -> None:
+    t.add_argument("--task", required=True, help="the task to train on")
+    t.add_argument("--preset", default="default", help="debug or default")
+    t.add_argument("--budget-minutes", type=float, default=None, help="online wall-clock minutes")
+    t.add_argument("--robot-minutes", type=float, default=None, help="robot minutes (all robots)")
+    t.add_argument("--groups", type=int, default=None, help="update groups")
+    t.add_argument("--learner-workers", type=int, default=None, help="TorchTrainer workers")
+    t.add_argument("--rollout-actors", type=int, default=None, help="rollout actors (robots)")
+    t.add_argument("--seed", type=int, default=None, help="rollout seed")
+    t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
+    t.add_argument("--sft-checkpoint", default=None, help="start from this policy instead of running SFT")
+    t.add_argument("--encoder", default=None, help="pretrained encoder directory (made if absent)")
+    t.add_argument("--mlflow-uri", default=None, help="tracking URI (default sqlite:///<run root>/mlflow.db)")
+    t.add_argument("--experiment", default="rapolicy", help="MLflow experiment")
+    t.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _train(args) -> None:
+    from .job import train
+
+    cfg = train_config_from_args(args)
+    run_dir = args.run_dir or f"runs/train-{args.preset}/{cfg.task}"
+    s = train(cfg, run_dir, sft_checkpoint=args.sft_checkpoint, encoder_dir=args.encoder, mlflow_uri=args.mlflow_uri,
+              experiment=args.experiment, progress=not args.quiet)
+    print(f"success: SFT {s['sft_success'][0]}/{s['sft_success'][1]} -> RAPolicy "
+          f"{s['final_success'][0]}/{s['final_success'][1]}; MLflow run {s['mlflow_run_id']}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rapolicy", description="RAPolicy on Ray: tasks, demos, training.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -102,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_eval)
+
+    t = sub.add_parser("train", help="SFT start (if none given), then online RAPolicy on Ray")
+    add_train_arguments(t)
+    t.set_defaults(func=_train)
     return p
 
 

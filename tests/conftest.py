@@ -49,3 +49,15 @@ def run_expert(env, seed, operator=None, noise=0.0, policy=None):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """One real local Ray for the whole session (RESEARCH.md: 3 s to start)."""
+    import ray
+
+    os.environ.setdefault("RAY_TRAIN_ENABLE_PRINT_PATCH", "0")
+    os.environ.setdefault("RAY_TRAIN_HEALTH_CHECK_INTERVAL_S", "0.5")
+    ray.init(address="local", num_cpus=4, include_dashboard=False, log_to_driver=False, namespace="test")
+    yield ray
+    ray.shutdown()

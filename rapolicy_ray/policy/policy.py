@@ -91,7 +91,8 @@ class Policy:
         return self.actor.state_dict()
 
     def load_actor_state_dict(self, state: dict) -> None:
-        self.actor.load_state_dict({k: torch.as_tensor(v) for k, v in state.items()})
+        # np.array copies: weights from the object store are read-only views.
+        self.actor.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
 
     # -- checkpoints ----------------------------------------------------------
     def save(self, directory) -> Path:

@@ -1,0 +1,227 @@
+"""Orchestration of an online RAPolicy run on Ray: the only module that uses ``ray.remote``.
+
+The driver creates the WeightStore, ReplayActor, Coordinator and
+RolloutActor(s) (long-lived: actors made inside train workers would die with
+the worker group), starts rollout, runs ``TorchTrainer.fit()`` in a thread,
+logs to MLflow from here every few seconds, stops everything at the budget,
+and evaluates the final policy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import services
+from .envs import PROPRIO_DIM
+from .replay.schema import Dims
+from .train_config import TrainConfig
+
+WeightStoreActor = None
+ReplayActor = None
+CoordinatorActor = None
+RolloutActor = None
+
+
+def _actors():
+    """The Ray wrappers of the plain services (made on first use, after ``ray`` is imported)."""
+    global WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
+    import ray
+
+    if WeightStoreActor is None:
+        WeightStoreActor = ray.remote(num_cpus=0)(services.WeightStore)
+        ReplayActor = ray.remote(num_cpus=0)(services.ReplayService)
+        CoordinatorActor = ray.remote(num_cpus=0)(services.Coordinator)
+        # Two threads: one runs the episode loop, the other answers stop/version calls.
+        RolloutActor = ray.remote(num_cpus=0, max_concurrency=2)(services.RolloutService)
+    return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
+
+
+def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
+    """Join ``RAY_ADDRESS`` when set (a cluster, or inside ``ray job submit``), else start a local Ray."""
+    import ray
+
+    if ray.is_initialized():
+        return
+    os.environ.setdefault("RAY_TRAIN_ENABLE_PRINT_PATCH", "0")
+    address = os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, namespace=namespace, log_to_driver=False)
+    else:
+        ray.init(address="local", num_cpus=num_cpus, namespace=namespace, include_dashboard=False, log_to_driver=False)
+
+
+@dataclass
+class Window:
+    """Rolling statistics of the rollout side between two log lines (SPEC §6)."""
+
+    episodes: int = 0
+    autonomous: int = 0
+    intervened: int = 0
+    robot_s: float = 0.0
+    idle_s: float = 0.0
+    latencies: list = None
+
+    def add(self, s: dict) -> None:
+        self.episodes += 1
+        self.autonomous += bool(s["autonomous"])
+        self.intervened += bool(s["intervened"])
+        self.robot_s += s["robot_seconds"]
+        self.idle_s += s["idle_s"]
+        if s.get("sync_latency_s") is not None:
+            self.latencies = (self.latencies or []) + [s["sync_latency_s"]]
+
+
+class OnlineRun:
+    """One online phase: actors up, learning and rollout concurrent, budget, final evaluation."""
+
+    def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print):
+        self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir), Path(policy_dir)
+        self.tracker, self.resume, self.log = tracker, resume, log
+        self.history: list[dict] = []
+        self.learner_history: list[dict] = []
+
+    def start(self, dims: Dims) -> None:
+        from .rollout.worker import RolloutConfig
+
+        store_cls, replay_cls, coord_cls, rollout_cls = _actors()
+        cfg = self.cfg
+        self.coordinator = coord_cls.remote()
+        self.store = store_cls.remote()
+        self.replay = replay_cls.remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity,
+                                        cfg.seed, self.resume)
+        self.rollouts = []
+        for r in range(cfg.rollout_actors):
+            rcfg = RolloutConfig(**{**asdict(cfg.rollout), "robot_id": r})
+            self.rollouts.append(rollout_cls.remote(cfg.task, str(self.policy_dir), cfg.operator, rcfg, self.replay,
+                                                    self.store, self.coordinator, cfg.seed))
+        self.rollout_runs = [a.run.remote() for a in self.rollouts]
+
+    def trainer(self):
+        from ray.train import FailureConfig, RunConfig, ScalingConfig
+        from ray.train.torch import TorchTrainer
+
+        from .learner.train_loop import train_loop_per_worker
+
+        cfg = self.cfg
+        loop_config = {"policy_dir": str(self.policy_dir), "learner": cfg.learner, "seed": cfg.seed,
+                       "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
+                       "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups}
+        return TorchTrainer(
+            train_loop_per_worker, train_loop_config=loop_config,
+            scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
+                                         resources_per_worker={"CPU": 1}),
+            run_config=RunConfig(name="learner", storage_path=str((self.run_dir / "ray_results").resolve()),
+                                 failure_config=FailureConfig(max_failures=1)))
+
+    def run(self) -> dict:
+        import ray
+
+        t_start = time.time()
+        fit_result: dict = {}
+
+        def fit():
+            try:
+                fit_result["result"] = self.trainer().fit()
+            except Exception as e:  # surfaced below, after everything is stopped
+                fit_result["error"] = e
+
+        thread = threading.Thread(target=fit, name="torchtrainer-fit", daemon=True)
+        thread.start()
+        totals = {"episodes": 0, "robot_s": 0.0, "groups": 0, "version": 0}
+        budget = self.cfg.budget
+        while thread.is_alive():
+            thread.join(timeout=self.cfg.log_every_s)
+            self._drain(t_start, totals)
+            online_min = (time.time() - t_start) / 60
+            over = ((budget.online_minutes is not None and online_min >= budget.online_minutes)
+                    or (budget.robot_minutes is not None and totals["robot_s"] / 60 >= budget.robot_minutes))
+            if over:
+                ray.get(self.coordinator.stop.remote())
+        ray.get(self.coordinator.stop.remote())
+        ray.get(self.rollout_runs)
+        self._drain(t_start, totals)
+        if "error" in fit_result:
+            raise fit_result["error"]
+        totals["online_s"] = time.time() - t_start
+        return totals
+
+    def _drain(self, t_start: float, totals: dict) -> None:
+        import ray
+
+        learner, rollout = ray.get(self.coordinator.drain.remote())
+        now = time.time() - t_start
+        win = Window()
+        for s in rollout:
+            win.add(s)
+            totals["episodes"] += 1
+            totals["robot_s"] += s["robot_seconds"]
+            totals["version"] = max(totals["version"], max(s["policy_versions"] or [0]))
+            self.history.append({**s, "online_s": s["time"] - t_start, "robot_total_s": totals["robot_s"]})
+        for m in learner:
+            if "learner/error" in m:
+                self.log(f"learner stopped: {m['learner/error']}")
+                if self.tracker:
+                    self.tracker.tag("learner_error", m["learner/error"])
+                continue
+            totals["groups"] = int(m["learner/groups"])
+            self.learner_history.append({**m, "online_s": m["time"] - t_start})
+        self._log_window(now, totals, win, learner)
+        recent = self.history[-20:]
+        sr = np.mean([h["autonomous"] for h in recent]) if recent else float("nan")
+        ir = np.mean([h["intervened"] for h in recent]) if recent else float("nan")
+        self.log(f"online {int(now // 60):02d}:{int(now % 60):02d} | episodes {totals['episodes']} | "
+                 f"SR {sr:.0%} IR {ir:.0%} (last {len(recent)}) | groups {totals['groups']} | "
+                 f"policy v{totals['version']} | robot {totals['robot_s'] / 60:.1f} min")
+
+    def _log_window(self, now: float, totals: dict, win: Window, learner: list[dict]) -> None:
+        t = self.tracker
+        if t is None:
+            return
+        if win.episodes:
+            vals = {"rollout/success_rate": win.autonomous / win.episodes,
+                    "rollout/intervention_rate": win.intervened / win.episodes,
+                    "rollout/episodes": totals["episodes"], "time/robot_idle_s": win.idle_s,
+                    "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9)}
+            if win.latencies:
+                vals["sync/latency_s"] = float(np.mean(win.latencies))
+            for k, v in vals.items():
+                t.metric(k, v, int(now))
+                t.metric(f"robot_time/{k}", v, int(totals["robot_s"]))
+        for m in learner:
+            if "learner/error" in m:
+                continue
+            for k in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
+                      "time/sample_s", "time/publish_s", "time/learner_wait_s", "replay/online_size",
+                      "replay/demo_size"):
+                if k in m:
+                    t.metric(k, m[k], int(m["learner/groups"]))
+        t.flush()
+
+    def final_weights(self):
+        import ray
+
+        got = ray.get(self.store.latest.remote(0))
+        if got is None:
+            return 0, None
+        version, refs, _ = got
+        return version, ray.get(refs[0])
+
+    def shutdown(self) -> None:
+        import ray
+
+        for a in self.rollouts + [self.replay, self.store, self.coordinator]:
+            ray.kill(a)
+
+
+def write_json(path, data) -> None:
+    Path(path).write_text(json.dumps(data, indent=2, default=str))
+
+
+__all__ = ["OnlineRun", "init_ray", "write_json", "PROPRIO_DIM"]

@@ -1,0 +1,139 @@
+"""``train_loop_per_worker`` for ``ray.train.torch.TorchTrainer``: update groups until told to stop.
+
+Per group: rank 0 freezes the replay's sampling set (``begin_group``), every
+rank samples its share of the batch (112 split across workers), runs 20 critic
++ 5 actor updates with averaged gradients, and rank 0 publishes the actor by
+value to the WeightStore and pushes metrics to the Coordinator. Every
+``checkpoint_every`` groups all ranks call ``ray.train.report`` (a barrier);
+rank 0 attaches the checkpoint (models, optimisers, group counter).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from ..envs import PROPRIO_DIM
+from ..policy.policy import Policy
+from .learner import Learner
+
+CHECKPOINT_FILE = "learner.pt"
+
+
+def _broadcast_flag(flag: bool, world: int) -> bool:
+    if world == 1:
+        return flag
+    import torch.distributed as dist
+
+    t = torch.tensor([int(flag)])
+    dist.broadcast(t, 0)
+    return bool(t.item())
+
+
+def _barrier(world: int) -> None:
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+
+
+def _report(learner: Learner, metrics: dict, rank: int, with_checkpoint: bool) -> None:
+    import ray.train
+
+    if not with_checkpoint:
+        ray.train.report(metrics)
+        return
+    with tempfile.TemporaryDirectory() as d:
+        ckpt = None
+        if rank == 0:
+            torch.save(learner.state_dict(), Path(d) / CHECKPOINT_FILE)
+            ckpt = ray.train.Checkpoint.from_directory(d)
+        ray.train.report(metrics, checkpoint=ckpt)
+
+
+def _restore(learner: Learner) -> bool:
+    import ray.train
+
+    ckpt = ray.train.get_checkpoint()
+    if ckpt is None:
+        return False
+    with ckpt.as_directory() as d:
+        learner.load_state_dict(torch.load(Path(d) / CHECKPOINT_FILE, weights_only=True))
+    return True
+
+
+def _wait_for_data(replay, coordinator, batch_size: int) -> float:
+    """Learning starts once the replay holds a batch (SPEC §4); returns the seconds waited."""
+    import ray
+
+    t0 = time.perf_counter()
+    while ray.get(replay.sizes.remote())["online"] < batch_size:
+        if ray.get(coordinator.should_stop.remote()):
+            break
+        time.sleep(0.2)
+    return time.perf_counter() - t0
+
+
+def train_loop_per_worker(config: dict) -> None:
+    import ray
+    import ray.train
+
+    ctx = ray.train.get_context()
+    rank, world = ctx.get_world_rank(), ctx.get_world_size()
+    torch.set_num_threads(max(1, config.get("torch_threads", 1)))
+    lcfg = config["learner"]
+    policy = Policy.load(config["policy_dir"])
+    learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, lcfg, seed=config["seed"])
+    if not _restore(learner):
+        learner.broadcast_parameters()
+    replay, store, coordinator = config["replay"], config["store"], config["coordinator"]
+    max_groups = config.get("max_groups")
+    per_worker = lcfg.batch_size // world
+    n_batches = lcfg.critic_updates + lcfg.actor_updates
+    every = config["checkpoint_every"]
+    metrics: dict = {}
+    bad: list[str] = []
+    while True:
+        stop = False
+        if rank == 0:
+            stop = ray.get(coordinator.should_stop.remote()) or (max_groups is not None and learner.groups >= max_groups)
+        if _broadcast_flag(stop, world):
+            break
+        t0 = time.perf_counter()
+        wait = 0.0
+        if rank == 0:
+            wait = _wait_for_data(replay, coordinator, lcfg.batch_size)
+            sizes = ray.get(replay.begin_group.remote())
+        _barrier(world)
+        t1 = time.perf_counter()
+        batches = ray.get(replay.sample.remote(n_batches, per_worker))
+        t2 = time.perf_counter()
+        metrics = learner.update_group(batches)
+        t3 = time.perf_counter()
+        bad = [k for k in ("loss/q", "loss/v", "loss/actor") if k in metrics and not math.isfinite(metrics[k])]
+        if bad:
+            # Keep the last good checkpoint and weights: stop here, with the reason.
+            if rank == 0:
+                coordinator.push_learner.remote({"learner/error": f"non-finite {', '.join(bad)} at group "
+                                                                  f"{learner.groups}; learner stopped"})
+                coordinator.stop.remote()
+            break
+        if rank == 0 and metrics["learner/actor_updated"]:
+            ray.get(store.publish.remote(learner.groups, learner.actor_numpy_state()))
+        t4 = time.perf_counter()
+        metrics.update({"time/group_s": t4 - t0, "time/sample_s": t2 - t1, "time/publish_s": t4 - t3,
+                        "time/learner_wait_s": wait, "learner/world_size": world})
+        if rank == 0:
+            metrics.update({f"replay/{k}_size": v for k, v in (("online", sizes["online_size"]),
+                                                               ("demo", sizes["demo_size"]))})
+            metrics["time"] = time.time()
+            coordinator.push_learner.remote(metrics)
+        if learner.groups % every == 0:
+            _report(learner, {"groups": learner.groups}, rank, with_checkpoint=True)
+    # A last checkpoint of the final weights, unless the last group was already saved (or was bad).
+    _report(learner, {"groups": learner.groups}, rank,
+            with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0)

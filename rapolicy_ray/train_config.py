@@ -1,0 +1,116 @@
+"""The online training job's configuration: frozen dataclasses and named presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from .experts.operator import OperatorConfig
+from .learner.critic import CriticConfig
+from .learner.learner import LearnerConfig
+from .losses import LossConfig
+from .rollout.worker import RolloutConfig
+
+
+@dataclass(frozen=True)
+class Budget:
+    """When the online phase stops: the first limit reached (None: no limit)."""
+
+    #: Wall-clock minutes of online training.
+    online_minutes: float | None = 10.0
+    #: Robot minutes (control steps x control period, all robots together).
+    robot_minutes: float | None = None
+    #: Update groups.
+    groups: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("online_minutes", "robot_minutes", "groups"):
+            v = getattr(self, name)
+            if v is not None and v <= 0:
+                raise ValueError(f"budget {name} must be > 0 (or None for no limit), got {v}")
+        if self.online_minutes is None and self.robot_minutes is None and self.groups is None:
+            raise ValueError("the budget needs at least one limit: online minutes, robot minutes or groups")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One online RAPolicy run (SPEC §1-§6)."""
+
+    #: Task name.
+    task: str = "plug-charger"
+    #: Policy preset (rapolicy_ray.policy.config): debug, debug-state or default.
+    policy_preset: str = "default"
+    #: When to stop.
+    budget: Budget = field(default_factory=Budget)
+    #: Learner workers in the TorchTrainer group.
+    learner_workers: int = 1
+    #: Rollout actors (one per robot or sim process).
+    rollout_actors: int = 1
+    #: Use GPUs for the learner when the cluster has them.
+    use_gpu: bool = False
+    #: Update-group shape, losses and optimiser.
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    #: Rollout noise, pacing.
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    #: The simulated operator's take-over rule (logged; held fixed across variants).
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+    #: Rows per sealed replay shard.
+    shard_rows: int = 8192
+    #: Replay capacity in transitions (None: keep everything).
+    replay_capacity: int | None = None
+    #: Checkpoint the learner every N update groups.
+    checkpoint_every: int = 50
+    #: Final evaluation trials per prompt (no exploration noise).
+    eval_trials: int = 20
+    #: Demos per prompt for the SFT start when no checkpoint is given (None: the paper's 10 / 30).
+    sft_demos: int | None = None
+    #: Seed of rollout episodes (episode k of robot r uses seed + 1000 r + k).
+    seed: int = 0
+    #: Seconds between progress lines and MLflow flushes.
+    log_every_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.learner_workers < 1 or self.rollout_actors < 1:
+            raise ValueError("learner_workers and rollout_actors must be >= 1")
+        if self.learner.batch_size % self.learner_workers:
+            raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
+                             "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")
+
+    def replace(self, **changes) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def flat(self) -> dict[str, str]:
+        """Every field as a flat ``a.b.c -> str`` dict (MLflow params)."""
+        out = {}
+
+        def walk(prefix, value):
+            if dataclasses.is_dataclass(value):
+                for f in dataclasses.fields(value):
+                    walk(f"{prefix}{f.name}.", getattr(value, f.name))
+            else:
+                out[prefix[:-1]] = str(value)
+
+        walk("", self)
+        return out
+
+
+TRAIN_PRESETS: dict[str, TrainConfig] = {
+    # Seconds to a minute: state-only policy, tiny critic, short warm-up, few groups.
+    "debug": TrainConfig(
+        policy_preset="debug-state",
+        budget=Budget(online_minutes=1.5, groups=12),
+        learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=32, critic_warmup=40,
+                              losses=LossConfig()),
+        shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0),
+    "default": TrainConfig(),
+}
+
+
+def train_preset(name: str) -> TrainConfig:
+    if name not in TRAIN_PRESETS:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(TRAIN_PRESETS), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise ValueError(f"unknown preset {name!r}.{hint} Valid presets: {', '.join(TRAIN_PRESETS)}")
+    return TRAIN_PRESETS[name]

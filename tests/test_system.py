@@ -1,0 +1,40 @@
+"""The whole online system on a real local Ray: rollout and learning at once, MLflow, Arrow shards."""
+
+import time
+
+import mlflow
+import numpy as np
+
+from rapolicy_ray.job import train
+from rapolicy_ray.replay.buffer import ReplayBuffer
+from rapolicy_ray.tracking import sqlite_uri
+from rapolicy_ray.train_config import train_preset
+
+
+def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
+    cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2)
+    t0 = time.time()
+    s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lambda *a: None)
+    elapsed = time.time() - t0
+    print(f"end-to-end debug run: {elapsed:.0f} s, {s['episodes']} episodes, {s['groups']} groups")
+    # Rollout used several published policies while learning went on.
+    assert len([v for v in s["policy_versions_used"] if v > 0]) >= 3, s["policy_versions_used"]
+    assert s["groups"] == cfg.budget.groups and s["episodes"] > 0
+    # Within one episode the policy version never goes back, and it moves between episodes.
+    for h in s["episodes_history"]:
+        assert h["policy_versions"] == sorted(h["policy_versions"])
+    # MLflow (sqlite) holds the run with SPEC §6 metrics against both clocks.
+    mlflow.set_tracking_uri(sqlite_uri(tmp_path))
+    runs = mlflow.search_runs(experiment_names=["e2e"])
+    assert len(runs) == 1 and runs.iloc[0]["status"] == "FINISHED"
+    client = mlflow.tracking.MlflowClient()
+    rid = s["mlflow_run_id"]
+    for key in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
+                "rollout/success_rate", "rollout/intervention_rate", "robot_time/rollout/success_rate",
+                "replay/online_size", "eval/success_rate"):
+        assert client.get_metric_history(rid, key), key
+    assert runs.iloc[0]["params.learner_workers"] == "2"
+    # Every finished episode is in the Arrow replay on disk.
+    back = ReplayBuffer.recover(tmp_path / "run" / "replay")
+    assert len(back._order) == s["episodes"]
+    assert np.isfinite(back.store.cols["chunk_return"][: back.store.n]).all()
