@@ -198,6 +198,7 @@ class OnlineRun:
             if "learner/error" in m:
                 continue
             for k in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
+                      "time/compute_s", "actor/chunk_mse", "critic/q_mean",
                       "time/sample_s", "time/publish_s", "time/learner_wait_s", "replay/online_size",
                       "replay/demo_size"):
                 if k in m:

@@ -38,3 +38,23 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     back = ReplayBuffer.recover(tmp_path / "run" / "replay")
     assert len(back._order) == s["episodes"]
     assert np.isfinite(back.store.cols["chunk_return"][: back.store.n]).all()
+
+
+def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
+    import ray
+
+    from rapolicy_ray.launch import _actors
+    from tests.test_replay import DIMS, episode
+
+    _, replay_cls, _, _ = _actors()
+    a = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, False)
+    ray.get([a.add_episode.remote(episode(6, success=i % 3 == 0, length=30 + i, intervene=[1] if i % 4 == 0 else (),
+                                          seed=i)) for i in range(10)])
+    before = ray.get(a.sizes.remote())
+    ray.kill(a)
+    b = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, True)
+    assert ray.get(b.sizes.remote()) == before
+    ray.get(b.begin_group.remote())
+    batch = ray.get(b.sample.remote(2, 8))
+    assert batch["features"].shape == (2, 8, DIMS.feature_dim) and batch["is_demo"].sum() == 8
+    ray.kill(b)
