@@ -18,13 +18,12 @@ $(BIN)/rapolicy: pyproject.toml
 
 venv: $(BIN)/rapolicy
 
-# Until the training job exists: render every task and record 10 demos per task.
+# The main job on a laptop: pictures, then SFT start + a short online RAPolicy run on plug-charger,
+# ending with the before/after table.
 run: venv
-	$(BIN)/rapolicy render --task all --out $(RUN_DIR)/render
-	for t in plug-charger pick-banana stack-blocks wipe-whiteboard five-task; do \
-	  rm -rf $(RUN_DIR)/demos/$$t; \
-	  $(BIN)/rapolicy demos --task $$t --n 10 --seed 0 --out $(RUN_DIR)/demos/$$t || exit 1; \
-	done
+	$(BIN)/rapolicy render --task all --out $(RUN_DIR)/render --no-gif
+	$(BIN)/rapolicy train --task plug-charger --budget-minutes $(or $(BUDGET),10) --learner-workers 1 \
+	  --run-dir $(RUN_DIR)/plug-charger --encoder $(RUN_DIR)/encoder
 
 test: venv
 	$(BIN)/python -m pytest -q

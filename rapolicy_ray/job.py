@@ -30,8 +30,10 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         sft_checkpoint, sft_eval = run_sft(task, pol_preset, run / "sft", demos=cfg.sft_demos,
                                            encoder_dir=encoder_dir or run.parent / "encoder",
                                            trials=cfg.eval_trials, progress=progress, log=log)
+        sft_checkpoint = Path(sft_checkpoint).resolve()
         sft_policy = Policy.load(sft_checkpoint, task=task)
     else:
+        sft_checkpoint = Path(sft_checkpoint).resolve()  # train workers run in another working directory
         sft_policy = Policy.load(sft_checkpoint, task=task)
         if sft_policy.chunk_len != env.task.chunk_len:
             raise ValueError(f"SFT checkpoint makes chunks of {sft_policy.chunk_len}, task {task!r} uses "

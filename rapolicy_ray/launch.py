@@ -82,7 +82,8 @@ class OnlineRun:
     """One online phase: actors up, learning and rollout concurrent, budget, final evaluation."""
 
     def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print):
-        self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir), Path(policy_dir)
+        # Absolute: Ray Train workers and actors do not share the driver's working directory.
+        self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir).resolve(), Path(policy_dir).resolve()
         self.tracker, self.resume, self.log = tracker, resume, log
         self.history: list[dict] = []
         self.learner_history: list[dict] = []

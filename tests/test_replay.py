@@ -90,8 +90,10 @@ def test_persistence_round_trip(tmp_path):
         assert np.array_equal(col[: buf.store.n], back.store.cols[name][: back.store.n]), name
     assert back.fastest_episodes() == buf.fastest_episodes()
     assert np.array_equal(back.demo_rows(), buf.demo_rows())
-    # It keeps writing where it stopped.
+    # It keeps writing where it stopped; a fresh buffer refuses to write over it.
     assert back.add_episode(episode(4)) == 12
+    with pytest.raises(FileExistsError, match="already holds recorded replay"):
+        ReplayBuffer(DIMS, tmp_path)
 
 
 def test_corrupt_shard_is_named_and_skipped(tmp_path, caplog):

@@ -89,7 +89,7 @@ class ColumnStore:
 
 class ReplayBuffer:
     def __init__(self, dims: Dims, directory=None, *, shard_rows: int = 8192, capacity: int | None = None,
-                 top_k: int = 20, seed: int = 0):
+                 top_k: int = 20, seed: int = 0, _recovering: bool = False):
         if capacity is not None and capacity <= 0:
             raise ValueError(f"replay capacity must be a positive number of transitions or None, got {capacity}")
         self.dims, self.shard_rows, self.capacity, self.top_k = dims, shard_rows, capacity, top_k
@@ -108,6 +108,9 @@ class ReplayBuffer:
         self._frozen_demo = np.zeros(0, np.int64)
         self._frozen_episodes = 0
         if self.dir is not None:
+            if not _recovering and (any(self.dir.glob("shard_*.arrow")) or any(self.dir.glob("open/episode_*"))):
+                raise FileExistsError(f"{self.dir} already holds recorded replay; recover it "
+                                      "(ReplayBuffer.recover / --resume) or use a new run directory")
             (self.dir / "open").mkdir(parents=True, exist_ok=True)
 
     # -- writing --------------------------------------------------------------
@@ -249,7 +252,7 @@ class ReplayBuffer:
                 log.warning("replay: skipping unreadable %s (%s)", f, e)
         if dims is None:
             raise FileNotFoundError(f"no readable replay shards or episodes in {d}")
-        buf = cls(dims, d, **kwargs)
+        buf = cls(dims, d, _recovering=True, **kwargs)
         buf._shards = len(list(d.glob("shard_*.arrow")))
         for f, t in tables:
             cols = from_table(t, dims)
