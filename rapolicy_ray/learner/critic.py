@@ -31,7 +31,10 @@ class Critic(nn.Module):
     def __init__(self, feature_dim: int, proprio_dim: int, action_dim: int, config: CriticConfig):
         super().__init__()
         h = config.hidden
-        self.backbone = nn.Sequential(nn.LayerNorm(feature_dim + proprio_dim), nn.Linear(feature_dim + proprio_dim, h),
+        # Input standardisation (the actor's statistics, copied in by the Learner).
+        self.register_buffer("obs_mean", torch.zeros(feature_dim + proprio_dim))
+        self.register_buffer("obs_std", torch.ones(feature_dim + proprio_dim))
+        self.backbone = nn.Sequential(nn.Linear(feature_dim + proprio_dim, h),
                                       nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU())
         self.chunk = nn.GRU(action_dim, config.chunk_hidden, batch_first=True)
         self.v_head = mlp(h, h, 1)
@@ -39,7 +42,7 @@ class Critic(nn.Module):
         self.q2 = mlp(h + config.chunk_hidden, h, 1)
 
     def state(self, features: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        return self.backbone(torch.cat([features, proprio], dim=1))
+        return self.backbone((torch.cat([features, proprio], dim=1) - self.obs_mean) / self.obs_std)
 
     def v(self, features, proprio) -> torch.Tensor:
         """V(s): (B,)."""

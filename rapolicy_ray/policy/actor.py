@@ -55,7 +55,11 @@ class FlowActor(nn.Module):
         self.chunk_len, self.action_dim = chunk_len, action_dim
         width = config.hidden
         flat = chunk_len * action_dim
-        self.cond = nn.Sequential(nn.LayerNorm(feature_dim + proprio_dim), nn.Linear(feature_dim + proprio_dim, width))
+        # Per-dimension standardisation of [features, proprio], set from the SFT data: a LayerNorm
+        # across the vector would discard the absolute values (positions) the policy needs.
+        self.register_buffer("obs_mean", torch.zeros(feature_dim + proprio_dim))
+        self.register_buffer("obs_std", torch.ones(feature_dim + proprio_dim))
+        self.cond = nn.Sequential(nn.Linear(feature_dim + proprio_dim, width), nn.LayerNorm(width))
         self.x_in = nn.Linear(flat, width)
         self.t_in = nn.Linear(config.time_dim, width)
         self.blocks = nn.Sequential(*[ResidualBlock(width) for _ in range(config.blocks)])
@@ -63,7 +67,8 @@ class FlowActor(nn.Module):
 
     def predict_chunk(self, features, proprio, x, tau) -> torch.Tensor:
         """features (B, F), proprio (B, P), x (B, H, A), tau (B,) -> a_hat (B, H, A)."""
-        h = self.cond(torch.cat([features, proprio], dim=1)) + self.x_in(x.flatten(1))
+        obs = (torch.cat([features, proprio], dim=1) - self.obs_mean) / self.obs_std
+        h = self.cond(obs) + self.x_in(x.flatten(1))
         h = h + self.t_in(time_embedding(tau, self.config.time_dim))
         return self.out(self.blocks(h)).view(-1, self.chunk_len, self.action_dim)
 
@@ -83,6 +88,13 @@ class FlowActor(nn.Module):
         return x
 
     forward = sample
+
+    @torch.no_grad()
+    def set_normalization(self, features: torch.Tensor, proprio: torch.Tensor) -> None:
+        """Standardise inputs by the statistics of these (training) observations."""
+        obs = torch.cat([features, proprio], dim=1)
+        self.obs_mean.copy_(obs.mean(0))
+        self.obs_std.copy_(obs.std(0).clamp(min=1e-3))
 
 
 def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,

@@ -66,6 +66,7 @@ def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool
         raise ValueError("no demonstration chunks to train on")
     gen = torch.Generator().manual_seed(cfg.seed)
     feats, prop, acts = (torch.from_numpy(x) for x in (data.features, data.proprio, data.actions))
+    policy.actor.set_normalization(feats, prop)
     opt = torch.optim.AdamW(policy.trainable_parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     policy.actor.train()

@@ -1,0 +1,48 @@
+"""Bad input to the training job: a clear error before anything starts."""
+
+import subprocess
+import sys
+
+import pytest
+
+from rapolicy_ray.learner.learner import LearnerConfig
+from rapolicy_ray.policy.config import preset
+from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.train_config import Budget, TrainConfig, train_preset
+
+
+def test_unknown_preset_names_the_closest():
+    with pytest.raises(ValueError, match="Did you mean 'debug'"):
+        train_preset("debgu")
+
+
+def test_batch_must_split_across_learner_workers():
+    with pytest.raises(ValueError, match="not divisible by 3 learner workers"):
+        TrainConfig(learner_workers=3)
+    assert TrainConfig(learner_workers=2, learner=LearnerConfig(batch_size=112)).learner_workers == 2
+
+
+@pytest.mark.parametrize("kw", [{"online_minutes": 0}, {"online_minutes": -1}, {"groups": 0},
+                                {"online_minutes": None, "robot_minutes": None, "groups": None}])
+def test_budget_must_be_positive(kw):
+    with pytest.raises(ValueError, match="budget"):
+        Budget(**kw)
+
+
+def test_flat_params_cover_every_field():
+    flat = TrainConfig().flat()
+    assert flat["learner.losses.beta"] == "0.5" and flat["operator.patience"] == "4"
+    assert flat["learner.batch_size"] == "112" and flat["learner.critic_warmup"] == "2560"
+
+
+def test_train_refuses_a_checkpoint_of_another_task_before_starting(tmp_path):
+    ckpt = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10).save(tmp_path / "plug")
+    r = subprocess.run([sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "pick-banana", "--preset", "debug",
+                        "--sft-checkpoint", str(ckpt), "--run-dir", str(tmp_path / "run")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "is for task 'plug-charger', not 'pick-banana'" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "run" / "replay").exists()
+    r = subprocess.run([sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "pick-banana", "--preset", "debug",
+                        "--budget-minutes", "0", "--run-dir", str(tmp_path / "run")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "budget online_minutes must be > 0" in r.stderr
