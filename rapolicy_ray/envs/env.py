@@ -1,8 +1,8 @@
 """ManipulationEnv: the gymnasium env shared by all five tasks.
 
 Action (5,), each in [-1, 1]: dx, dy, dz (x ``pos_limit`` m), dyaw (x ``yaw_limit``
-rad) of the TCP target per control step, and the gripper command (-1 fully
-open, +1 closed; absolute, not a delta). Out-of-range values are clipped and
+rad) of the TCP target per control step, and the gripper command (> 0 closes,
+<= 0 opens fully: binary, absolute, as a Franka hand's grasp command). Out-of-range values are clipped and
 counted in ``info["clipped"]``; NaN, inf or a wrong shape raise.
 
 Observation (render=True): ``wrist_rgb`` and ``scene_rgb`` (uint8, S x S x 3),
@@ -134,7 +134,9 @@ class ManipulationEnv(gym.Env):
         goal = np.clip(goal, WORKSPACE[:, 0], WORKSPACE[:, 1])
         yaw0 = self._target_yaw
         yaw1 = float(np.clip(yaw0 + a[3] * cfg.yaw_limit, -math.pi, math.pi))
-        sim.set_gripper_target(FINGER_RANGE * (1.0 - a[4]))
+        # Binary, as a Franka hand is commanded (grasp / open): a policy's chunk mean between
+        # the open and closed modes must not leave the fingers half open on an object.
+        sim.set_gripper_target(0.0 if a[4] > 0 else 2 * FINGER_RANGE)
         per_block = cfg.substeps // INTERP_BLOCKS
         for k in range(1, INTERP_BLOCKS + 1):
             f = k / INTERP_BLOCKS

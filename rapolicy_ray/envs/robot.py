@@ -19,7 +19,7 @@ class RobotEnv(Protocol):
     Spaces (identical for sim and robot):
       * ``action_space``: Box(-1, 1, (5,)): dx, dy, dz, dyaw of the end-effector
         target per control step, scaled by the documented limits (sim: 2 cm and
-        0.15 rad at 10 Hz), and the gripper command (-1 open, +1 closed, absolute).
+        0.15 rad at 10 Hz), and the gripper command (> 0 grasp, <= 0 open).
       * ``observation_space``: Dict with ``wrist_rgb`` and ``scene_rgb`` (uint8
         S x S x 3), ``proprio`` (float32 (11,): EE xyz, sin/cos yaw, gripper
         opening, EE linear velocity, yaw rate, opening rate) and ``instruction``
