@@ -62,6 +62,14 @@ def main() -> None:
         ms = timed(lambda: policy.sample(feats, prop, z, steps=k), args.repeats)
         one = one or ms
         print(f"actor, {k:>2} flow step(s):                  {ms:6.2f} ms  ({ms / one:4.1f}x one step)")
+    import dataclasses
+
+    shared = freeze(VisionLanguageEncoder(dataclasses.replace(cfg.encoder, separate_cameras=not
+                                                              cfg.encoder.separate_cameras), enc.prompts))
+    ms = timed(lambda: shared.encode([obs]), args.repeats)
+    label = "shared" if cfg.encoder.separate_cameras else "separate"
+    print(f"encoder with {label} camera CNNs instead: {ms:6.2f} ms "
+          f"({sum(p.numel() for p in shared.parameters()):,} params)")
 
 
 if __name__ == "__main__":
