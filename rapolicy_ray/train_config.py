@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from .choices import pick
 from .experts.operator import OperatorConfig
 from .learner.critic import CriticConfig
 from .learner.learner import LearnerConfig
@@ -107,10 +108,4 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
 
 
 def train_preset(name: str) -> TrainConfig:
-    if name not in TRAIN_PRESETS:
-        import difflib
-
-        close = difflib.get_close_matches(name, list(TRAIN_PRESETS), n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"unknown preset {name!r}.{hint} Valid presets: {', '.join(TRAIN_PRESETS)}")
-    return TRAIN_PRESETS[name]
+    return pick(TRAIN_PRESETS, name, "preset")

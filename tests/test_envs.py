@@ -109,7 +109,7 @@ def test_out_of_range_actions_are_clipped_and_counted(state_env):
 def test_unknown_task_and_bad_config_name_the_fix():
     with pytest.raises(ValueError, match="Did you mean 'plug-charger'"):
         make_env("plug-chargr")
-    with pytest.raises(ValueError, match="Valid tasks"):
+    with pytest.raises(ValueError, match="Valid: .*plug-charger"):
         make_env("open-drawer")
     with pytest.raises(ValueError, match="image_size must be a positive"):
         EnvConfig(image_size=0)

@@ -126,7 +126,7 @@ def test_checkpoint_round_trips_bit_for_bit_and_mismatch_raises(vision_policy, t
         Policy.load(d)
     meta["policy"]["actor"]["hiden"] = 32
     (d / "config.json").write_text(json.dumps(meta))
-    with pytest.raises(ValueError, match="did you mean 'hidden'"):
+    with pytest.raises(ValueError, match="Did you mean 'hidden'"):
         Policy.load(d)
 
 

@@ -8,9 +8,9 @@ or, without gymnasium's wrappers, ``make_env("plug-charger")``.
 
 from __future__ import annotations
 
-import difflib
-
 import gymnasium as gym
+
+from ..choices import unknown
 
 from .config import EnvConfig
 from .env import ACTION_DIM, PROPRIO_DIM, ManipulationEnv
@@ -30,10 +30,7 @@ def resolve_task(name: str) -> str:
         return name
     if name in ENV_IDS:
         return ENV_IDS[name]
-    valid = sorted(TASKS) + sorted(ENV_IDS)
-    close = difflib.get_close_matches(name, valid, n=1)
-    hint = f" Did you mean {close[0]!r}?" if close else ""
-    raise ValueError(f"unknown task {name!r}.{hint} Valid tasks: {', '.join(sorted(TASKS))}")
+    raise unknown("task", name, sorted(TASKS) + sorted(ENV_IDS))
 
 
 def make_env(task: str, config: EnvConfig | None = None, **config_changes) -> ManipulationEnv:

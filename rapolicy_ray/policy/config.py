@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from ..choices import pick, unknown
+
 
 @dataclass(frozen=True)
 class EncoderConfig:
@@ -98,14 +100,10 @@ class PolicyConfig:
 
 def _build(cls, values: dict):
     """Construct ``cls`` from a dict, rejecting unknown keys with the closest valid name."""
-    import difflib
-
-    names = {f.name for f in dataclasses.fields(cls)}
+    names = sorted(f.name for f in dataclasses.fields(cls))
     for key in values:
         if key not in names:
-            close = difflib.get_close_matches(key, sorted(names), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"unknown {cls.__name__} key {key!r}{hint} Valid keys: {', '.join(sorted(names))}")
+            raise unknown(f"{cls.__name__} key", key, names)
     return cls(**values)
 
 
@@ -137,10 +135,4 @@ PRESETS: dict[str, Preset] = {
 
 
 def preset(name: str) -> Preset:
-    if name not in PRESETS:
-        import difflib
-
-        close = difflib.get_close_matches(name, list(PRESETS), n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"unknown preset {name!r}.{hint} Valid presets: {', '.join(PRESETS)}")
-    return PRESETS[name]
+    return pick(PRESETS, name, "preset")
