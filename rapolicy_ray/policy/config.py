@@ -130,6 +130,13 @@ PRESETS: dict[str, Preset] = {
         SFTConfig(steps=150, batch_size=64, lr=1e-3),
         PretrainConfig(episodes_per_task=0),
     ),
+    # The privileged state as features with a real-sized actor: what the policy learns when
+    # perception is perfect (the upper bound the vision encoder is measured against).
+    "state": Preset(
+        PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=256, blocks=2, time_dim=16)),
+        SFTConfig(steps=1500, batch_size=128, lr=1e-3),
+        PretrainConfig(episodes_per_task=0),
+    ),
     "default": Preset(PolicyConfig(), SFTConfig(), PretrainConfig()),
 }
 
