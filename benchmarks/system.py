@@ -87,6 +87,7 @@ def main() -> None:
     g = group[steady].mean()
     idle = sum(h["idle_s"] for h in hist)
     wall = sum(h["wall_seconds"] for h in hist)
+    robot = sum(h["robot_seconds"] for h in hist)
     lat = [h["sync_latency_s"] for h in hist if h["sync_latency_s"] is not None]
     print(f"{s['groups']} update groups, {s['episodes']} episodes, learner workers {args.learner_workers}, "
           f"{os.cpu_count()} cores")
@@ -96,7 +97,8 @@ def main() -> None:
     print(f"  publish weights:            {publish[steady].mean() * 1000:7.1f} ms ({publish[steady].mean() / g:5.1%})")
     print(f"  waiting for data:           {wait[steady].mean() * 1000:7.1f} ms ({wait[steady].mean() / g:5.1%})")
     print(f"learner wait fraction (all groups): {wait.sum() / group.sum():.2%}")
-    print(f"robot idle fraction caused by learning: {idle / wall:.3%} ({idle:.2f} s of {wall:.0f} s rollout)")
+    print(f"robot idle caused by learning: {idle:.2f} s = {idle / wall:.3%} of the rollout's wall time "
+          f"({wall:.0f} s, the sim runs faster than real time) = {idle / robot:.3%} of robot time ({robot:.0f} s)")
     if lat:
         print(f"publish-to-use latency of new weights: median {np.median(lat) * 1000:.0f} ms, "
               f"max {np.max(lat) * 1000:.0f} ms (bounded by the decision period)")

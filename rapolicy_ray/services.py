@@ -114,23 +114,28 @@ class RolloutService:
                                     seed=self.seed)
         self._latencies: list[float] = []
         self._idle = 0.0
+        self._pending = None
         self._stop = threading.Event()
         self.episodes = 0
         self.dropped = 0
 
     def _weights(self, current: int):
+        """Asynchronous poll: the question asked at one decision is answered by the next,
+        so the robot never waits on a round trip to the store (one decision of latency)."""
         import ray
 
         t0 = time.perf_counter()
-        got = ray.get(self.store.latest.remote(current))
-        if got is None:
-            self._idle += time.perf_counter() - t0
-            return None
-        version, refs, published_at = got
-        state = ray.get(refs[0])
-        self._latencies.append(time.time() - published_at)
+        out = None
+        if self._pending is not None and ray.wait([self._pending], timeout=0)[0]:
+            got, self._pending = ray.get(self._pending), None
+            if got is not None and got[0] > current:
+                version, refs, published_at = got
+                out = version, ray.get(refs[0])  # same-node object store: a zero-copy view
+                self._latencies.append(time.time() - published_at)
+        if self._pending is None:
+            self._pending = self.store.latest.remote(out[0] if out else current)
         self._idle += time.perf_counter() - t0
-        return version, state
+        return out
 
     def run(self, max_episodes: int | None = None) -> int:
         import ray

@@ -1,6 +1,6 @@
 """A learning check (seeded, not timed): online RAPolicy beats its SFT start on a debug-sized task.
 
-State-only pick-banana (no rendering), the debug policy fine-tuned on 10 expert
+State-only plug-charger (no rendering), the `state` policy fine-tuned on 10 expert
 demonstrations, then online RAPolicy with the simulated operator on a real
 local Ray for a short budget; both evaluated on the same 20 unseen seeds.
 """
@@ -13,7 +13,7 @@ from rapolicy_ray.train_config import Budget, train_preset
 
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
     cfg = train_preset("debug").replace(
-        task="pick-banana", sft_demos=10, eval_trials=20, seed=0,
+        task="plug-charger", policy_preset="state", sft_demos=10, eval_trials=20, seed=0,
         budget=Budget(online_minutes=2.5, groups=None),
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200))
     s = train(cfg, tmp_path / "run", experiment="learning-check", progress=False, log=lambda *a: None)
