@@ -5,12 +5,15 @@ demonstrations, then online RAPolicy with the simulated operator on a real
 local Ray for a short budget; both evaluated on the same 20 unseen seeds.
 """
 
+import pytest
+
 from rapolicy_ray.job import train
 from rapolicy_ray.learner.critic import CriticConfig
 from rapolicy_ray.learner.learner import LearnerConfig
 from rapolicy_ray.train_config import Budget, train_preset
 
 
+@pytest.mark.learning
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
     cfg = train_preset("debug").replace(
         task="plug-charger", policy_preset="state", sft_demos=10, eval_trials=20, seed=0,
