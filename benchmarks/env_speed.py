@@ -3,7 +3,8 @@
     python benchmarks/env_speed.py [--steps 600] [--size 96]
 
 Single process; the scripted expert drives (realistic contacts); resets are
-included as they would be in rollout. Both modes run side by side per task.
+included as they would be in rollout. All modes run side by side per task;
+"per chunk" renders both cameras once per action chunk (H steps), as rollout does.
 """
 
 from __future__ import annotations
@@ -17,26 +18,35 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from rapolicy_ray.envs import TASKS, EnvConfig, make_env  # noqa: E402
+from rapolicy_ray.envs.chunking import execute_chunk  # noqa: E402
 from rapolicy_ray.experts import make_expert  # noqa: E402
 
 
-def steps_per_second(task: str, config: EnvConfig, steps: int) -> float:
+def steps_per_second(task: str, config: EnvConfig, steps: int, chunked: bool = False) -> float:
+    """Expert-driven steps/s; ``chunked`` runs H-step chunks that observe only their last step."""
     env = make_env(task, config)
     expert = make_expert(env, seed=0)
     seed = 0
     env.reset(seed=seed)
     expert.reset(seed)
     env.step(expert.act())  # the renderer's first frame builds its GL context: not timed
+    h = env.task.chunk_len if chunked else 1
     t0 = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(expert.act())
-        if term or trunc:
+    done = 0
+    while done < steps:
+        if chunked:
+            r = execute_chunk(env, lambda k: expert.act(), horizon=h)
+            done, end = done + r.n_steps, r.terminated or r.truncated
+        else:
+            _, _, term, trunc, _ = env.step(expert.act())
+            done, end = done + 1, term or trunc
+        if end:
             seed += 1
             env.reset(seed=seed)
             expert.reset(seed)
     dt = time.perf_counter() - t0
     env.close()
-    return steps / dt
+    return done / dt
 
 
 def main() -> None:
@@ -45,11 +55,12 @@ def main() -> None:
     p.add_argument("--size", type=int, default=96)
     args = p.parse_args()
     print(f"control steps/s, single process, {os.cpu_count()} cores, cameras {args.size}px")
-    print(f"{'task':<17} {'state-only':>11} {'2 cameras':>10} {'ratio':>6}")
+    print(f"{'task':<17} {'state-only':>11} {'2 cameras':>10} {'ratio':>6} {'2 cameras, per chunk':>21}")
     for task in TASKS:
         state = steps_per_second(task, EnvConfig(render=False), args.steps)
         pixels = steps_per_second(task, EnvConfig(image_size=args.size), args.steps)
-        print(f"{task:<17} {state:>11.0f} {pixels:>10.0f} {state / pixels:>6.1f}", flush=True)
+        chunked = steps_per_second(task, EnvConfig(image_size=args.size), args.steps, chunked=True)
+        print(f"{task:<17} {state:>11.0f} {pixels:>10.0f} {state / pixels:>6.1f} {chunked:>21.0f}", flush=True)
 
 
 if __name__ == "__main__":

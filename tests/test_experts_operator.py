@@ -98,3 +98,22 @@ def test_chunk_shape_is_checked(state_env):
         execute_chunk(env, np.zeros((5, 4)))
     with pytest.raises(ValueError, match="horizon"):
         execute_chunk(env, lambda k: np.zeros(5))
+
+
+def test_chunk_renders_once_and_matches_step_by_step():
+    from rapolicy_ray.envs import make_env
+
+    chunk = np.random.default_rng(0).uniform(-1, 1, (10, 5)).astype(np.float32)
+    a, b = make_env("stack-blocks", image_size=32), make_env("stack-blocks", image_size=32)
+    a.reset(seed=4)
+    b.reset(seed=4)
+    renders = []
+    original = a._render_cameras
+    a._render_cameras = lambda: renders.append(1) or original()
+    r = execute_chunk(a, chunk)
+    for act in chunk:
+        obs_b, *_ = b.step(act)
+    assert len(renders) == 1
+    assert np.array_equal(r.obs["scene_rgb"], obs_b["scene_rgb"]) and np.array_equal(r.obs["proprio"], obs_b["proprio"])
+    a.close()
+    b.close()

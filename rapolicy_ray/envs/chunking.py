@@ -63,14 +63,21 @@ def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float 
     terminated = truncated = False
     obs = info = None
     ret = 0.0
+    # An env that can skip its observation (the sim: rendering) produces only the chunk's last one.
+    advance = getattr(env, "advance", None)
     for k in range(h):
         proposed = np.asarray(propose(k), dtype=np.float32)
         action, by_operator = operator.act(proposed) if operator is not None else (proposed, False)
-        obs, r, terminated, truncated, info = env.step(action)
+        if advance is not None:
+            r, terminated, truncated, info = advance(action)
+        else:
+            obs, r, terminated, truncated, info = env.step(action)
         actions[k] = np.clip(action, -1.0, 1.0)
         rewards[k], valid[k], intervened[k] = r, True, by_operator
         ret += gamma_step ** k * r
         if terminated or truncated:
             break
+    if advance is not None:
+        obs = env.observe()
     return ChunkResult(actions, rewards, valid, intervened, float(ret), bool(terminated), bool(truncated),
                        int(valid.sum()), obs, info)

@@ -94,6 +94,12 @@ class ManipulationEnv(gym.Env):
         return self._observe(), self._info(outcome, clipped=0)
 
     def step(self, action):
+        reward, terminated, truncated, info = self.advance(action)
+        return self._observe(), reward, terminated, truncated, info
+
+    def advance(self, action) -> tuple[float, bool, bool, dict]:
+        """``step`` without the observation: inside an action chunk only the last step's
+        frames are read, and rendering is most of a step's cost."""
         action, clipped = self._check_action(action)
         self._apply(action)
         self._step += 1
@@ -101,7 +107,11 @@ class ManipulationEnv(gym.Env):
         reward = REWARD_SUCCESS if outcome.success else 0.0
         terminated = outcome.success or outcome.failure
         truncated = (not terminated) and self._step >= self.max_steps
-        return self._observe(), reward, terminated, truncated, self._info(outcome, clipped)
+        return reward, terminated, truncated, self._info(outcome, clipped)
+
+    def observe(self) -> dict:
+        """The observation of the current state (what ``step`` would have returned)."""
+        return self._observe()
 
     def render(self):
         frames = self._render_cameras()

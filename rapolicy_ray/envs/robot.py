@@ -36,6 +36,11 @@ class RobotEnv(Protocol):
     this episode); the sim adds ``privileged`` (float32 object state), which
     only experts, the simulated operator and tests may read.
 
+    Optional: ``advance(action) -> (reward, terminated, truncated, info)`` and
+    ``observe() -> obs``, a step without its observation and the observation
+    on demand; chunk execution then reads cameras once per chunk (the sim
+    renders only then). A robot without them is stepped with ``step``.
+
     ``task`` carries ``name``, ``prompts``, ``chunk_len`` (H) and ``max_steps``;
     ``config.control_period`` is the seconds one step stands for on the robot.
     """

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..scene import TABLE_HALF
-from ..sim import Sim, wrap_angle
+from ..sim import Sim, tilt_of_quat, wrap_angle
 
 
 @dataclass
@@ -102,8 +102,6 @@ class Task:
         """Position, heading as (sin, cos), and tilt: 6 numbers."""
         p = sim.pos(body)
         yaw = sim.yaw(body)
-        from ..sim import tilt_of_quat
-
         return [*p, math.sin(yaw), math.cos(yaw), tilt_of_quat(sim.quat(body))]
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from ..scene import fmt
 from ..sim import Sim
 from .base import Outcome, Task
+from .stack import hand_start
 
 BOARD = (0.14, 0.09, 0.005)
 BOARD_TOP = 2 * BOARD[2]
@@ -125,8 +126,6 @@ class WipeWhiteboard(Task):
     def reset(self, sim: Sim, rng: np.random.Generator) -> None:
         if self._texels is None:
             self._bind(sim)
-        from .stack import hand_start
-
         pos, yaw = hand_start(rng)
         sim.set_hand(pos, yaw, opening=0.08)
         board = np.array([rng.uniform(0.04, 0.12), rng.uniform(-0.05, 0.05)])
