@@ -99,7 +99,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
     # Seconds to a minute: state-only policy, tiny critic, short warm-up, few groups.
     "debug": TrainConfig(
         policy_preset="debug-state",
-        budget=Budget(online_minutes=1.5, groups=12),
+        budget=Budget(online_minutes=3.0, groups=12),
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=32, critic_warmup=40,
                               losses=LossConfig()),
         shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0),
