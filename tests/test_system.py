@@ -58,3 +58,18 @@ def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
     batch = ray.get(b.sample.remote(2, 8))
     assert batch["features"].shape == (2, 8, DIMS.feature_dim) and batch["is_demo"].sum() == 8
     ray.kill(b)
+
+
+def test_non_finite_loss_stops_the_learner_and_keeps_the_last_good_weights(ray_local, tmp_path):
+    from rapolicy_ray.learner.learner import LearnerConfig
+
+    # An absurd learning rate overflows the parameters after the first step.
+    cfg = train_preset("debug").replace(task="pick-banana",
+                                        learner=LearnerConfig(batch_size=32, critic_warmup=40, lr=1e30))
+    s = train(cfg, tmp_path / "run", experiment="nan", progress=False, log=lambda *a: None)
+    assert s["final_version"] == 0 and s["groups"] <= 1   # nothing was published
+    assert s["policy_versions_used"] == [0]
+    mlflow.set_tracking_uri(sqlite_uri(tmp_path))
+    run = mlflow.tracking.MlflowClient().get_run(s["mlflow_run_id"])
+    assert "non-finite loss/q" in run.data.tags["learner_error"]
+    assert run.info.status == "FINISHED" and s["episodes"] > 0
