@@ -113,7 +113,8 @@ class OnlineRun:
         cfg = self.cfg
         loop_config = {"policy_dir": str(self.policy_dir), "learner": cfg.learner, "seed": cfg.seed,
                        "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
-                       "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups}
+                       "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
+                       "mlflow_run_id": self.tracker.run_id if self.tracker else None}
         return TorchTrainer(
             train_loop_per_worker, train_loop_config=loop_config,
             scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,

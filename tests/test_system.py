@@ -73,3 +73,15 @@ def test_non_finite_loss_stops_the_learner_and_keeps_the_last_good_weights(ray_l
     run = mlflow.tracking.MlflowClient().get_run(s["mlflow_run_id"])
     assert "non-finite loss/q" in run.data.tags["learner_error"]
     assert run.info.status == "FINISHED" and s["episodes"] > 0
+
+
+def test_learner_checkpoint_holds_models_counters_and_the_mlflow_run(ray_local, tmp_path):
+    import torch
+
+    cfg = train_preset("debug").replace(task="stack-blocks")
+    s = train(cfg, tmp_path / "run", experiment="ckpt", progress=False, log=lambda *a: None)
+    files = sorted((tmp_path / "run" / "ray_results").rglob("learner.pt"))
+    assert files, "no learner checkpoint written"
+    state = torch.load(files[-1], weights_only=True)
+    assert state["mlflow_run_id"] == s["mlflow_run_id"]
+    assert state["counters"]["groups"] in {4, 8, 12} and {"critic", "target", "actor", "opt_critic"} <= set(state)

@@ -41,7 +41,7 @@ def _barrier(world: int) -> None:
         dist.barrier()
 
 
-def _report(learner: Learner, metrics: dict, rank: int, with_checkpoint: bool) -> None:
+def _report(learner: Learner, metrics: dict, rank: int, with_checkpoint: bool, run_id: str | None = None) -> None:
     import ray.train
 
     if not with_checkpoint:
@@ -50,7 +50,8 @@ def _report(learner: Learner, metrics: dict, rank: int, with_checkpoint: bool) -
     with tempfile.TemporaryDirectory() as d:
         ckpt = None
         if rank == 0:
-            torch.save(learner.state_dict(), Path(d) / CHECKPOINT_FILE)
+            # The MLflow run id travels with the checkpoint: a restore continues the same run.
+            torch.save({**learner.state_dict(), "mlflow_run_id": run_id}, Path(d) / CHECKPOINT_FILE)
             ckpt = ray.train.Checkpoint.from_directory(d)
         ray.train.report(metrics, checkpoint=ckpt)
 
@@ -133,7 +134,8 @@ def train_loop_per_worker(config: dict) -> None:
             metrics["time"] = time.time()
             coordinator.push_learner.remote(metrics)
         if learner.groups % every == 0:
-            _report(learner, {"groups": learner.groups}, rank, with_checkpoint=True)
+            _report(learner, {"groups": learner.groups}, rank, with_checkpoint=True, run_id=config.get("mlflow_run_id"))
     # A last checkpoint of the final weights, unless the last group was already saved (or was bad).
     _report(learner, {"groups": learner.groups}, rank,
-            with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0)
+            with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0,
+            run_id=config.get("mlflow_run_id"))
