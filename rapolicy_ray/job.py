@@ -25,16 +25,15 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
     run.mkdir(parents=True, exist_ok=True)
     pol_preset = policy_preset(cfg.policy_preset)
     env = make_env(task, render=False)
+    sft_eval = None
     if sft_checkpoint is None:
         log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
         sft_checkpoint, sft_eval = run_sft(task, pol_preset, run / "sft", demos=cfg.sft_demos,
                                            encoder_dir=encoder_dir or run.parent / "encoder",
                                            trials=cfg.eval_trials, progress=progress, log=log)
-        sft_checkpoint = Path(sft_checkpoint).resolve()
-        sft_policy = Policy.load(sft_checkpoint, task=task)
-    else:
-        sft_checkpoint = Path(sft_checkpoint).resolve()  # train workers run in another working directory
-        sft_policy = Policy.load(sft_checkpoint, task=task)
+    sft_checkpoint = Path(sft_checkpoint).resolve()  # train workers run in another working directory
+    sft_policy = Policy.load(sft_checkpoint, task=task)
+    if sft_eval is None:
         if sft_policy.chunk_len != env.task.chunk_len:
             raise ValueError(f"SFT checkpoint makes chunks of {sft_policy.chunk_len}, task {task!r} uses "
                              f"H = {env.task.chunk_len}")

@@ -62,6 +62,10 @@ class ReplayService:
     def sample(self, n_batches: int, batch_size: int) -> dict[str, np.ndarray]:
         return self.buffer.sample(n_batches, batch_size)
 
+    def online_size(self) -> int:
+        """Cheap: the learner polls it while waiting for data (``sizes`` walks the demo buffer)."""
+        return self.buffer.online_size
+
     def sizes(self) -> dict[str, int]:
         return {"online": self.buffer.online_size, "demo": self.buffer.demo_size,
                 "episodes": len(self.buffer._order)}

@@ -90,12 +90,12 @@ class ManipulationEnv(gym.Env):
         self._target_yaw = self.sim.tcp_yaw
         self._step = 0
         self._clip_count = 0
-        outcome = self.task.evaluate(self.sim)
-        return self._observe(), self._info(outcome, clipped=0)
+        info = self._info(self.task.evaluate(self.sim), clipped=0)
+        return self._observe(info["privileged"]), info
 
     def step(self, action):
         reward, terminated, truncated, info = self.advance(action)
-        return self._observe(), reward, terminated, truncated, info
+        return self._observe(info["privileged"]), reward, terminated, truncated, info
 
     def advance(self, action) -> tuple[float, bool, bool, dict]:
         """``step`` without the observation: inside an action chunk only the last step's
@@ -166,12 +166,14 @@ class ManipulationEnv(gym.Env):
         return np.array([*sim.tcp, math.sin(yaw), math.cos(yaw), sim.opening, *v, sim.opening_vel],
                         dtype=np.float32)
 
-    def _observe(self) -> dict:
+    def _observe(self, state: np.ndarray | None = None) -> dict:
+        """``state``: the privileged state already computed for ``info`` this step, if any."""
         obs = {"proprio": self.proprio(), "instruction": self.task.instruction}
         if self.config.render:
             obs.update({k: v.copy() for k, v in self._render_cameras().items()})
         else:
-            obs["state"] = self.task.privileged_state(self.sim).astype(np.float32)
+            obs["state"] = (self.task.privileged_state(self.sim).astype(np.float32) if state is None
+                            else state.copy())
         return obs
 
     def _render_cameras(self) -> dict[str, np.ndarray]:

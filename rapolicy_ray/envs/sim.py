@@ -56,6 +56,7 @@ class Sim:
             for s in ("left", "right")
         ]
         self._masks: dict[tuple, np.ndarray] = {}
+        self._body_geoms: dict[str, np.ndarray] = {}
         self.hand_qadr = int(model.jnt_qposadr[model.body_jntadr[self.hand_id]])
         self.hand_dadr = int(model.jnt_dofadr[model.body_jntadr[self.hand_id]])
 
@@ -73,9 +74,9 @@ class Sim:
         return i
 
     def body_geoms(self, name: str) -> np.ndarray:
-        cached = self._masks.get(name)
+        cached = self._body_geoms.get(name)
         if cached is None:
-            cached = self._masks[name] = np.flatnonzero(self.model.geom_bodyid == self.body_id(name))
+            cached = self._body_geoms[name] = np.flatnonzero(self.model.geom_bodyid == self.body_id(name))
         return cached
 
     # -- poses -------------------------------------------------------------

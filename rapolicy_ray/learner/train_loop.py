@@ -72,7 +72,7 @@ def _wait_for_data(replay, coordinator, batch_size: int) -> float:
     import ray
 
     t0 = time.perf_counter()
-    while ray.get(replay.sizes.remote())["online"] < batch_size:
+    while ray.get(replay.online_size.remote()) < batch_size:
         if ray.get(coordinator.should_stop.remote()):
             break
         time.sleep(0.2)
