@@ -117,3 +117,33 @@ def test_chunk_renders_once_and_matches_step_by_step():
     assert np.array_equal(r.obs["scene_rgb"], obs_b["scene_rgb"]) and np.array_equal(r.obs["proprio"], obs_b["proprio"])
     a.close()
     b.close()
+
+
+def test_takeover_near_the_socket_corrects_in_place(state_env):
+    """A take-over with the plug held just above the socket re-aligns there and inserts;
+    it does not lift back to the carry height (the lesson a policy would learn from it)."""
+    from rapolicy_ray.experts import make_expert
+    from rapolicy_ray.experts.pick_place import CARRY_Z, LOW_HOVER
+
+    env = state_env("plug-charger")
+    env.reset(seed=3)
+    expert = make_expert(env, seed=3)
+    expert.reset(3)
+    seat_z = expert.place_pose()[0][2]
+    for _ in range(100):
+        if expert.phase_name == "lower" and env.sim.tcp[2] < seat_z + 0.012:
+            break
+        env.step(expert.act())
+    assert expert.phase_name == "lower" and env.sim.tcp[2] < seat_z + 0.012
+    # The policy's fault: 5 mm sideways while lowering (misaligned over the hole).
+    env.step(np.array([0.005 / env.config.pos_limit, 0, 0, 0, 1], np.float32))
+    expert.resync()
+    assert expert.correcting and expert.phase_name == "transport"
+    heights, info = [], {}
+    for _ in range(60):
+        _, _, done, _, info = env.step(expert.act())
+        heights.append(env.sim.tcp[2])
+        if done:
+            break
+    assert info["success"]
+    assert max(heights) < seat_z + LOW_HOVER + 0.01 < CARRY_Z

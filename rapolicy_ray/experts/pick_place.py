@@ -15,6 +15,10 @@ HOVER = 0.07     # approach height above the grasp point (m)
 CARRY_Z = 0.14   # TCP height while carrying (m)
 CLOSE_STEPS = 4
 RELEASE_STEPS = 3
+#: A take-over with the object held within this xy distance (m) of its placement corrects in place.
+NEAR_PLACEMENT = 0.03
+#: Hover height (m) above the placement for such an in-place correction.
+LOW_HOVER = 0.03
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,7 @@ class PickPlaceExpert(Expert):
         self.align_tol = align_tol
         self.lower_speed = lower_speed
         self.release = release
+        self.correcting = False
         super().__init__(env, noise, seed)
 
     def set_target(self, obj: str, place: Callable[[Sim], Placement], grasp_period: float, grasp_z: float):
@@ -52,7 +57,14 @@ class PickPlaceExpert(Expert):
         self.obj, self.place, self.grasp_period, self.grasp_z = obj, place, grasp_period, grasp_z
 
     def infer_phase(self) -> int:
+        self.correcting = False
         if self.sim.grasped(self.obj):
+            target = self.place(self.sim).pos
+            if float(np.linalg.norm(self.sim.pos(self.obj)[:2] - target[:2])) < NEAR_PLACEMENT:
+                # A person taking over just above the goal re-aligns there: lifting back to the
+                # carry height would teach the policy to pull away from the goal (RESULTS.md §4).
+                self.correcting = True
+                return 4
             return 3
         if self.placed():
             return 7
@@ -120,7 +132,8 @@ class PickPlaceExpert(Expert):
 
     def _transport(self, holding):
         p, yaw = self.place_pose()
-        above = np.array([p[0], p[1], max(CARRY_Z, p[2] + 0.04)])
+        height = p[2] + LOW_HOVER if self.correcting else max(CARRY_Z, p[2] + 0.04)
+        above = np.array([p[0], p[1], height])
         if self.near(above, self.align_tol) and self.yaw_close(yaw, min(0.05, 10 * self.align_tol)):
             self.set_phase(5)
         return self.toward(above, yaw, CLOSE)
