@@ -1,0 +1,543 @@
+"""Offline checks of cluster/: no cloud account, no kubectl, no network.
+
+The launcher YAML goes through Ray's own ``prepare_config`` + ``validate_config`` (what
+``ray up`` applies before it touches AWS). No KubeRay CRD file is available offline, so the
+manifests go through a small checker of the ray.io/v1 fields they use: unknown keys are
+errors, as with kubectl's strict field validation. On top of both, the properties a run
+depends on: the head schedules nothing, a GPU group exists, /dev/shm holds the object
+store, the dashboard is never public, and the RayJob entrypoint uses only flags that
+jobs/train.py accepts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import re
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+AWS = ROOT / "cluster" / "aws-ray-cluster.yaml"
+RAYCLUSTER = ROOT / "cluster" / "kuberay" / "raycluster.yaml"
+RAYJOB = ROOT / "cluster" / "kuberay" / "rayjob.yaml"
+DASHBOARD_PORT = 8265
+LOOPBACK = {"127.0.0.1", "localhost"}
+
+
+def load(path: Path):
+    return yaml.safe_load(path.read_text())
+
+
+def readme_egl_packages() -> list[str]:
+    """The apt packages README.md's set-up installs for headless EGL rendering."""
+    m = re.search(r"sudo apt-get install ([a-z0-9 .+-]+)", (ROOT / "README.md").read_text())
+    assert m, "README.md no longer lists the EGL packages"
+    return m.group(1).split()
+
+
+# -- sizes ---------------------------------------------------------------------------------
+
+_K8S_UNITS = {"": 1, "m": 1e-3, "k": 1e3, "M": 1e6, "G": 1e9, "T": 1e12, "P": 1e15, "E": 1e18,
+              "Ki": 2**10, "Mi": 2**20, "Gi": 2**30, "Ti": 2**40, "Pi": 2**50, "Ei": 2**60}
+
+
+def quantity(value) -> float:
+    """A Kubernetes quantity ("500m", "16Gi", 4) as a number; ValueError when malformed."""
+    m = re.fullmatch(r"([0-9]+(?:\.[0-9]+)?)([A-Za-z]*)", str(value).strip())
+    if not m or m.group(2) not in _K8S_UNITS:
+        raise ValueError(f"not a Kubernetes quantity: {value!r}")
+    return float(m.group(1)) * _K8S_UNITS[m.group(2)]
+
+
+def docker_bytes(value: str) -> int:
+    """A docker size ("4g", "512m"): binary units."""
+    m = re.fullmatch(r"([0-9]+)([bkmg]?)", value.strip().strip("'\"").lower())
+    assert m, f"not a docker size: {value!r}"
+    return int(m.group(1)) * 1024 ** "bkmg".index(m.group(2) or "b")
+
+
+# -- (a) the cluster-launcher YAML ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def aws() -> dict:
+    return load(AWS)
+
+
+@pytest.fixture(scope="module")
+def aws_prepared(aws) -> dict:
+    from ray.autoscaler._private.util import prepare_config, validate_config
+
+    cfg = prepare_config(copy.deepcopy(aws))
+    validate_config(cfg)  # raises jsonschema.ValidationError / ValueError on a bad config
+    return cfg
+
+
+def worker_types(cfg: dict) -> dict:
+    return {k: v for k, v in cfg["available_node_types"].items() if k != cfg["head_node_type"]}
+
+
+def setup_commands(cfg: dict, node_type: str) -> list[str]:
+    """The setup commands the launcher runs on a node of this type (after prepare_config)."""
+    if node_type == cfg["head_node_type"]:
+        return cfg["head_setup_commands"]
+    return cfg["available_node_types"][node_type].get("worker_setup_commands", cfg["worker_setup_commands"])
+
+
+def test_launcher_passes_ray_validation(aws_prepared):
+    assert aws_prepared["head_node_type"] in aws_prepared["available_node_types"]
+
+
+def test_ray_validation_rejects_a_misspelled_key(aws):
+    import jsonschema
+    from ray.autoscaler._private.util import prepare_config, validate_config
+
+    bad = copy.deepcopy(aws)
+    head = bad["available_node_types"]["head"]
+    head["resource"] = head.pop("resources")
+    with pytest.raises(jsonschema.ValidationError):
+        validate_config(prepare_config(bad))
+
+
+def test_head_schedules_nothing(aws_prepared):
+    head = aws_prepared["available_node_types"][aws_prepared["head_node_type"]]
+    assert head["resources"] == {"CPU": 0}
+    assert head["max_workers"] == 0
+
+
+def test_gpu_group_for_the_learner_and_cpu_group_for_rollout(aws_prepared):
+    workers = worker_types(aws_prepared)
+    gpu = [t for t in workers.values() if t["resources"].get("GPU", 0) >= 1]
+    cpu = [t for t in workers.values() if not t["resources"].get("GPU") and t["resources"].get("CPU", 0) > 0]
+    assert gpu and all(t["min_workers"] == 0 and t["max_workers"] >= 1 for t in gpu)
+    # Rollout actors ask for no CPU, so only min_workers brings a CPU node up.
+    assert cpu and any(t["min_workers"] >= 1 for t in cpu)
+    assert sum(t["min_workers"] for t in workers.values()) <= aws_prepared["max_workers"]
+
+
+def _opens(rule: dict, port: int) -> bool:
+    if str(rule.get("IpProtocol")) == "-1":
+        return bool(rule.get("IpRanges") or rule.get("Ipv6Ranges"))
+    return rule.get("FromPort", -1) <= port <= rule.get("ToPort", -1)
+
+
+def test_dashboard_is_not_public(aws_prepared):
+    head_cmds = " ".join(aws_prepared["head_start_ray_commands"])
+    hosts = re.findall(r"--dashboard-host[= ](\S+)", head_cmds)
+    # The defaults bind 0.0.0.0; the config must override that with loopback.
+    assert hosts and set(hosts) <= LOOPBACK, hosts
+    rules = aws_prepared["provider"].get("security_group", {}).get("IpPermissions", [])
+    assert not [r for r in rules if _opens(r, DASHBOARD_PORT)]
+    options = " ".join(aws_prepared["docker"].get("run_options", []))
+    assert not re.search(rf"(-p|--publish)[= ]\S*{DASHBOARD_PORT}", options)
+    assert aws_prepared["auth_mode"] == "token"
+
+
+def test_object_store_fits_in_shm(aws_prepared):
+    sizes = [o.split("=", 1)[1] for o in aws_prepared["docker"]["run_options"] if o.startswith("--shm-size=")]
+    assert len(sizes) == 1, "set --shm-size: Docker's default /dev/shm is 64 MiB"
+    shm = docker_bytes(sizes[0])
+    for key in ("head_start_ray_commands", "worker_start_ray_commands"):
+        stores = re.findall(r"--object-store-memory[= ](\d+)", " ".join(aws_prepared[key]))
+        # Without it Ray takes 30% of RAM, which exceeds /dev/shm and lands on /tmp.
+        assert stores and all(int(s) <= shm for s in stores), (key, stores, shm)
+
+
+def test_nodes_install_pinned_torch_before_the_package(aws_prepared):
+    egl = readme_egl_packages()
+    for name in aws_prepared["available_node_types"]:
+        cmds = setup_commands(aws_prepared, name)
+        torch = [i for i, c in enumerate(cmds) if re.search(r"pip install .*\btorch==2\.13\.0\b", c)]
+        package = [i for i, c in enumerate(cmds) if re.search(r"pip install .*-e ", c)]
+        assert torch and package and torch[0] < package[0], (name, cmds)
+        assert not [c for c in cmds if re.search(r"pip install .*torchvision", c)], name
+        apt = " ".join(c for c in cmds if "apt-get install" in c)
+        assert all(p in apt.split() for p in egl), (name, egl)
+        gpu = aws_prepared["available_node_types"][name]["resources"].get("GPU", 0)
+        # The CPU index would put the CPU build on a GPU node.
+        assert not gpu or "whl/cpu" not in cmds[torch[0]], name
+    assert "-e MUJOCO_GL=egl" in aws_prepared["docker"]["run_options"]
+
+
+# -- (b) the KubeRay manifests: a checker of the ray.io/v1 fields they use -----------------
+
+@dataclass(frozen=True)
+class Req:  # a required field
+    schema: object
+
+
+@dataclass(frozen=True)
+class MapOf:  # an object with free string keys
+    schema: object
+
+
+class Enum:
+    def __init__(self, *values):
+        self.values = values
+
+
+ANY = object()  # Kubernetes structures the manifests do not use: not checked further
+QTY = object()  # a resource quantity
+NUM = (int, float)
+
+METADATA = {"name": Req(str), "namespace": str, "labels": MapOf(str), "annotations": MapOf(str)}
+RESOURCES = {"requests": MapOf(QTY), "limits": MapOf(QTY), "claims": ANY}
+ENV_VAR = {"name": Req(str), "value": str, "valueFrom": ANY}
+CONTAINER = {
+    "name": Req(str), "image": Req(str), "imagePullPolicy": Enum("Always", "IfNotPresent", "Never"),
+    "command": [str], "args": [str], "workingDir": str, "env": [ENV_VAR], "envFrom": ANY,
+    "ports": [{"containerPort": Req(int), "name": str, "protocol": str}], "resources": RESOURCES,
+    "volumeMounts": [{"name": Req(str), "mountPath": Req(str), "readOnly": bool, "subPath": str}],
+    "lifecycle": ANY, "securityContext": ANY, "readinessProbe": ANY, "livenessProbe": ANY}
+VOLUME = {"name": Req(str), "emptyDir": {"medium": str, "sizeLimit": QTY},
+          "persistentVolumeClaim": {"claimName": Req(str), "readOnly": bool},
+          "configMap": ANY, "secret": ANY, "hostPath": ANY}
+POD_SPEC = {
+    "containers": Req([CONTAINER]), "volumes": [VOLUME], "nodeSelector": MapOf(str), "affinity": ANY,
+    "tolerations": [{"key": str, "operator": Enum("Exists", "Equal"), "value": str, "effect": str,
+                     "tolerationSeconds": int}],
+    "serviceAccountName": str, "securityContext": ANY, "imagePullSecrets": ANY, "restartPolicy": str,
+    "terminationGracePeriodSeconds": int}
+POD_TEMPLATE = {"metadata": {k: v for k, v in METADATA.items() if k != "name"}, "spec": Req(POD_SPEC)}
+GROUP_COMMON = {"rayStartParams": MapOf(str), "template": Req(POD_TEMPLATE), "resources": MapOf(str),
+                "labels": MapOf(str)}
+HEAD_GROUP = {**GROUP_COMMON, "serviceType": Enum("ClusterIP", "NodePort", "LoadBalancer"),
+              "headService": ANY, "enableIngress": bool}
+WORKER_GROUP = {**GROUP_COMMON, "groupName": Req(str), "replicas": int, "minReplicas": Req(int),
+                "maxReplicas": Req(int), "idleTimeoutSeconds": int, "numOfHosts": int, "scaleStrategy": ANY,
+                "suspend": bool}
+CLUSTER_SPEC = {
+    "headGroupSpec": Req(HEAD_GROUP), "workerGroupSpecs": [WORKER_GROUP], "rayVersion": str,
+    "enableInTreeAutoscaling": bool,
+    "autoscalerOptions": {"upscalingMode": Enum("Default", "Aggressive", "Conservative"),
+                          "idleTimeoutSeconds": int, "resources": RESOURCES, "image": str,
+                          "imagePullPolicy": str, "env": [ENV_VAR], "envFrom": ANY, "volumeMounts": ANY,
+                          "securityContext": ANY, "version": str},
+    "authOptions": {"mode": Enum("disabled", "token"), "secretName": str, "enableK8sTokenAuth": bool},
+    "headServiceAnnotations": MapOf(str), "suspend": bool, "managedBy": str,
+    "gcsFaultToleranceOptions": ANY, "upgradeStrategy": ANY}
+JOB_SPEC = {
+    "entrypoint": str, "runtimeEnvYAML": str, "shutdownAfterJobFinishes": bool,
+    "ttlSecondsAfterFinished": int, "activeDeadlineSeconds": int, "backoffLimit": int,
+    "rayClusterSpec": CLUSTER_SPEC, "clusterSelector": MapOf(str),
+    "submissionMode": Enum("K8sJobMode", "HTTPMode", "InteractiveMode", "SidecarMode"),
+    "submitterPodTemplate": ANY, "submitterConfig": {"backoffLimit": int}, "entrypointNumCpus": NUM,
+    "entrypointNumGpus": NUM, "entrypointResources": str, "jobId": str, "metadata": MapOf(str),
+    "suspend": bool, "managedBy": str, "deletionPolicy": str, "deletionStrategy": ANY}
+
+
+def manifest_schema(kind: str, spec: dict) -> dict:
+    return {"apiVersion": Req(Enum("ray.io/v1")), "kind": Req(Enum(kind)), "metadata": Req(METADATA),
+            "spec": Req(spec)}
+
+
+def _type_ok(value, schema) -> bool:
+    integer = schema is int or (isinstance(schema, tuple) and int in schema)
+    if integer and isinstance(value, bool):  # YAML true is not an integer field
+        return False
+    return isinstance(value, schema)
+
+
+def walk(value, schema, path: str, errors: list[str]) -> None:
+    """Check ``value`` against the field schema above, appending one message per problem."""
+    if isinstance(schema, Req):
+        schema = schema.schema
+    if schema is ANY:
+        return
+    if schema is QTY:
+        try:
+            quantity(value)
+        except ValueError as e:
+            errors.append(f"{path}: {e}")
+    elif isinstance(schema, Enum):
+        if value not in schema.values:
+            errors.append(f"{path}: {value!r} is not one of {schema.values}")
+    elif isinstance(schema, (MapOf, dict)):
+        if not isinstance(value, dict):
+            errors.append(f"{path}: expected an object, got {type(value).__name__}")
+        elif isinstance(schema, MapOf):
+            for k, v in value.items():
+                walk(v, schema.schema, f"{path}.{k}", errors)
+        else:
+            _walk_object(value, schema, path, errors)
+    elif isinstance(schema, list):
+        if not isinstance(value, list):
+            errors.append(f"{path}: expected a list, got {type(value).__name__}")
+        else:
+            for i, item in enumerate(value):
+                walk(item, schema[0], f"{path}[{i}]", errors)
+    elif not _type_ok(value, schema):
+        errors.append(f"{path}: expected {getattr(schema, '__name__', schema)}, got {type(value).__name__} "
+                      f"({value!r})")
+
+
+def _walk_object(value: dict, schema: dict, path: str, errors: list[str]) -> None:
+    for k in value:
+        if k not in schema:
+            errors.append(f"{path}.{k}: unknown field")
+    for k, sub in schema.items():
+        if k in value:
+            walk(value[k], sub, f"{path}.{k}", errors)
+        elif isinstance(sub, Req):
+            errors.append(f"{path}.{k}: required field missing")
+
+
+def _groups(spec: dict) -> list[tuple[str, dict]]:
+    head = [("headGroupSpec", spec.get("headGroupSpec") or {})]
+    return head + [(f"workerGroupSpecs[{i}]", g) for i, g in enumerate(spec.get("workerGroupSpecs") or [])]
+
+
+def _ray_container(group: dict) -> dict:
+    """KubeRay's Ray container is the first one."""
+    return ((group.get("template") or {}).get("spec") or {}).get("containers", [{}])[0]
+
+
+def _resources(container: dict, which: str) -> dict:
+    return {k: quantity(v) for k, v in ((container.get("resources") or {}).get(which) or {}).items()}
+
+
+def check_container_resources(container: dict, path: str) -> list[str]:
+    errors = []
+    requests, limits = _resources(container, "requests"), _resources(container, "limits")
+    for key, req in requests.items():
+        if key in limits and req > limits[key]:
+            errors.append(f"{path}: request {key} {req:g} exceeds its limit {limits[key]:g}")
+        if "/" in key and (key not in limits or req != limits[key]):
+            errors.append(f"{path}: extended resource {key} needs a limit equal to its request")
+    return errors
+
+
+def check_shm(group: dict, path: str) -> list[str]:
+    """/dev/shm is a memory-backed emptyDir with a sizeLimit that holds the object store."""
+    container = _ray_container(group)
+    volumes = {v.get("name"): v for v in (group["template"]["spec"].get("volumes") or [])}
+    mounts = {m.get("mountPath"): m.get("name") for m in container.get("volumeMounts") or []}
+    errors = [f"{path}: volumeMount {n!r} has no volume" for n in mounts.values() if n not in volumes]
+    shm = (volumes.get(mounts.get("/dev/shm")) or {}).get("emptyDir")
+    if shm is None:
+        return errors + [f"{path}: no emptyDir mounted at /dev/shm (the object store would go to disk)"]
+    if shm.get("medium") != "Memory" or "sizeLimit" not in shm:
+        return errors + [f"{path}: the /dev/shm emptyDir needs medium: Memory and a sizeLimit"]
+    store = (group.get("rayStartParams") or {}).get("object-store-memory")
+    if not str(store).isdigit() or int(store) > quantity(shm["sizeLimit"]):
+        errors.append(f"{path}: object-store-memory {store} must be set and fit in /dev/shm {shm['sizeLimit']}")
+    if quantity(shm["sizeLimit"]) >= _resources(container, "limits").get("memory", 0):
+        errors.append(f"{path}: /dev/shm counts against the memory limit, which must exceed it")
+    return errors
+
+
+def check_head_not_public(head: dict, path: str) -> list[str]:
+    errors = []
+    kinds = {head.get("serviceType"), ((head.get("headService") or {}).get("spec") or {}).get("type")}
+    for kind in kinds - {None, "ClusterIP"}:
+        errors.append(f"{path}: head service type {kind} exposes the job API (8265); use ClusterIP")
+    if head.get("enableIngress"):
+        errors.append(f"{path}: enableIngress exposes the dashboard")
+    if (head.get("rayStartParams") or {}).get("num-cpus") != "0":
+        errors.append(f"{path}: the head must not schedule work: rayStartParams num-cpus \"0\"")
+    return errors
+
+
+def check_cluster_spec(spec: dict, path: str) -> list[str]:
+    """The properties the manifests promise beyond field types."""
+    errors = check_head_not_public(spec.get("headGroupSpec") or {}, f"{path}.headGroupSpec")
+    gpu_groups, cpu_groups = 0, 0
+    for name, group in _groups(spec):
+        container = _ray_container(group)
+        errors += check_container_resources(container, f"{path}.{name}")
+        errors += check_shm(group, f"{path}.{name}")
+        if name != "headGroupSpec":
+            has_gpu = _resources(container, "limits").get("nvidia.com/gpu", 0) >= 1
+            gpu_groups += has_gpu
+            cpu_groups += not has_gpu
+    if not gpu_groups:
+        errors.append(f"{path}: no worker group has an nvidia.com/gpu limit (the learner's group)")
+    if not cpu_groups:
+        errors.append(f"{path}: no CPU-only worker group (rollout / simulation)")
+    return errors
+
+
+def shared_mounts(spec: dict) -> set[str]:
+    """Mount paths of PersistentVolumeClaims mounted in every group's Ray container."""
+    per_group = []
+    for _, group in _groups(spec):
+        pvcs = {v["name"] for v in group["template"]["spec"].get("volumes") or [] if "persistentVolumeClaim" in v}
+        mounts = _ray_container(group).get("volumeMounts") or []
+        per_group.append({m["mountPath"] for m in mounts if m.get("name") in pvcs})
+    return set.intersection(*per_group) if per_group else set()
+
+
+class _StrictParser(argparse.ArgumentParser):
+    """jobs/train.py's arguments, raising instead of exiting, and no abbreviations: a
+    manifest should spell each flag the way jobs/train.py defines it."""
+
+    def error(self, message):
+        raise ValueError(message)
+
+
+def train_parser() -> argparse.ArgumentParser:
+    from rapolicy_ray.cli import add_train_arguments
+
+    p = _StrictParser(prog="jobs/train.py", allow_abbrev=False)
+    add_train_arguments(p)
+    return p
+
+
+def check_entrypoint(entrypoint: str, path: str) -> list[str]:
+    # The K8sJobMode submitter splices the entrypoint unquoted into its own shell line.
+    if set(entrypoint) & set(";&|$`<>()\\\"'\n"):
+        return [f"{path}: shell metacharacters would run in the submitter pod: {entrypoint!r}"]
+    tokens = shlex.split(entrypoint)
+    if tokens[:2] != ["python", "jobs/train.py"] or not (ROOT / tokens[1]).is_file():
+        return [f"{path}: expected `python jobs/train.py ...`, got {tokens[:2]}"]
+    try:
+        args = train_parser().parse_args(tokens[2:])
+    except ValueError as e:
+        return [f"{path}: jobs/train.py rejects the arguments: {e}"]
+    errors = []
+    if not re.match(r"https?://", args.mlflow_uri or ""):
+        errors.append(f"{path}: --mlflow-uri must name a tracking server (http[s]://), not {args.mlflow_uri!r}")
+    if args.run_dir is not None and not args.run_dir.startswith("/"):
+        errors.append(f"{path}: --run-dir must be absolute (the job runs in another directory)")
+    return errors
+
+
+def check_job_paths(spec: dict, path: str) -> list[str]:
+    """Run root on a volume every pod shares; no local working_dir (RayJob cannot upload one)."""
+    env = yaml.safe_load(spec.get("runtimeEnvYAML") or "{}") or {}
+    errors = []
+    working_dir = env.get("working_dir")
+    if working_dir is not None and "://" not in str(working_dir):
+        errors.append(f"{path}.runtimeEnvYAML: working_dir {working_dir!r} is local; RayJob cannot upload it")
+    shared = shared_mounts(spec.get("rayClusterSpec") or {})
+    tokens = shlex.split(spec.get("entrypoint", ""))
+    run_dir = tokens[tokens.index("--run-dir") + 1] if "--run-dir" in tokens[:-1] else None
+    root = (env.get("env_vars") or {}).get("RAPOLICY_RUN_ROOT")
+    if root is None and run_dir is None:
+        errors.append(f"{path}: set RAPOLICY_RUN_ROOT or --run-dir (default ~/rapolicy-runs is per pod)")
+    for name, value in (("RAPOLICY_RUN_ROOT", root), ("--run-dir", run_dir)):
+        if value is not None and not any(value == r or value.startswith(r.rstrip("/") + "/") for r in shared):
+            errors.append(f"{path}: {name} {value} is not on a shared volume ({sorted(shared)})")
+    return errors
+
+
+def check_raycluster(doc: dict) -> list[str]:
+    errors: list[str] = []
+    walk(doc, manifest_schema("RayCluster", CLUSTER_SPEC), "RayCluster", errors)
+    return errors or check_cluster_spec(doc["spec"], "RayCluster.spec")
+
+
+def check_rayjob(doc: dict) -> list[str]:
+    errors: list[str] = []
+    walk(doc, manifest_schema("RayJob", JOB_SPEC), "RayJob", errors)
+    if errors:
+        return errors
+    spec, path = doc["spec"], "RayJob.spec"
+    if "rayClusterSpec" not in spec:
+        return [f"{path}: inline the cluster (rayClusterSpec) so that it is deleted with the job"]
+    errors += check_cluster_spec(spec["rayClusterSpec"], f"{path}.rayClusterSpec")
+    if not spec.get("shutdownAfterJobFinishes"):
+        errors.append(f"{path}: shutdownAfterJobFinishes must be true (the GPU nodes would stay up)")
+    errors += check_entrypoint(spec.get("entrypoint", ""), f"{path}.entrypoint")
+    return errors + check_job_paths(spec, path)
+
+
+@pytest.fixture
+def raycluster() -> dict:
+    return load(RAYCLUSTER)
+
+
+@pytest.fixture
+def rayjob() -> dict:
+    return load(RAYJOB)
+
+
+def test_raycluster_manifest_passes_the_checker(raycluster):
+    assert check_raycluster(raycluster) == []
+
+
+def test_rayjob_manifest_passes_the_checker(rayjob):
+    assert check_rayjob(rayjob) == []
+
+
+def test_rayjob_runs_the_same_cluster_as_the_raycluster(raycluster, rayjob):
+    assert rayjob["spec"]["rayClusterSpec"] == raycluster["spec"]
+
+
+def test_jobs_train_builds_its_parser_from_add_train_arguments():
+    # The checker parses the entrypoint with add_train_arguments; jobs/train.py must too.
+    assert "add_train_arguments(p)" in (ROOT / "jobs" / "train.py").read_text()
+
+
+def test_entrypoint_makes_a_valid_train_config(rayjob):
+    from rapolicy_ray.cli import train_config_from_args
+
+    args = train_parser().parse_args(shlex.split(rayjob["spec"]["entrypoint"])[2:])
+    cfg = train_config_from_args(args)  # raises if, e.g., the worker count does not divide the batch
+    assert cfg.task == "plug-charger" and cfg.learner_workers >= 1
+
+
+def _cluster(doc: dict) -> dict:
+    return doc["spec"]["rayClusterSpec"]
+
+
+def _group(doc: dict, name: str) -> dict:
+    return next(g for g in _cluster(doc)["workerGroupSpecs"] if g["groupName"] == name)
+
+
+_set = dict.__setitem__
+
+
+def _replace_in_entrypoint(doc: dict, old: str, new: str) -> None:
+    assert old in doc["spec"]["entrypoint"]
+    doc["spec"]["entrypoint"] = doc["spec"]["entrypoint"].replace(old, new)
+
+
+BROKEN = {
+    "misspelled key": (lambda d: _set(d["spec"], "shutdownAfterJobFinish", d["spec"].pop("shutdownAfterJobFinishes")),
+                       "shutdownAfterJobFinish: unknown field"),
+    "old apiVersion": (lambda d: _set(d, "apiVersion", "ray.io/v1alpha1"), "apiVersion"),
+    "start param not a string": (lambda d: _set(_group(d, "cpu-rollout")["rayStartParams"], "object-store-memory",
+                                                3000000000), "expected str"),
+    "load balancer": (lambda d: _set(_cluster(d)["headGroupSpec"], "serviceType", "LoadBalancer"), "LoadBalancer"),
+    "head schedules work": (lambda d: _set(_cluster(d)["headGroupSpec"]["rayStartParams"], "num-cpus", "2"),
+                            "num-cpus"),
+    "no GPU": (lambda d: [_ray_container(_group(d, "gpu-learner"))["resources"][k].pop("nvidia.com/gpu")
+                          for k in ("requests", "limits")], "nvidia.com/gpu"),
+    "request above limit": (lambda d: _set(_ray_container(_group(d, "cpu-rollout"))["resources"]["requests"], "cpu",
+                                           "64"), "exceeds its limit"),
+    "no /dev/shm": (lambda d: _ray_container(_group(d, "cpu-rollout"))["volumeMounts"].pop(0), "/dev/shm"),
+    "/dev/shm on disk": (lambda d: _group(d, "gpu-learner")["template"]["spec"]["volumes"][0]["emptyDir"].pop("medium"),
+                         "medium: Memory"),
+    "unknown flag": (lambda d: _replace_in_entrypoint(d, "--quiet", "--quiet --use-gpu"), "unrecognized arguments"),
+    "abbreviated flag": (lambda d: _replace_in_entrypoint(d, "--budget-minutes", "--budget-minute"),
+                         "rejects the arguments"),
+    "shell in entrypoint": (lambda d: _replace_in_entrypoint(d, "--quiet", "--quiet && echo done"), "shell"),
+    "sqlite MLflow": (lambda d: _replace_in_entrypoint(d, "http://mlflow.mlflow.svc.cluster.local:5000",
+                                                       "sqlite:////tmp/mlflow.db"), "--mlflow-uri"),
+    "local working_dir": (lambda d: _set(d["spec"], "runtimeEnvYAML", d["spec"]["runtimeEnvYAML"] + "working_dir: .\n"),
+                          "working_dir"),
+    "run root not shared": (lambda d: _set(d["spec"], "runtimeEnvYAML", "env_vars: {RAPOLICY_RUN_ROOT: /tmp/runs}\n"),
+                            "not on a shared volume"),
+    "cluster kept": (lambda d: _set(d["spec"], "shutdownAfterJobFinishes", False), "shutdownAfterJobFinishes"),
+}
+
+
+@pytest.mark.parametrize("name", list(BROKEN))
+def test_checker_rejects_a_broken_rayjob(rayjob, name):
+    mutate, expected = BROKEN[name]
+    mutate(rayjob)
+    errors = check_rayjob(rayjob)
+    assert errors and any(expected in e for e in errors), errors
+
+
+def test_checker_rejects_a_broken_raycluster(raycluster):
+    raycluster["spec"]["workerGroupSpecs"][0]["maxReplica"] = raycluster["spec"]["workerGroupSpecs"][0].pop(
+        "maxReplicas")
+    errors = check_raycluster(raycluster)
+    assert any("maxReplica: unknown field" in e for e in errors)
+    assert any("maxReplicas: required field missing" in e for e in errors)
