@@ -20,6 +20,9 @@ from .train_config import TrainConfig
 def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, mlflow_uri: str | None = None,
           experiment: str = "rapolicy", run_name: str | None = None, progress: bool = True, log=print) -> dict:
     """Run the whole job; returns the summary also written to ``run_dir/summary.json``."""
+    if cfg.mode != "concurrent":
+        raise ValueError(f"train() runs the concurrent mode only, not mode {cfg.mode!r} (variant {cfg.variant!r}): "
+                         "sequential rounds are rapolicy_ray.sequential.run_sequential, the SFT start is run_sft")
     task = resolve_task(cfg.task)
     run = Path(run_dir).resolve()
     run.mkdir(parents=True, exist_ok=True)
@@ -40,7 +43,7 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         sft_eval = evaluate(sft_policy, task, cfg.eval_trials, progress=progress)
     log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
     tracker = Tracker(mlflow_uri or sqlite_uri(run.parent), experiment, run_name or f"{task}-{int(time.time())}",
-                      tags={"task": task, "variant": "rapolicy", "seed": str(cfg.seed)})
+                      tags={"task": task, "variant": cfg.variant, "seed": str(cfg.seed)})
     tracker.params(cfg.flat())
     tracker.params({"sft_checkpoint": str(sft_checkpoint), "run_dir": str(run)})
     tracker.metric("eval/sft_success_rate", sft_eval.success_rate, 0)
@@ -55,7 +58,7 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         if state is not None:
             sft_policy.load_actor_state_dict(state)
         final_dir = sft_policy.save(run / "final_policy")
-        result = evaluate(sft_policy, task, cfg.eval_trials, progress=progress)
+        result = evaluate(sft_policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress)
         status = "FINISHED"
     finally:
         online.shutdown()

@@ -5,6 +5,11 @@ Equation numbers are the paper's (rapolicy-paper.tex): (1) eq:q_target,
 (7) eq:actor_loss. Targets and weights are returned detached; the caller
 decides which networks produce which inputs, and the gradient-isolation tests
 check that only the intended parameters receive gradients.
+
+The comparison variants of SPEC §5 (the paper's ablations) add three:
+``predicted_action_q_target`` (predicted-action bootstrapping),
+``flow_matching_actor_loss`` (ALOE-style advantage-weighted flow matching) and
+``bc_loss`` (HG-DAgger behaviour cloning).
 """
 
 from __future__ import annotations
@@ -78,6 +83,50 @@ def gaussian_log_prob(behaviour_chunk: torch.Tensor, predicted_chunk: torch.Tens
 def actor_loss(weights: torch.Tensor, log_prob: torch.Tensor) -> torch.Tensor:
     """Eq. (7): L_actor = -E[w_t log p_theta(a_t^b | s_t, z_t)], weights detached."""
     return -(weights.detach() * log_prob).mean()
+
+
+def predicted_action_q_target(chunk_return: torch.Tensor, done: torch.Tensor, q_min_next_target: torch.Tensor,
+                              chunk_discount: float) -> torch.Tensor:
+    """Ablation target (paper: "Predicted-Action Bootstrapping"), eq. (1) with a predicted next action.
+
+    y_Q = R_t + (1 - d_t) * gamma * min_i Q'_i(s_{t+1}, a_hat_{t+1}), where
+    a_hat_{t+1} is the current actor's noise-free chunk at the recorded next
+    state (one Euler step from a fresh z); the caller computes
+    ``q_min_next_target`` from it. Detached: no gradient reaches the actor or
+    the critic. Same backup as eq. (1), only the bootstrap value differs.
+    """
+    return q_target(chunk_return, done, q_min_next_target, chunk_discount)
+
+
+def chunk_sq_error(predicted_chunk: torch.Tensor, behaviour_chunk: torch.Tensor) -> torch.Tensor:
+    """Mean squared error per chunk over its (H, A) entries: (B,)."""
+    return ((predicted_chunk - behaviour_chunk) ** 2).flatten(1).mean(1)
+
+
+def flow_matching_actor_loss(weights: torch.Tensor, predicted_clean: torch.Tensor,
+                             behaviour_chunk: torch.Tensor) -> torch.Tensor:
+    """Ablation actor loss (paper: "Flow-Matching Updates", ALOE): L = E[w_t ||a_hat(x_tau, tau) - a_t^b||^2].
+
+    The advantage-weighted flow-matching objective in the actor's
+    x-prediction form (``policy.actor.flow_matching_loss``): ``predicted_clean``
+    is a_hat at x_tau = (1 - tau) z + tau a_t^b for a FRESH z ~ N(0, I) and a
+    random tau (``policy.actor.flow_path``), not the stored latent z_t. The
+    weights w_t are eqs. (5)-(6), detached. ||.||^2 is averaged over the chunk's
+    entries, as in SFT, so w = 1 gives the SFT loss.
+    """
+    return (weights.detach() * chunk_sq_error(predicted_clean, behaviour_chunk)).mean()
+
+
+def bc_loss(predicted_clean: torch.Tensor, behaviour_chunk: torch.Tensor, is_demo: torch.Tensor) -> torch.Tensor:
+    """HG-DAgger (Kelly et al. 2019) behaviour cloning: the SFT flow-matching loss on demo-buffer rows only.
+
+    E_{rows with is_demo}[||a_hat(x_tau, tau) - a_t^b||^2] (interventions and
+    demos), ``predicted_clean`` as in ``flow_matching_actor_loss``; no reward,
+    no critic. Rows with is_demo False contribute nothing, to the value or the
+    gradient; with no demo row the loss is 0 (the learner skips such a batch).
+    """
+    mask = is_demo.detach().float()
+    return (mask * chunk_sq_error(predicted_clean, behaviour_chunk)).sum() / mask.sum().clamp(min=1.0)
 
 
 @torch.no_grad()

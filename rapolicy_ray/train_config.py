@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from .choices import pick
+from .choices import pick, unknown
 from .experts.operator import OperatorConfig
 from .learner.critic import CriticConfig
 from .learner.learner import LearnerConfig
@@ -31,6 +31,10 @@ class Budget:
                 raise ValueError(f"budget {name} must be > 0 (or None for no limit), got {v}")
         if self.online_minutes is None and self.robot_minutes is None and self.groups is None:
             raise ValueError("the budget needs at least one limit: online minutes, robot minutes or groups")
+
+
+#: Valid ``TrainConfig.mode`` values.
+MODES = ("concurrent", "sequential", "none")
 
 
 @dataclass(frozen=True)
@@ -69,8 +73,14 @@ class TrainConfig:
     seed: int = 0
     #: Seconds between progress lines and MLflow flushes.
     log_every_s: float = 10.0
+    #: "concurrent" (the method), "sequential" (collect-then-train rounds) or "none" (SFT start only).
+    mode: str = "concurrent"
+    #: Name of the SPEC §5 variant this config is (rapolicy_ray.variants); tags the MLflow run.
+    variant: str = "rapolicy"
 
     def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise unknown("mode", self.mode, MODES)
         if self.learner_workers < 1 or self.rollout_actors < 1:
             raise ValueError("learner_workers and rollout_actors must be >= 1")
         if self.learner.batch_size % self.learner_workers:

@@ -6,6 +6,13 @@ learn only from recorded behaviour: the critic bootstraps from V'(s_{t+1}),
 the actor maximises the advantage-weighted likelihood of the recorded chunk
 under the stored latent z_t.
 
+The comparison variants of SPEC §5 are fields of ``LearnerConfig``, not other
+learners: ``q_target`` "predicted-action" bootstraps from min_i Q'(s_{t+1},
+a_hat_{t+1}) of a frozen actor copy refreshed after each group's actor
+updates; ``actor_objective`` "flow-matching" is ALOE's advantage-weighted flow
+matching with fresh noise, and "bc" is HG-DAgger's behaviour cloning on the
+demo rows (no critic, no warm-up); ``flow_steps`` 2, 3 are the multi-step ablations.
+
 Across several workers, gradients are averaged explicitly (one flattened
 all-reduce per step) instead of wrapping in DDP: the critic and actor are
 called through several methods (v, q, sample), which DDP's forward hooks
@@ -21,10 +28,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..losses import (LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss, q_target,
-                      v_loss)
-from ..policy.actor import FlowActor
+from ..choices import unknown
+from ..losses import (LossConfig, actor_loss, advantage_weights, bc_loss, ema_update, gaussian_log_prob,
+                      predicted_action_q_target, q_loss, q_target, v_loss)
+from ..policy.actor import FlowActor, flow_matching_loss, flow_matching_prediction
 from .critic import Critic, CriticConfig, make_target
+
+
+#: Valid ``LearnerConfig.actor_objective`` values: the method, then the SPEC §5 comparisons.
+ACTOR_OBJECTIVES = ("stored-latent", "flow-matching", "bc")
+#: Valid ``LearnerConfig.q_target`` values.
+Q_TARGETS = ("recorded-next-value", "predicted-action")
 
 
 @dataclass(frozen=True)
@@ -47,10 +61,28 @@ class LearnerConfig:
     critic_warmup: int = 2560
     #: Euler steps of the actor in the likelihood (1: the method; 2, 3: ablations).
     flow_steps: int = 1
+    #: Actor loss: "stored-latent" (eq. 7), "flow-matching" (ALOE, fresh noise) or "bc" (HG-DAgger, demo rows).
+    actor_objective: str = "stored-latent"
+    #: Bootstrap of y_Q: "recorded-next-value" (V'(s_{t+1}), eq. 1) or "predicted-action" (min Q'(s_{t+1}, a_hat)).
+    q_target: str = "recorded-next-value"
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
             raise ValueError("LearnerConfig sizes must be non-negative and batch_size positive")
+        if self.flow_steps < 1:
+            raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
+        if self.actor_objective not in ACTOR_OBJECTIVES:
+            raise unknown("actor objective", self.actor_objective, ACTOR_OBJECTIVES)
+        if self.q_target not in Q_TARGETS:
+            raise unknown("q target", self.q_target, Q_TARGETS)
+        if self.actor_objective == "bc" and self.q_target != "recorded-next-value":
+            raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective 'bc' "
+                             "(behaviour cloning trains no critic)")
+
+    @property
+    def trains_critic(self) -> bool:
+        """False for behaviour cloning: no reward, no critic."""
+        return self.actor_objective != "bc"
 
 
 def to_torch(batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
@@ -77,6 +109,31 @@ def allreduce_mean_(params: list[torch.nn.Parameter]) -> None:
         offset += g.numel()
 
 
+def allreduce_sum(value: float) -> float:
+    """``value`` summed over the process group (itself without one): for decisions every rank must share."""
+    import torch.distributed as dist
+
+    if not dist.is_initialized() or dist.get_world_size() == 1:
+        return value
+    t = torch.tensor([float(value)], dtype=torch.float64)
+    dist.all_reduce(t)
+    return float(t.item())
+
+
+def process_rank() -> int:
+    import torch.distributed as dist
+
+    return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
+
+
+def frozen_copy(actor: FlowActor) -> FlowActor:
+    """A copy of the actor that never takes gradients (the predicted-action target's policy)."""
+    copy_ = copy.deepcopy(actor).eval()
+    for p in copy_.parameters():
+        p.requires_grad_(False)
+    return copy_
+
+
 class Learner:
     def __init__(self, actor: FlowActor, feature_dim: int, proprio_dim: int, config: LearnerConfig, seed: int = 0):
         torch.manual_seed(seed)
@@ -93,6 +150,15 @@ class Learner:
         self.actor_steps = 0
         self.groups = 0
         self.discount = config.losses.chunk_discount(self.chunk_len)
+        # Fresh noise of the variants (flow-matching z and tau, predicted-action z), apart from torch's global RNG.
+        self.generator = torch.Generator().manual_seed(seed + 7919 * process_rank())
+        # The policy the predicted-action target queries at s_{t+1}: the actor as of the last policy update.
+        self.frozen_actor = frozen_copy(actor) if config.q_target == "predicted-action" else None
+
+    def refresh_frozen_actor(self) -> None:
+        """The policy update of the predicted-action target: its actor copy takes the current weights."""
+        if self.frozen_actor is not None:
+            self.frozen_actor.load_state_dict(self.actor.state_dict())
 
     def broadcast_parameters(self) -> None:
         """Start every worker from rank 0's parameters."""
@@ -102,13 +168,25 @@ class Learner:
             for module in (self.critic, self.target, self.actor):
                 for p in module.parameters():
                     dist.broadcast(p.data, 0)
+        self.refresh_frozen_actor()
 
     # -- one step each ----------------------------------------------------------
+    def bootstrap_target(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
+        """y_Q, detached: from V'(s_{t+1}) (eq. 1), or from min Q'(s_{t+1}, a_hat_{t+1}) ("predicted-action")."""
+        nf, np_ = b["next_features"], b["next_proprio"]
+        with torch.no_grad():
+            if self.frozen_actor is None:
+                return q_target(b["chunk_return"], b["done"], self.target.v(nf, np_), self.discount)
+            z = torch.randn(b["actions"].shape, generator=self.generator, dtype=b["actions"].dtype)
+            # The noise-free chunk the policy would execute at s_{t+1} (rollout clips to the action box).
+            a_next = self.frozen_actor.sample(nf, np_, z, self.config.flow_steps).clamp(-1.0, 1.0)
+            return predicted_action_q_target(b["chunk_return"], b["done"], self.target.q_min(nf, np_, a_next),
+                                             self.discount)
+
     def critic_step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
         cfg = self.config.losses
+        y = self.bootstrap_target(b)
         with torch.no_grad():
-            y = q_target(b["chunk_return"], b["done"], self.target.v(b["next_features"], b["next_proprio"]),
-                         self.discount)
             q_min_t = self.target.q_min(b["features"], b["proprio"], b["actions"])
         q1, q2 = self.critic.q(b["features"], b["proprio"], b["actions"])
         v = self.critic.v(b["features"], b["proprio"])
@@ -122,27 +200,47 @@ class Learner:
         return {"loss/q": float(lq.detach()), "loss/v": float(lv.detach()), "critic/v_mean": float(v.detach().mean()),
                 "critic/q_mean": float(q1.detach().mean())}
 
-    def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
-        cfg = self.config.losses
+    def objective(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The configured actor loss on one batch, with its metrics."""
+        cfg = self.config
+        f, p, a = b["features"], b["proprio"], b["actions"]
+        if cfg.actor_objective == "bc":
+            a_hat = flow_matching_prediction(self.actor, f, p, a, self.generator, steps=cfg.flow_steps)
+            return bc_loss(a_hat, a, b["is_demo"]), {"actor/demo_fraction": float(b["is_demo"].mean())}
         with torch.no_grad():
-            w = advantage_weights(self.target.q_min(b["features"], b["proprio"], b["actions"]),
-                                  self.critic.v(b["features"], b["proprio"]), cfg.beta, cfg.weight_clip)
-        pred = self.actor.sample(b["features"], b["proprio"], b["latents"], self.config.flow_steps)
-        loss = actor_loss(w, gaussian_log_prob(b["actions"], pred, cfg.sigma))
+            w = advantage_weights(self.target.q_min(f, p, a), self.critic.v(f, p), cfg.losses.beta,
+                                  cfg.losses.weight_clip)
+        if cfg.actor_objective == "flow-matching":
+            loss = flow_matching_loss(self.actor, f, p, a, self.generator, weights=w, steps=cfg.flow_steps)
+            return loss, {"actor/weight_mean": float(w.mean())}
+        pred = self.actor.sample(f, p, b["latents"], cfg.flow_steps)
+        loss = actor_loss(w, gaussian_log_prob(a, pred, cfg.losses.sigma))
+        return loss, {"actor/weight_mean": float(w.mean()),
+                      "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}
+
+    def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float] | None:
+        """One actor update; None (no update) for behaviour cloning on a batch without demo rows on any rank."""
+        if self.config.actor_objective == "bc":
+            if "is_demo" not in b:
+                raise KeyError("actor objective 'bc' needs batches with 'is_demo' (ReplayBuffer.sample)")
+            if allreduce_sum(float(b["is_demo"].sum())) == 0:
+                return None
+        loss, metrics = self.objective(b)
         self.opt_actor.zero_grad(set_to_none=True)
         loss.backward()
         allreduce_mean_(list(self.actor.parameters()))
         self.opt_actor.step()
         self.actor_steps += 1
-        return {"loss/actor": float(loss.detach()), "actor/weight_mean": float(w.mean()),
-                "actor/chunk_mse": float(((pred.detach() - b["actions"]) ** 2).mean())}
+        return {"loss/actor": float(loss.detach()), **metrics}
 
     # -- a group ------------------------------------------------------------------
     def update_group(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
         """One update group from pre-sampled batches shaped (n, batch, ...), n >= critic + actor updates.
 
         The first ``critic_updates`` batches train the critic, the next
-        ``actor_updates`` the actor (skipped during the warm-up).
+        ``actor_updates`` the actor (skipped during the warm-up). Behaviour
+        cloning ("bc") trains no critic, has no warm-up, and skips a batch
+        without demo rows; "learner/actor_updated" says whether the actor moved.
         """
         cfg = self.config
         t0 = time.perf_counter()
@@ -151,17 +249,21 @@ class Learner:
         if n < need:
             raise ValueError(f"an update group needs {need} batches, got {n}")
         metrics: dict[str, list[float]] = {}
-        self.critic.train()
-        for i in range(cfg.critic_updates):
-            for k, v in self.critic_step(to_torch({k: b[i] for k, b in batches.items()})).items():
-                metrics.setdefault(k, []).append(v)
-        acted = self.critic_steps >= cfg.critic_warmup
+        if cfg.trains_critic:
+            self.critic.train()
+            for i in range(cfg.critic_updates):
+                for k, v in self.critic_step(to_torch({k: b[i] for k, b in batches.items()})).items():
+                    metrics.setdefault(k, []).append(v)
+        # Behaviour cloning has no critic to wait for.
+        acted = not cfg.trains_critic or self.critic_steps >= cfg.critic_warmup
         if acted:
             self.actor.train()
             for i in range(cfg.critic_updates, need):
-                for k, v in self.actor_step(to_torch({k: b[i] for k, b in batches.items()})).items():
+                for k, v in (self.actor_step(to_torch({k: b[i] for k, b in batches.items()})) or {}).items():
                     metrics.setdefault(k, []).append(v)
             self.actor.eval()
+            acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows
+            self.refresh_frozen_actor()
         self.groups += 1
         out = {k: float(np.mean(v)) for k, v in metrics.items()}
         out.update({"time/compute_s": time.perf_counter() - t0, "learner/groups": self.groups,
@@ -177,7 +279,7 @@ class Learner:
     def state_dict(self) -> dict:
         return {"critic": self.critic.state_dict(), "target": self.target.state_dict(),
                 "actor": self.actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
-                "opt_actor": self.opt_actor.state_dict(),
+                "opt_actor": self.opt_actor.state_dict(), "generator": self.generator.get_state(),
                 "counters": {"critic_steps": self.critic_steps, "actor_steps": self.actor_steps,
                              "groups": self.groups}}
 
@@ -189,5 +291,8 @@ class Learner:
         self.actor.load_state_dict(state["actor"])
         self.opt_critic.load_state_dict(state["opt_critic"])
         self.opt_actor.load_state_dict(state["opt_actor"])
+        if "generator" in state and process_rank() == 0:  # rank 0's stream; older checkpoints have none
+            self.generator.set_state(state["generator"])
+        self.refresh_frozen_actor()  # checkpoints fall between groups: the copy equals the actor there
         c = state["counters"]
         self.critic_steps, self.actor_steps, self.groups = int(c["critic_steps"]), int(c["actor_steps"]), int(c["groups"])

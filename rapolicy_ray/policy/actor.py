@@ -21,6 +21,7 @@ import math
 import torch
 from torch import nn
 
+from ..losses import flow_matching_actor_loss
 from .config import ActorConfig
 
 
@@ -97,24 +98,44 @@ class FlowActor(nn.Module):
         self.obs_std.copy_(obs.std(0).clamp(min=1e-3))
 
 
-def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
-                       grid_fraction: float = 0.5) -> torch.Tensor:
-    """Conditional flow matching (Lipman et al. 2023) for SFT.
+def flow_path(actions: torch.Tensor, steps: int, generator: torch.Generator | None = None,
+              grid_fraction: float = 0.5) -> tuple[torch.Tensor, torch.Tensor]:
+    """A point on the straight path from FRESH noise to the chunk: (x_tau, tau) for chunks (B, H, A).
 
-    With v = (a_hat - x_tau) / (1 - tau) the flow-matching residual
-    v - (a - z) equals (a_hat - a) / (1 - tau); this is that loss weighted by
-    (1 - tau)^2, i.e. E || a_hat(x_tau, tau) - a ||^2, which stays bounded as
-    tau -> 1. Half the taus are drawn from the sampling grid {0, 1/K, ...} of
-    the actor's K Euler steps, the rest uniformly: rollout queries the field
-    only at the grid points, and one step from tau = 0 must land on the chunk.
+    z ~ N(0, I) is drawn here (never a stored latent); x_tau = (1 - tau) z + tau a.
+    Half the taus are drawn from the sampling grid {0, 1/K, ...} of K = ``steps``
+    Euler steps, the rest uniformly: rollout queries the field only at the grid
+    points, and one step from tau = 0 must land on the chunk.
     """
     b = actions.shape[0]
     z = torch.randn(actions.shape, generator=generator, dtype=actions.dtype)
     uniform = torch.rand(b, generator=generator)
-    k = actor.config.flow_steps
-    grid = torch.randint(0, k, (b,), generator=generator).float() / k
+    grid = torch.randint(0, steps, (b,), generator=generator).float() / steps
     on_grid = torch.rand(b, generator=generator) < grid_fraction
     tau = torch.where(on_grid, grid, uniform)
-    x = (1 - tau[:, None, None]) * z + tau[:, None, None] * actions
-    a_hat = actor.predict_chunk(features, proprio, x, tau)
-    return ((a_hat - actions) ** 2).mean()
+    return (1 - tau[:, None, None]) * z + tau[:, None, None] * actions, tau
+
+
+def flow_matching_prediction(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
+                             grid_fraction: float = 0.5, steps: int | None = None) -> torch.Tensor:
+    """a_hat(x_tau, tau) at a fresh ``flow_path`` point of ``actions``: (B, H, A), with gradient."""
+    x, tau = flow_path(actions, steps or actor.config.flow_steps, generator, grid_fraction)
+    return actor.predict_chunk(features, proprio, x, tau)
+
+
+def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
+                       grid_fraction: float = 0.5, weights: torch.Tensor | None = None,
+                       steps: int | None = None) -> torch.Tensor:
+    """Conditional flow matching (Lipman et al. 2023) for SFT; with ``weights``, advantage-weighted (ALOE).
+
+    With v = (a_hat - x_tau) / (1 - tau) the flow-matching residual
+    v - (a - z) equals (a_hat - a) / (1 - tau); this is that loss weighted by
+    (1 - tau)^2, i.e. E || a_hat(x_tau, tau) - a ||^2, which stays bounded as
+    tau -> 1 (``flow_path`` draws z and tau). ``steps`` is the K of the tau
+    grid (None: the actor's own). ``weights`` (B,), detached, weigh each
+    chunk's error: ``losses.flow_matching_actor_loss``; None is the plain SFT loss.
+    """
+    a_hat = flow_matching_prediction(actor, features, proprio, actions, generator, grid_fraction, steps)
+    if weights is None:
+        return ((a_hat - actions) ** 2).mean()
+    return flow_matching_actor_loss(weights, a_hat, actions)
