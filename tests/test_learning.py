@@ -2,7 +2,10 @@
 
 State-only plug-charger (no rendering), the `state` policy fine-tuned on 10 expert
 demonstrations, then online RAPolicy with the simulated operator on a real
-local Ray for a short budget; both evaluated on the same 20 unseen seeds.
+local Ray for 600 update groups (a budget in updates, not minutes, so a slower
+machine runs the same learning); both evaluated on the same 50 unseen seeds.
+The margin asked for (5 more successes in 50) is well inside what was seen
+(docs/RESULTS.md §4), and well outside evaluation noise at the SFT start's rate.
 """
 
 import pytest
@@ -16,10 +19,11 @@ from rapolicy_ray.train_config import Budget, train_preset
 @pytest.mark.learning
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
     cfg = train_preset("debug").replace(
-        task="plug-charger", policy_preset="state", sft_demos=10, eval_trials=20, seed=0,
-        budget=Budget(online_minutes=2.5, groups=None),
+        task="plug-charger", policy_preset="state", sft_demos=10, eval_trials=50, seed=0,
+        budget=Budget(online_minutes=15.0, groups=600),
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200))
     s = train(cfg, tmp_path / "run", experiment="learning-check", progress=False, log=lambda *a: None)
     print(f"learning check: SFT {s['sft_success']} -> RAPolicy {s['final_success']} "
           f"({s['episodes']} episodes, {s['groups']} groups)")
-    assert s["final_success"][0] > s["sft_success"][0]
+    assert s["groups"] >= 600, "the budget in groups was not reached within the 15-minute ceiling"
+    assert s["final_success"][0] >= s["sft_success"][0] + 5
