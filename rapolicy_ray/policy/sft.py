@@ -43,17 +43,22 @@ def chunks_of(actions: np.ndarray, episode: np.ndarray, horizon: int) -> np.ndar
     return out
 
 
+def encode_demo_frames(table: pa.Table, policy: Policy) -> np.ndarray:
+    """Every demo step's observation through the frozen encoder: (N, F) float32."""
+    if policy.config.encoder.kind == "state":
+        return column_numpy(table, "state").astype(np.float32)
+    if "wrist_rgb" not in table.column_names:
+        raise ValueError("these demos were recorded without frames (--no-images); the vision encoder "
+                         "needs them: record with --image-size "
+                         f"{policy.config.encoder.image_size}")
+    features = policy.encoder.encode_arrays(column_numpy(table, "wrist_rgb"), column_numpy(table, "scene_rgb"),
+                                            table.column("instruction").to_pylist())
+    return np.asarray(features, np.float32)
+
+
 def demo_dataset(table: pa.Table, policy: Policy) -> ChunkDataset:
     """Encode every demo frame once with the frozen encoder and cut the chunks."""
-    if policy.config.encoder.kind == "state":
-        features = column_numpy(table, "state").astype(np.float32)
-    else:
-        if "wrist_rgb" not in table.column_names:
-            raise ValueError("these demos were recorded without frames (--no-images); the vision encoder "
-                             "needs them: record with --image-size "
-                             f"{policy.config.encoder.image_size}")
-        features = policy.encoder.encode_arrays(column_numpy(table, "wrist_rgb"), column_numpy(table, "scene_rgb"),
-                                                table.column("instruction").to_pylist())
+    features = encode_demo_frames(table, policy)
     actions = column_numpy(table, "action").astype(np.float32)
     episode = column_numpy(table, "episode_id")
     return ChunkDataset(features.astype(np.float32), column_numpy(table, "proprio").astype(np.float32),

@@ -100,6 +100,7 @@ class ReplayBuffer:
         self._episodes: dict[int, tuple[int, int]] = {}   # episode id -> (first global row, rows)
         self._order: list[int] = []                       # episode ids, oldest first
         self._intervention_rows: list[np.ndarray] = []
+        self._offline_rows: list[np.ndarray] = []         # offline demos: always in the demo buffer
         self._fastest: list[tuple[int, int]] = []         # max-heap of (-length, -episode_id)
         self._next_id = 0
         self._unsealed: list[int] = []
@@ -139,7 +140,10 @@ class ReplayBuffer:
         hits = np.flatnonzero(cols["intervened"].any(axis=1))
         if len(hits):
             self._intervention_rows.append(start + hits)
-        if bool(cols["success"][0]):
+        if int(cols["policy_version"][0]) < 0:
+            # An offline demonstration (replay.offline): all of it in the demo buffer, not in the fastest-20 race.
+            self._offline_rows.append(np.arange(start, start + n))
+        elif bool(cols["success"][0]):
             self._consider_fastest(eid, int(cols["length"][0]))
 
     def _consider_fastest(self, eid: int, length: int) -> None:
@@ -176,6 +180,7 @@ class ReplayBuffer:
             self.store.evict_to(start + n)
         base = self.store.base
         self._intervention_rows = [r[r >= base] for r in self._intervention_rows if (r >= base).any()]
+        self._offline_rows = [r[r >= base] for r in self._offline_rows if (r >= base).any()]
         self._fastest = [x for x in self._fastest if -x[1] in self._episodes]
         heapq.heapify(self._fastest)
 
@@ -185,7 +190,7 @@ class ReplayBuffer:
         return [-e for _, e in sorted(self._fastest, key=lambda x: (-x[0], -x[1]))]
 
     def demo_rows(self) -> np.ndarray:
-        parts = list(self._intervention_rows)
+        parts = list(self._intervention_rows) + list(self._offline_rows)
         parts += [np.arange(s, s + n) for s, n in (self._episodes[e] for e in self.fastest_episodes())]
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
 
