@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, KeyError)
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, KeyError, ConnectionError)
 
 
 def _demos(args) -> None:
@@ -54,11 +54,22 @@ def _eval(args) -> None:
     print(evaluate(policy, task, args.trials, steps=args.flow_steps, progress=not args.quiet).table())
 
 
-def train_config_from_args(args):
-    """The TrainConfig a ``train`` command line asks for (shared with jobs/train.py)."""
+def train_config_from_args(args, base=None):
+    """The TrainConfig a ``train`` command line asks for (shared with jobs/train.py); ``base``: instead of the preset
+    (a resumed run's own config)."""
     from .train_config import Budget, train_preset
+    from .variants import apply_variant
 
-    cfg = train_preset(args.preset).replace(task=args.task)
+    if args.task is None:
+        raise ValueError("--task is required (unless --resume RUN_DIR)")
+    # The variant edits the preset first, so --set and the flags below refine the variant, not the reverse.
+    cfg = apply_variant((base or train_preset(args.preset)).replace(task=args.task),
+                        getattr(args, "variant", "rapolicy"))
+    if getattr(args, "set", None):
+        from .overrides import apply_overrides
+
+        # Before the flags: `--learner-workers 3 --set learner.batch_size=111` is valid once both apply.
+        cfg = apply_overrides(cfg, args.set)
     b = cfg.budget
     if args.budget_minutes is not None or args.robot_minutes is not None or args.groups is not None:
         b = Budget(online_minutes=args.budget_minutes if args.budget_minutes is not None else b.online_minutes,
@@ -70,12 +81,26 @@ def train_config_from_args(args):
         changes["rollout_actors"] = args.rollout_actors
     if args.seed is not None:
         changes["seed"] = args.seed
+    if getattr(args, "use_gpu", False):
+        changes["use_gpu"] = True
+    if getattr(args, "rollout_resources", None):
+        from .placement import Placement, parse_resources
+
+        p = cfg.rollout_placement
+        changes["rollout_placement"] = Placement(p.num_cpus, p.num_gpus, parse_resources(args.rollout_resources))
     return cfg.replace(**changes)
 
 
+def run_dir_name(cfg) -> str:
+    """The default run directory's name: the task, and the variant unless it is the method (replay dirs differ)."""
+    return cfg.task if cfg.variant == "rapolicy" else f"{cfg.task}-{cfg.variant}"
+
+
 def add_train_arguments(t) -> None:
-    t.add_argument("--task", required=True, help="the task to train on")
-    t.add_argument("--preset", default="default", help="debug or default")
+    t.add_argument("--task", default=None, help="the task to train on (required unless --resume)")
+    t.add_argument("--preset", default="default", help="train preset: debug, state or default")
+    t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
+                   "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
     t.add_argument("--budget-minutes", type=float, default=None, help="online wall-clock minutes")
     t.add_argument("--robot-minutes", type=float, default=None, help="robot minutes (all robots)")
     t.add_argument("--groups", type=int, default=None, help="update groups")
@@ -85,20 +110,72 @@ def add_train_arguments(t) -> None:
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
     t.add_argument("--sft-checkpoint", default=None, help="start from this policy instead of running SFT")
     t.add_argument("--encoder", default=None, help="pretrained encoder directory (made if absent)")
-    t.add_argument("--mlflow-uri", default=None, help="tracking URI (default sqlite:///<run root>/mlflow.db)")
+    t.add_argument("--mlflow-uri", default=None, help="tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///<run root>/mlflow.db)")
     t.add_argument("--experiment", default="rapolicy", help="MLflow experiment")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field, e.g. --set learner.losses.beta=0.1 (repeatable)")
+    t.add_argument("--use-gpu", action="store_true", help="one GPU per learner worker (NCCL); CPU and gloo otherwise")
+    t.add_argument("--rollout-resources", default=None, metavar="JSON",
+                   help='custom Ray resources per rollout actor, e.g. \'{"sim": 1}\' (a resource of the CPU nodes)')
+    t.add_argument("--resume", default=None, metavar="RUN_DIR",
+                   help="go on with this stopped run (its config; flags may only extend the budget)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def _train(args) -> None:
     from .job import train
 
-    cfg = train_config_from_args(args)
-    run_dir = args.run_dir or f"runs/train-{args.preset}/{cfg.task}"
+    if args.resume:
+        from .resume import config_for_resume
+
+        cfg, run_dir = config_for_resume(args, train_config_from_args), args.resume
+    else:
+        cfg = train_config_from_args(args)
+        run_dir = args.run_dir or f"runs/train-{args.preset}/{run_dir_name(cfg)}"
     s = train(cfg, run_dir, sft_checkpoint=args.sft_checkpoint, encoder_dir=args.encoder, mlflow_uri=args.mlflow_uri,
-              experiment=args.experiment, progress=not args.quiet)
-    print(f"success: SFT {s['sft_success'][0]}/{s['sft_success'][1]} -> RAPolicy "
+              experiment=args.experiment, resume=bool(args.resume), progress=not args.quiet)
+    print(f"success: SFT {s['sft_success'][0]}/{s['sft_success'][1]} -> {cfg.variant} "
           f"{s['final_success'][0]}/{s['final_success'][1]}; MLflow run {s['mlflow_run_id']}")
+
+
+def _add_sweep_arguments(w) -> None:
+    from .sweep_args import add_sweep_arguments
+
+    add_sweep_arguments(w)
+
+
+def _sweep(args) -> None:
+    from .sweep import run_sweep, sweep_config_from_args
+
+    out = run_sweep(sweep_config_from_args(args))
+    for name, error in out["failed"].items():
+        print(f"failed: {name}: {error}", file=sys.stderr)
+    print(f"sweep {out['sweep_id']}: {len(out['finished'])} finished, {len(out['failed'])} failed, "
+          f"{len(out['skipped'])} skipped; `rapolicy compare --experiment {out['experiment']} --mlflow-uri "
+          f"{out['uri']}`")
+    if out["failed"]:
+        raise SystemExit(1)
+
+
+def _compare(args) -> None:
+    from .compare import compare
+    from .tracking import sqlite_uri
+
+    uri = args.mlflow_uri or sqlite_uri(f"runs/sweep-{args.experiment}")
+    out = compare(args.experiment, uri, args.out or f"runs/compare-{args.experiment}", sweep_id=args.sweep_id,
+                  window=args.window)
+    print(out["table"])
+    print("\n".join(str(p) for p in out["paths"]))
+
+
+def _values(args) -> None:
+    from .values import Disturbance, run_values
+
+    disturbance = Disturbance(at=args.disturb_at, shift=tuple(args.disturb_shift)) if args.disturb else None
+    out = run_values(args.checkpoint, args.task, policy_dir=args.policy, rollouts=args.rollouts,
+                     disturbance=disturbance, out=args.out, seed=args.seed, policy_actor=args.policy_actor,
+                     flow_steps=args.flow_steps, log=None if args.quiet else print)
+    print("\n".join(str(p) for p in (out.figure, out.series_json, out.series_csv)))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -153,6 +230,36 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="SFT start (if none given), then online RAPolicy on Ray")
     add_train_arguments(t)
     t.set_defaults(func=_train)
+
+    w = sub.add_parser("sweep", help="every (task, variant, seed) as its own MLflow run; re-runs skip finished cells")
+    _add_sweep_arguments(w)
+    w.set_defaults(func=_sweep)
+
+    c = sub.add_parser("compare", help="an experiment's runs as a results table, rollout figures, group times")
+    c.add_argument("--experiment", required=True, help="MLflow experiment (a sweep's --experiment)")
+    c.add_argument("--mlflow-uri", default=None, help="tracking URI (default: the sweep's, "
+                   "sqlite:///runs/sweep-<experiment>/mlflow.db)")
+    c.add_argument("--sweep-id", default=None, help="only the runs of this sweep (default: every run)")
+    c.add_argument("--out", default=None, help="output directory (default runs/compare-<experiment>)")
+    c.add_argument("--window", type=int, default=5, help="log intervals the rollout curves average over")
+    c.set_defaults(func=_compare)
+
+    a = sub.add_parser("values", help="plot the learned V(s_t) along rollouts, optionally with a disturbance")
+    a.add_argument("--checkpoint", required=True, help="run directory (its newest learner.pt) or a learner.pt file")
+    a.add_argument("--task", required=True, help="the task to roll out")
+    a.add_argument("--policy", default=None, help="policy directory (default: the run's final_policy, else its SFT "
+                   "checkpoint); the actor acting is the checkpoint's unless --policy-actor")
+    a.add_argument("--policy-actor", action="store_true", help="act with the policy directory's own actor")
+    a.add_argument("--rollouts", type=int, default=4, help="rollouts per panel (reset seeds seed, seed+1, ...)")
+    a.add_argument("--disturb", action="store_true", help="add a right panel: the same seeds, the object knocked away")
+    a.add_argument("--disturb-at", type=int, default=1, help="decision before which the object is knocked away")
+    a.add_argument("--disturb-shift", type=float, nargs=2, default=(0.06, 0.08), metavar=("DX", "DY"),
+                   help="how far the object is moved on the table (m)")
+    a.add_argument("--out", default=None, help="output directory (default <run dir>/values)")
+    a.add_argument("--seed", type=int, default=None, help="first reset seed (default: the evaluation seeds')")
+    a.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    a.add_argument("--quiet", action="store_true", help="no per-rollout lines")
+    a.set_defaults(func=_values)
     return p
 
 

@@ -1,80 +1,267 @@
-"""The training job behind ``rapolicy train`` and ``jobs/train.py``: SFT start, online RAPolicy, evaluation."""
+"""The training job behind ``rapolicy train`` and ``jobs/train.py``: SFT start, an online phase, evaluation.
+
+The online phase depends on ``TrainConfig.mode`` (the SPEC §5 variant):
+"concurrent" is RAPolicy on Ray (launch.OnlineRun), "sequential" the
+collect-then-train rounds of rapolicy_ray.sequential, "none" (variant sft) no
+online phase at all. Every mode ends in the same place (``_finish``): the
+final evaluation, the SPEC §6 metrics, the artefacts and the summary, so the
+MLflow runs of all variants read alike.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .envs import PROPRIO_DIM, make_env, resolve_task
 from .launch import OnlineRun, init_ray, write_json
 from .plots import rollout_curves
 from .policy.config import preset as policy_preset
-from .policy.evaluate import evaluate
+from .policy.evaluate import EvalResult, evaluate
 from .policy.policy import Policy
 from .policy.workflow import run_sft
 from .replay.schema import Dims
-from .tracking import Tracker, sqlite_uri
+from .resume import RunRecord, resume_job, write_run_record
+from .tracking import Tracker, default_uri
 from .train_config import TrainConfig
+
+#: Learner metrics copied per update group (step = group), as launch.OnlineRun logs them.
+LEARNER_KEYS = ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
+                "time/compute_s", "actor/chunk_mse", "critic/q_mean", "time/sample_s", "time/publish_s",
+                "time/learner_wait_s", "replay/online_size", "replay/demo_size")
+
+#: Titles of the rollout-curve figure per mode.
+MODE_TITLES = {"concurrent": "online", "sequential": "sequential rounds"}
+
+
+@dataclass
+class Start:
+    """What every mode starts from: the task, run directory, the SFT policy and its evaluation, the MLflow run."""
+
+    cfg: TrainConfig
+    task: str
+    run: Path
+    checkpoint: Path
+    policy: Policy
+    sft_eval: EvalResult
+    tracker: Tracker
+    progress: bool = True
+    log: Callable = print
+    #: Go on with the run recorded in ``run`` (replay recovered, learner restored).
+    resume: bool = False
+
+
+@dataclass
+class Outcome:
+    """What an online phase leaves for the final evaluation and the summary."""
+
+    #: The policy to evaluate (the SFT policy object, its actor updated in place).
+    policy: Policy
+    #: Episodes: online_s, robot_total_s, autonomous, intervened, policy_versions.
+    history: list[dict] = field(default_factory=list)
+    totals: dict = field(default_factory=dict)
+    version: int = 0
+    #: Already known final evaluation (mode "none": the SFT evaluation is the final one).
+    final_eval: EvalResult | None = None
+    #: The final policy's directory when nothing new is saved.
+    final_dir: Path | None = None
 
 
 def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, mlflow_uri: str | None = None,
-          experiment: str = "rapolicy", run_name: str | None = None, progress: bool = True, log=print) -> dict:
-    """Run the whole job; returns the summary also written to ``run_dir/summary.json``."""
-    if cfg.mode != "concurrent":
-        raise ValueError(f"train() runs the concurrent mode only, not mode {cfg.mode!r} (variant {cfg.variant!r}): "
-                         "sequential rounds are rapolicy_ray.sequential.run_sequential, the SFT start is run_sft")
+          experiment: str = "rapolicy", run_name: str | None = None, run_id: str | None = None,
+          tags: dict | None = None, resume: bool = False, progress: bool = True, log=print) -> dict:
+    """Run the whole job; returns the summary also written to ``run_dir/summary.json``.
+
+    ``run_id``: log into this existing MLflow run (a sweep creates its cells' runs); ``tags`` are added to it.
+    ``resume``: go on with the stopped run in ``run_dir`` (its recorded config, SFT start, MLflow run, replay
+    and last learner checkpoint); ``cfg`` may extend the budget, any other change is refused (rapolicy_ray.resume).
+    """
+    record = None
+    if resume:
+        cfg, record = resume_job(run_dir, cfg, mlflow_uri, sft_checkpoint)
+        sft_checkpoint, mlflow_uri, experiment, run_id = (record.sft_checkpoint, record.mlflow_uri, record.experiment,
+                                                          record.mlflow_run_id)
     task = resolve_task(cfg.task)
     run = Path(run_dir).resolve()
+    if cfg.mode == "concurrent":
+        from .ray_address import probe_environment
+
+        probe_environment()  # a dead RAY_ADDRESS fails now, not after the SFT start's evaluation
+    if sft_checkpoint is not None:
+        Policy.load(sft_checkpoint, task=task)  # a bad checkpoint fails before anything is written
+    if not resume and any((run / "replay").glob("**/*.arrow")):
+        raise FileExistsError(f"{run} already holds a run's replay: go on with it (--resume {run}) or pick a new "
+                              "--run-dir; nothing was changed")
     run.mkdir(parents=True, exist_ok=True)
-    pol_preset = policy_preset(cfg.policy_preset)
-    env = make_env(task, render=False)
-    sft_eval = None
-    if sft_checkpoint is None:
-        log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
-        sft_checkpoint, sft_eval = run_sft(task, pol_preset, run / "sft", demos=cfg.sft_demos,
-                                           encoder_dir=encoder_dir or run.parent / "encoder",
-                                           trials=cfg.eval_trials, progress=progress, log=log)
-    sft_checkpoint = Path(sft_checkpoint).resolve()  # train workers run in another working directory
-    sft_policy = Policy.load(sft_checkpoint, task=task)
-    if sft_eval is None:
-        if sft_policy.chunk_len != env.task.chunk_len:
-            raise ValueError(f"SFT checkpoint makes chunks of {sft_policy.chunk_len}, task {task!r} uses "
-                             f"H = {env.task.chunk_len}")
-        sft_eval = evaluate(sft_policy, task, cfg.eval_trials, progress=progress)
-    log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
-    tracker = Tracker(mlflow_uri or sqlite_uri(run.parent), experiment, run_name or f"{task}-{int(time.time())}",
-                      tags={"task": task, "variant": cfg.variant, "seed": str(cfg.seed)})
-    tracker.params(cfg.flat())
-    tracker.params({"sft_checkpoint": str(sft_checkpoint), "run_dir": str(run)})
-    tracker.metric("eval/sft_success_rate", sft_eval.success_rate, 0)
-    init_ray()
-    dims = Dims(sft_policy.feature_dim, PROPRIO_DIM, sft_policy.chunk_len, sft_policy.action_dim)
-    online = OnlineRun(cfg, run, sft_checkpoint, tracker=tracker, log=log)
-    status = "FAILED"
+    if record is not None:  # resumed: the recorded SFT start, not evaluated again
+        checkpoint, policy, sft_eval = Path(sft_checkpoint), Policy.load(sft_checkpoint, task=task), record.sft_eval
+    else:
+        checkpoint, policy, sft_eval = sft_start(cfg, task, run, sft_checkpoint, encoder_dir, progress, log)
+    tracker = Tracker(mlflow_uri or default_uri(run.parent), experiment,
+                      run_name or f"{task}-{cfg.variant}-{int(time.time())}", run_id=run_id)
+    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume)
     try:
-        online.start(dims)
+        if record is None:
+            _record_start(start, tags)
+            write_run_record(run, RunRecord(cfg, str(checkpoint), sft_eval, tracker.uri, experiment, tracker.run_id))
+        else:
+            tracker.reopen()  # params and tags are the run's already (MLflow refuses a changed param)
+        outcome = MODES[cfg.mode](start)
+        return _finish(start, outcome)
+    except BaseException as e:
+        # The run says why it failed (a sweep lists it; `mlflow ui` shows it), then the error goes on up.
+        tracker.tag("error", error_text(e))
+        tracker.finish("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
+        raise
+
+
+def error_text(e: BaseException, limit: int = 4000) -> str:
+    """``Type: message``, cut to fit an MLflow tag."""
+    return f"{type(e).__name__}: {e}"[:limit]
+
+
+def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, progress: bool, log):
+    """(checkpoint, policy, evaluation) of the SFT start: the given checkpoint, or demos + SFT made here."""
+    sft_eval = None
+    if checkpoint is None:
+        log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
+        checkpoint, sft_eval = run_sft(task, policy_preset(cfg.policy_preset), run / "sft", demos=cfg.sft_demos,
+                                       encoder_dir=encoder_dir or run.parent / "encoder",
+                                       trials=cfg.eval_trials, progress=progress, log=log)
+    checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
+    policy = Policy.load(checkpoint, task=task)
+    if sft_eval is None:
+        chunk_len = make_env(task, render=False).task.chunk_len
+        if policy.chunk_len != chunk_len:
+            raise ValueError(f"SFT checkpoint makes chunks of {policy.chunk_len}, task {task!r} uses H = {chunk_len}")
+        sft_eval = evaluate(policy, task, cfg.eval_trials, progress=progress)
+    log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
+    return checkpoint, policy, sft_eval
+
+
+def _record_start(s: Start, tags: dict | None) -> None:
+    """Tags, params and the SFT evaluation: the same on every variant's run."""
+    cfg = s.cfg
+    for k, v in {"task": s.task, "variant": cfg.variant, "seed": cfg.seed, "mode": cfg.mode, **(tags or {})}.items():
+        s.tracker.tag(k, v)
+    s.tracker.params(cfg.flat())
+    s.tracker.params({"sft_checkpoint": str(s.checkpoint), "run_dir": str(s.run)})
+    _log_eval(s.tracker, "eval/sft_", s.sft_eval, 0)
+    s.tracker.flush()
+
+
+def _log_eval(tracker: Tracker, prefix: str, result: EvalResult, step: int) -> None:
+    """``<prefix>success_rate``, ``<prefix>successes`` and ``<prefix>trials`` (the n/N of a results table)."""
+    tracker.metric(f"{prefix}success_rate", result.success_rate, step)
+    tracker.metric(f"{prefix}successes", result.successes, step)
+    tracker.metric(f"{prefix}trials", result.trials, step)
+
+
+def _run_concurrent(s: Start) -> Outcome:
+    """RAPolicy: rollout and learning at once on Ray (launch.OnlineRun logs its metrics live)."""
+    init_ray()
+    p = s.policy
+    online = OnlineRun(s.cfg, s.run, s.checkpoint, tracker=s.tracker, resume=s.resume, log=s.log)
+    initial = offline_start(s)
+    try:
+        online.start(Dims(p.feature_dim, PROPRIO_DIM, p.chunk_len, p.action_dim), initial)
         totals = online.run()
         version, state = online.final_weights()
-        if state is not None:
-            sft_policy.load_actor_state_dict(state)
-        final_dir = sft_policy.save(run / "final_policy")
-        result = evaluate(sft_policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress)
-        status = "FINISHED"
     finally:
         online.shutdown()
-        if status != "FINISHED":
-            tracker.finish("FAILED")
-    tracker.metric("eval/success_rate", result.success_rate, 1)
-    curves = rollout_curves(online.history, run / "rollout_curves.png", f"{task}: RAPolicy online")
-    (run / "eval.md").write_text(f"SFT start\n\n{sft_eval.table()}\n\nAfter online RAPolicy\n\n{result.table()}\n")
-    summary = {"task": task, "run_dir": str(run), "mlflow_run_id": tracker.run_id, "mlflow_uri": tracker.uri,
-               "sft_success": [sft_eval.successes, sft_eval.trials], "final_success": [result.successes, result.trials],
-               "final_policy": str(final_dir), "final_version": version, **totals,
-               "policy_versions_used": sorted({v for h in online.history for v in h["policy_versions"]}),
-               "episodes_history": online.history}
+    if state is not None:
+        p.load_actor_state_dict(state)
+    return Outcome(p, online.history, totals, version)
+
+
+def offline_start(s: Start) -> list:
+    """The replay's offline initialisation when the config asks for it (SPEC §2), else nothing."""
+    if not s.cfg.offline_demos or s.resume:
+        return []
+    from .replay.offline import initial_episodes
+
+    return initial_episodes(s.checkpoint, s.policy, s.cfg.rollout.gamma_step, s.cfg.seed)
+
+
+def _run_sequential(s: Start) -> Outcome:
+    """Collect-then-train rounds in this process, same budget; its history is logged as the concurrent run's is."""
+    from .sequential import SequentialConfig, run_sequential
+
+    seq = SequentialConfig()
+    s.tracker.params({f"sequential.{k}": v for k, v in asdict(seq).items()})
+    out = run_sequential(s.cfg, seq, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
+    log_rollout_history(s.tracker, out["history"], s.cfg.log_every_s)
+    log_learner_history(s.tracker, out["learner_history"])
+    totals = {k: out[k] for k in ("episodes", "groups", "robot_s", "online_s")}
+    versions = [v for h in out["history"] for v in h["policy_versions"]]
+    return Outcome(out["policy"], out["history"], {**totals, "version": max(versions, default=0)},
+                   max(versions, default=0))
+
+
+def _run_none(s: Start) -> Outcome:
+    """Variant sft: no online phase; the SFT start is the final policy and its evaluation the final one."""
+    totals = {"episodes": 0, "groups": 0, "robot_s": 0.0, "online_s": 0.0, "version": 0}
+    return Outcome(s.policy, [], totals, 0, final_eval=s.sft_eval, final_dir=s.checkpoint)
+
+
+MODES = {"concurrent": _run_concurrent, "sequential": _run_sequential, "none": _run_none}
+
+
+def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -> None:
+    """SPEC §6 rollout metrics from an episode history, per ``every_s`` of online time, against both clocks.
+
+    The same names and steps as launch.OnlineRun's live logging (step = online
+    seconds; ``robot_time/...`` step = cumulative robot seconds), so runs of any
+    mode plot on the same axes.
+    """
+    windows: dict[int, list[dict]] = {}
+    for h in sorted(history, key=lambda e: e["online_s"]):
+        windows.setdefault(int(h["online_s"] // every_s), []).append(h)
+    episodes = 0
+    for eps in windows.values():
+        episodes += len(eps)
+        vals = {"rollout/success_rate": sum(bool(e["autonomous"]) for e in eps) / len(eps),
+                "rollout/intervention_rate": sum(bool(e["intervened"]) for e in eps) / len(eps),
+                "rollout/episodes": episodes}
+        for k, v in vals.items():
+            tracker.metric(k, v, int(eps[-1]["online_s"]))
+            tracker.metric(f"robot_time/{k}", v, int(eps[-1]["robot_total_s"]))
+    tracker.flush()
+
+
+def log_learner_history(tracker: Tracker, learner_history: list[dict]) -> None:
+    """Per-group learner metrics (step = group), the names launch.OnlineRun uses."""
+    for m in learner_history:
+        for k in LEARNER_KEYS:
+            if k in m:
+                tracker.metric(k, m[k], int(m["learner/groups"]))
+    tracker.flush()
+
+
+def _finish(s: Start, o: Outcome) -> dict:
+    """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
+    cfg, run, t = s.cfg, s.run, s.tracker
+    final_dir = o.final_dir or o.policy.save(run / "final_policy")
+    result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,
+                                      progress=s.progress)
+    _log_eval(t, "eval/", result, 1)
+    artefacts = [run / "eval.md", run / "summary.json"]
+    if o.history:
+        title = f"{s.task}: {cfg.variant} ({MODE_TITLES.get(cfg.mode, cfg.mode)})"
+        artefacts.insert(0, rollout_curves(o.history, run / "rollout_curves.png", title))
+    (run / "eval.md").write_text(f"SFT start\n\n{s.sft_eval.table()}\n\nAfter {cfg.variant}\n\n{result.table()}\n")
+    summary = {"task": s.task, "variant": cfg.variant, "mode": cfg.mode, "seed": cfg.seed, "run_dir": str(run),
+               "mlflow_run_id": t.run_id, "mlflow_uri": t.uri,
+               "sft_success": [s.sft_eval.successes, s.sft_eval.trials],
+               "final_success": [result.successes, result.trials], "final_policy": str(final_dir),
+               "final_version": o.version, **o.totals,
+               "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
+               "episodes_history": o.history}
     write_json(run / "summary.json", summary)
-    for path in (curves, run / "eval.md", run / "summary.json"):
-        tracker.artifact(path)
-    tracker.finish()
-    log(f"\n{run / 'eval.md'}:\n" + (run / "eval.md").read_text())
+    for path in artefacts:
+        t.artifact(path)
+    t.finish()
+    s.log(f"\n{run / 'eval.md'}:\n" + (run / "eval.md").read_text())
     return summary

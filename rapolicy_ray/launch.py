@@ -52,6 +52,9 @@ def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
     os.environ.setdefault("RAY_TRAIN_ENABLE_PRINT_PATCH", "0")
     address = os.environ.get("RAY_ADDRESS")
     if address:
+        from .ray_address import probe
+
+        probe(address)  # a dead address fails in seconds with the fix, not after minutes of retries
         ray.init(address=address, namespace=namespace, log_to_driver=False)
     else:
         ray.init(address="local", num_cpus=num_cpus, namespace=namespace, include_dashboard=False, log_to_driver=False)
@@ -78,30 +81,65 @@ class Window:
             self.latencies = (self.latencies or []) + [s["sync_latency_s"]]
 
 
-class OnlineRun:
-    """One online phase: actors up, learning and rollout concurrent, budget, final evaluation."""
+#: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
+PROGRESS_FILE = "online_progress.json"
 
-    def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print):
+
+class OnlineRun:
+    """One online phase: actors up, learning and rollout concurrent, budget, final evaluation.
+
+    ``resume``: rebuild the replay from ``run_dir/replay``, restore the learner
+    from its last checkpoint (Ray Train: same run name and storage path), start
+    rollout after the last recorded seeds and the clocks where they stopped.
+    ``operator``: a callable ``(env, seed) -> Operator`` instead of the simulated
+    operator of ``cfg.operator`` (a person's device on a robot).
+    """
+
+    def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print,
+                 operator=None):
         # Absolute: Ray Train workers and actors do not share the driver's working directory.
         self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir).resolve(), Path(policy_dir).resolve()
         self.tracker, self.resume, self.log = tracker, resume, log
+        self.operator = operator if operator is not None else cfg.operator
         self.history: list[dict] = []
         self.learner_history: list[dict] = []
+        #: One entry per train worker start: rank, pid, device, restored_from (None: a fresh learner).
+        self.learner_starts: list[dict] = []
+        self.counts: dict[str, int] = {}
+        self.before = {"online_s": 0.0, "robot_s": 0.0, "episodes": 0}
 
-    def start(self, dims: Dims) -> None:
+    def start(self, dims: Dims, initial: list | None = None) -> None:
+        """Actors up and rollout going; ``initial`` episodes (offline demos) are in replay before rollout starts."""
+        import ray
+
         from .rollout.worker import RolloutConfig
 
         store_cls, replay_cls, coord_cls, rollout_cls = _actors()
         cfg = self.cfg
-        self.coordinator = coord_cls.remote()
         self.store = store_cls.remote()
         self.replay = replay_cls.remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity,
                                         cfg.seed, self.resume)
+        first = {}
+        if self.resume:
+            self.before.update(_read_progress(self.run_dir))
+            self.before["episodes"] = ray.get(self.replay.sizes.remote())["episodes"]
+            # Episode k of robot r resets with seed + 1000 r + k: carry on after the last recorded k.
+            first = {r: s - cfg.seed - 1000 * r + 1 for r, s in ray.get(self.replay.last_seeds.remote()).items()}
+            self.log(f"resuming: {self.before['episodes']} episodes in replay, "
+                     f"{self.before['online_s'] / 60:.1f} online minutes so far")
+        if initial and not self.resume:  # on resume they are in the recovered replay already
+            ray.get([self.replay.add_episode.remote(ep) for ep in initial])
+            self.log(f"replay initialised with {len(initial)} offline demonstrations")
+        self.coordinator = coord_cls.remote(first)
+        # A crashed rollout actor is restarted by Ray, and its pending run() call retried there.
+        opts = {**cfg.rollout_placement.actor_options(), "max_restarts": cfg.rollout_max_restarts,
+                "max_task_retries": -1 if cfg.rollout_max_restarts else 0}
         self.rollouts = []
         for r in range(cfg.rollout_actors):
             rcfg = RolloutConfig(**{**asdict(cfg.rollout), "robot_id": r})
-            self.rollouts.append(rollout_cls.remote(cfg.task, str(self.policy_dir), cfg.operator, rcfg, self.replay,
-                                                    self.store, self.coordinator, cfg.seed))
+            self.rollouts.append(rollout_cls.options(**opts).remote(
+                cfg.task, str(self.policy_dir), self.operator, rcfg, self.replay, self.store, self.coordinator,
+                cfg.seed))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
 
     def trainer(self):
@@ -115,17 +153,19 @@ class OnlineRun:
                        "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
                        "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
                        "mlflow_run_id": self.tracker.run_id if self.tracker else None}
+        # The same name and storage path on every job of a run: fit() then restores the last checkpoint
+        # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig).
         return TorchTrainer(
             train_loop_per_worker, train_loop_config=loop_config,
             scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
-                                         resources_per_worker={"CPU": 1}),
+                                         resources_per_worker=cfg.learner_placement.per_worker()),
             run_config=RunConfig(name="learner", storage_path=str((self.run_dir / "ray_results").resolve()),
-                                 failure_config=FailureConfig(max_failures=1)))
+                                 failure_config=FailureConfig(max_failures=cfg.learner_max_failures)))
 
     def run(self) -> dict:
         import ray
 
-        t_start = time.time()
+        t_start = time.time() - self.before["online_s"]  # a resumed run's clock goes on
         fit_result: dict = {}
 
         def fit():
@@ -136,7 +176,7 @@ class OnlineRun:
 
         thread = threading.Thread(target=fit, name="torchtrainer-fit", daemon=True)
         thread.start()
-        totals = {"episodes": 0, "robot_s": 0.0, "groups": 0, "version": 0}
+        totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": 0, "version": 0}
         budget = self.cfg.budget
         while thread.is_alive():
             thread.join(timeout=self.cfg.log_every_s)
@@ -147,17 +187,43 @@ class OnlineRun:
             if over:
                 ray.get(self.coordinator.stop.remote())
         ray.get(self.coordinator.stop.remote())
-        ray.get(self.rollout_runs)
+        self._join_rollout()
         self._drain(t_start, totals)
         if "error" in fit_result:
             raise fit_result["error"]
         totals["online_s"] = time.time() - t_start
+        totals.update(self._totals_extra())
         return totals
+
+    def _join_rollout(self) -> None:
+        """Wait for every rollout loop; one whose actor is gone for good is logged, not fatal."""
+        import ray
+
+        for r, ref in enumerate(self.rollout_runs):
+            try:
+                ray.get(ref)
+            except ray.exceptions.RayActorError as e:
+                self.log(f"rollout actor {r} died and was not restarted: {type(e).__name__}")
+                self.counts["rollout_lost"] = self.counts.get("rollout_lost", 0) + 1
+
+    def _totals_extra(self) -> dict:
+        """Counters for the summary: dropped episodes, restarts, what replay holds, where the learner began."""
+        import ray
+
+        rank0 = [s for s in self.learner_starts if s["rank"] == 0]
+        return {**self.counts, "learner_restarts": max(0, len(rank0) - 1),
+                "learner_restored_from": [s["restored_from"] for s in rank0],
+                "replay_episodes": ray.get(self.replay.sizes.remote())["episodes"],
+                "episodes_before": self.before["episodes"]}
 
     def _drain(self, t_start: float, totals: dict) -> None:
         import ray
 
-        learner, rollout = ray.get(self.coordinator.drain.remote())
+        (learner, rollout), (events, counts) = ray.get([self.coordinator.drain.remote(),
+                                                        self.coordinator.drain_events.remote()])
+        self.counts.update(counts)
+        for e in events:
+            self.log(e)
         now = time.time() - t_start
         win = Window()
         for s in rollout:
@@ -166,21 +232,35 @@ class OnlineRun:
             totals["robot_s"] += s["robot_seconds"]
             totals["version"] = max(totals["version"], max(s["policy_versions"] or [0]))
             self.history.append({**s, "online_s": s["time"] - t_start, "robot_total_s": totals["robot_s"]})
+        learner = [m for m in learner if not self._learner_event(m)]
         for m in learner:
-            if "learner/error" in m:
-                self.log(f"learner stopped: {m['learner/error']}")
-                if self.tracker:
-                    self.tracker.tag("learner_error", m["learner/error"])
-                continue
             totals["groups"] = int(m["learner/groups"])
             self.learner_history.append({**m, "online_s": m["time"] - t_start})
         self._log_window(now, totals, win, learner)
+        _write_progress(self.run_dir, now, totals["robot_s"])
         recent = self.history[-20:]
         sr = np.mean([h["autonomous"] for h in recent]) if recent else float("nan")
         ir = np.mean([h["intervened"] for h in recent]) if recent else float("nan")
         self.log(f"online {int(now // 60):02d}:{int(now % 60):02d} | episodes {totals['episodes']} | "
                  f"SR {sr:.0%} IR {ir:.0%} (last {len(recent)}) | groups {totals['groups']} | "
                  f"policy v{totals['version']} | robot {totals['robot_s'] / 60:.1f} min")
+
+    def _learner_event(self, m: dict) -> bool:
+        """Log a learner's error or (re)start message; True when ``m`` was one (not a group's metrics)."""
+        if "learner/error" in m:
+            self.log(f"learner stopped: {m['learner/error']}")
+            if self.tracker:
+                self.tracker.tag("learner_error", m["learner/error"])
+            return True
+        if "learner/started" in m:
+            start = {"rank": int(m["learner/started"]), "pid": m["learner/pid"], "device": m["learner/device"],
+                     "restored_from": m["learner/restored_from"]}
+            self.learner_starts.append(start)
+            if start["rank"] == 0:
+                where = "fresh" if start["restored_from"] is None else f"restored at group {start['restored_from']}"
+                self.log(f"learner started on {start['device']} ({where}, {self.cfg.learner_workers} workers)")
+            return True
+        return False
 
     def _log_window(self, now: float, totals: dict, win: Window, learner: list[dict]) -> None:
         t = self.tracker
@@ -189,16 +269,20 @@ class OnlineRun:
         if win.episodes:
             vals = {"rollout/success_rate": win.autonomous / win.episodes,
                     "rollout/intervention_rate": win.intervened / win.episodes,
-                    "rollout/episodes": totals["episodes"], "time/robot_idle_s": win.idle_s,
+                    "rollout/episodes": self.before["episodes"] + totals["episodes"], "time/robot_idle_s": win.idle_s,
                     "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9)}
             if win.latencies:
                 vals["sync/latency_s"] = float(np.mean(win.latencies))
             for k, v in vals.items():
                 t.metric(k, v, int(now))
                 t.metric(f"robot_time/{k}", v, int(totals["robot_s"]))
+        # Faults, as running counts: episodes dropped (actor crash or operator/env error) and restarts.
+        rank0 = sum(s["rank"] == 0 for s in self.learner_starts)
+        for k, v in (("rollout/dropped_episodes", self.counts.get("dropped_episodes", 0)),
+                     ("rollout/restarts", self.counts.get("rollout_restarts", 0)),
+                     ("learner/restarts", max(0, rank0 - 1))):
+            t.metric(k, v, int(now))
         for m in learner:
-            if "learner/error" in m:
-                continue
             for k in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
                       "time/compute_s", "actor/chunk_mse", "critic/q_mean",
                       "time/sample_s", "time/publish_s", "time/learner_wait_s", "replay/online_size",
@@ -227,4 +311,19 @@ def write_json(path, data) -> None:
     Path(path).write_text(json.dumps(data, indent=2, default=str))
 
 
-__all__ = ["OnlineRun", "init_ray", "write_json", "PROPRIO_DIM"]
+def _write_progress(run_dir: Path, online_s: float, robot_s: float) -> None:
+    # Replaced atomically: a job killed while writing leaves the previous clocks readable.
+    tmp = run_dir / (PROGRESS_FILE + ".tmp")
+    tmp.write_text(json.dumps({"online_s": online_s, "robot_s": robot_s}))
+    os.replace(tmp, run_dir / PROGRESS_FILE)
+
+
+def _read_progress(run_dir: Path) -> dict:
+    path = run_dir / PROGRESS_FILE
+    if not path.exists():
+        return {}
+    data = json.loads(path.read_text())
+    return {"online_s": float(data["online_s"]), "robot_s": float(data["robot_s"])}
+
+
+__all__ = ["PROPRIO_DIM", "OnlineRun", "init_ray", "write_json"]

@@ -37,6 +37,14 @@ class LossConfig:
     #: EMA rate of the target networks V' and Q'.
     ema: float = 0.005
 
+    def __post_init__(self) -> None:
+        bad = [f"{name}={getattr(self, name)} (must be {rule})" for name, ok, rule in (
+            ("gamma_step", 0 < self.gamma_step <= 1, "in (0, 1]"), ("expectile", 0 < self.expectile < 1, "in (0, 1)"),
+            ("beta", self.beta > 0, "> 0"), ("weight_clip", self.weight_clip > 0, "> 0"),
+            ("sigma", self.sigma > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]")) if not ok]
+        if bad:
+            raise ValueError(f"LossConfig: {'; '.join(bad)}")
+
     def chunk_discount(self, horizon: int) -> float:
         return self.gamma_step ** horizon
 

@@ -32,17 +32,20 @@ class SequentialConfig:
     groups_per_round: int = 40
 
 
-def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir, log=print) -> dict:
-    """Rounds until the budget (online minutes, robot minutes or groups); returns the history."""
+def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir, log=print,
+                   initial: list | None = None) -> dict:
+    """Rounds until the budget (online minutes, robot minutes or groups); returns the episode and learner histories."""
     policy = Policy.load(policy_dir, task=cfg.task)
     enc = policy.config.encoder
     env = make_env(cfg.task, EnvConfig(render=enc.kind != "state", image_size=enc.image_size))
     replay = ReplayBuffer(Dims(policy.feature_dim, PROPRIO_DIM, policy.chunk_len, policy.action_dim),
                           f"{run_dir}/replay", shard_rows=cfg.shard_rows, capacity=cfg.replay_capacity, seed=cfg.seed)
+    for ep in initial or ():  # offline demonstrations, as the concurrent run's replay starts with them
+        replay.add_episode(ep)
     worker = RolloutWorker(env, policy, SimulatedOperator(env, cfg.operator, seed=cfg.seed), cfg.rollout,
                            sink=replay.add_episode, seed=cfg.seed)
     learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, cfg.learner, seed=cfg.seed)
-    t0, robot_s, history, episodes = time.time(), 0.0, [], 0
+    t0, robot_s, history, learner_history, episodes = time.time(), 0.0, [], [], 0
     n_batches = cfg.learner.critic_updates + cfg.learner.actor_updates
     b = cfg.budget
 
@@ -62,9 +65,13 @@ def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir,
         for _ in range(seq.groups_per_round):
             if replay.online_size < cfg.learner.batch_size or over():
                 break
+            g0 = time.perf_counter()
             replay.begin_group()
-            learner.update_group(replay.sample(n_batches, cfg.learner.batch_size))
+            m = learner.update_group(replay.sample(n_batches, cfg.learner.batch_size))
+            # time/group_s as the concurrent learner measures it: sampling and update (no waiting here).
+            learner_history.append({**m, "time/group_s": time.perf_counter() - g0, "online_s": time.time() - t0,
+                                    "replay/online_size": replay.online_size, "replay/demo_size": replay.demo_size})
         worker.version = learner.groups  # deploy: the actor is shared, the version moves
         log(f"sequential: {episodes} episodes, {learner.groups} groups, {(time.time() - t0) / 60:.1f} min")
-    return {"episodes": episodes, "groups": learner.groups, "robot_s": robot_s, "history": history,
-            "policy": policy}
+    return {"episodes": episodes, "groups": learner.groups, "robot_s": robot_s, "online_s": time.time() - t0,
+            "history": history, "learner_history": learner_history, "policy": policy}

@@ -3,8 +3,10 @@
 * ``WeightStore``: owns the published actor weights (by value: the learner's
   own ``ray.put`` refs die with its worker group, RESEARCH.md).
 * ``ReplayService``: the ReplayBuffer behind a small call surface.
-* ``Coordinator``: stop flag and the metric queues the driver drains and logs.
-* ``RolloutService``: a RolloutWorker in a loop, pushing episodes to replay.
+* ``Coordinator``: stop flag, the metric queues the driver drains and logs,
+  and the ledger of episodes claimed, dropped and of rollout restarts.
+* ``RolloutService``: a RolloutWorker in a loop, pushing episodes to replay;
+  an episode whose operator or env raises is dropped, logged and counted.
 """
 
 from __future__ import annotations
@@ -70,15 +72,35 @@ class ReplayService:
         return {"online": self.buffer.online_size, "demo": self.buffer.demo_size,
                 "episodes": len(self.buffer._order)}
 
+    def last_seeds(self) -> dict[int, int]:
+        """The highest reset seed recorded per robot: a resumed run's rollout starts after it."""
+        cols, base = self.buffer.store.cols, self.buffer.store.base
+        out: dict[int, int] = {}
+        for start, _ in self.buffer._episodes.values():
+            robot, seed = int(cols["robot_id"][start - base]), int(cols["seed"][start - base])
+            out[robot] = max(seed, out.get(robot, seed))
+        return out
+
 
 class Coordinator:
-    """Stop flag and metric queues; every method is cheap and never blocks."""
+    """Stop flag, metric queues and the rollout's episode ledger; every method is cheap and never blocks.
 
-    def __init__(self):
+    Rollout claims each episode's index here before running it, so the
+    ledger knows which episode a robot was in when its actor died: a
+    restarted actor is registered again, that unfinished episode is counted
+    as dropped, and the restarted actor's next claim is a fresh index (its
+    reset seed was never used, so no recorded seed is reused).
+    """
+
+    def __init__(self, first_episodes: dict[int, int] | None = None):
         self.stopped = False
         self.learner: list[dict] = []
         self.rollout: list[dict] = []
+        self.events: list[str] = []
         self.started = time.time()
+        self.next_episode: dict[int, int] = dict(first_episodes or {})  # robot -> next episode index
+        self.running: dict[int, int | None] = {}                        # robot -> the episode in progress
+        self.counts = {"dropped_episodes": 0, "failed_episodes": 0, "rollout_restarts": 0}
 
     def stop(self) -> None:
         self.stopped = True
@@ -86,10 +108,40 @@ class Coordinator:
     def should_stop(self) -> bool:
         return self.stopped
 
+    def register_rollout(self, robot_id: int) -> bool:
+        """A rollout actor of ``robot_id`` (re)starts; True when it is a restart."""
+        restart = robot_id in self.running
+        if restart:
+            self.counts["rollout_restarts"] += 1
+            lost = self.running[robot_id]
+            if lost is not None:
+                self.counts["dropped_episodes"] += 1
+            self.events.append(f"rollout: robot {robot_id} restarted"
+                               + (f"; its unfinished episode {lost} was dropped" if lost is not None else ""))
+        self.running[robot_id] = None
+        return restart
+
+    def claim_episode(self, robot_id: int) -> int | None:
+        """The index of the next episode ``robot_id`` runs, or None once the run is stopping."""
+        if self.stopped:
+            return None
+        k = self.next_episode.get(robot_id, 0)
+        self.next_episode[robot_id] = k + 1
+        self.running[robot_id] = k
+        return k
+
+    def episode_failed(self, robot_id: int, episode: int, reason: str) -> None:
+        """The operator or env raised inside the episode: it is dropped, and logged by the driver."""
+        self.counts["dropped_episodes"] += 1
+        self.counts["failed_episodes"] += 1
+        self.running[robot_id] = None
+        self.events.append(f"rollout: robot {robot_id} episode {episode} dropped: {reason}")
+
     def push_learner(self, metrics: dict) -> None:
         self.learner.append(metrics)
 
     def push_rollout(self, stats: dict) -> None:
+        self.running[int(stats["robot_id"])] = None
         self.rollout.append(stats)
 
     def drain(self) -> tuple[list[dict], list[dict]]:
@@ -97,23 +149,44 @@ class Coordinator:
         self.learner, self.rollout = [], []
         return out
 
+    def drain_events(self) -> tuple[list[str], dict[str, int]]:
+        """Messages for the driver's log since the last call, and the counters so far."""
+        out, self.events = self.events, []
+        return out, dict(self.counts)
+
 
 class RolloutService:
-    """Runs episodes until told to stop; episode k of robot r resets with seed + 1000 * r + k."""
+    """Runs episodes until told to stop; episode k of robot r resets with seed + 1000 * r + k.
 
-    def __init__(self, task: str, policy_dir: str, operator_config, rollout_config, replay, store, coordinator,
+    k is claimed from the Coordinator's ledger before each episode, so an
+    actor Ray restarts after a crash carries on with fresh seeds, and a
+    resumed run starts after the last recorded one. ``operator`` is an
+    ``OperatorConfig`` (the simulated operator) or a callable ``(env, seed) ->
+    Operator`` (a person's device, or any other ``experts.operator.Operator``).
+    """
+
+    def __init__(self, task: str, policy_dir: str, operator, rollout_config, replay, store, coordinator,
                  seed: int = 0):
+        import ray
+
         from .envs import EnvConfig, make_env
-        from .experts.operator import SimulatedOperator
+        from .experts.operator import OperatorConfig, SimulatedOperator
         from .policy.policy import Policy
         from .rollout.worker import RolloutWorker
 
         self.policy = Policy.load(policy_dir, task=task)
         enc = self.policy.config.encoder
         self.env = make_env(task, EnvConfig(render=enc.kind != "state", image_size=enc.image_size))
-        self.operator = SimulatedOperator(self.env, operator_config, seed=seed)
+        if isinstance(operator, OperatorConfig):
+            self.operator = SimulatedOperator(self.env, operator, seed=seed)
+        elif callable(operator):
+            self.operator = operator(self.env, seed)
+        else:
+            raise TypeError(f"operator must be an OperatorConfig or a callable (env, seed) -> Operator, "
+                            f"got {type(operator).__name__}")
         self.replay, self.store, self.coordinator = replay, store, coordinator
-        self.seed = seed + 1000 * rollout_config.robot_id
+        self.robot_id = rollout_config.robot_id
+        self.seed = seed + 1000 * self.robot_id
         self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self._weights,
                                     seed=self.seed)
         self._latencies: list[float] = []
@@ -122,6 +195,8 @@ class RolloutService:
         self._stop = threading.Event()
         self.episodes = 0
         self.dropped = 0
+        # After a crash Ray runs this constructor again: the ledger counts the restart and the lost episode.
+        self.restarted = ray.get(coordinator.register_rollout.remote(self.robot_id))
 
     def _weights(self, current: int):
         """Asynchronous poll: the question asked at one decision is answered by the next,
@@ -142,19 +217,23 @@ class RolloutService:
         return out
 
     def run(self, max_episodes: int | None = None) -> int:
+        """Episodes until stopped (or ``max_episodes`` by this actor); returns how many it started."""
         import ray
 
         pending = None
-        while not self._stop.is_set() and not ray.get(self.coordinator.should_stop.remote()):
-            if max_episodes is not None and self.episodes >= max_episodes:
+        while not self._stop.is_set() and (max_episodes is None or self.episodes < max_episodes):
+            k = ray.get(self.coordinator.claim_episode.remote(self.robot_id))
+            if k is None:
                 break
             self._idle, self._latencies = 0.0, []
+            self.episodes += 1
             try:
-                ep, stats = self.worker.run_episode(self.seed + self.episodes)
+                ep, stats = self.worker.run_episode(self.seed + k)
             except Exception as e:  # the operator or env raised: drop the episode, go on
-                log.error("rollout: episode %d dropped: %s", self.episodes, e)
+                reason = f"{type(e).__name__}: {e}"
+                log.error("rollout: robot %d episode %d (seed %d) dropped: %s", self.robot_id, k, self.seed + k, reason)
+                self.coordinator.episode_failed.remote(self.robot_id, k, reason)
                 self.dropped += 1
-                self.episodes += 1
                 continue
             t0 = time.perf_counter()
             if pending is not None:
@@ -163,9 +242,8 @@ class RolloutService:
             self._idle += time.perf_counter() - t0
             report = asdict(stats)
             report.update(idle_s=self._idle, sync_latency_s=float(np.mean(self._latencies)) if self._latencies else None,
-                          robot_id=self.worker.config.robot_id, time=time.time(), autonomous=stats.autonomous_success)
+                          robot_id=self.robot_id, time=time.time(), autonomous=stats.autonomous_success, episode=k)
             self.coordinator.push_rollout.remote(report)
-            self.episodes += 1
         if pending is not None:
             ray.get(pending)
         return self.episodes

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -11,6 +12,21 @@ import numpy as np
 def sqlite_uri(run_root) -> str:
     """An absolute sqlite URI: relative ones land in Ray's temporary working-dir copy."""
     return f"sqlite:///{Path(run_root).resolve() / 'mlflow.db'}"
+
+
+#: ``MLFLOW_TRACKING_URI`` as this process started with it. Read once: ``mlflow.set_tracking_uri`` (which
+#: every Tracker calls) writes the variable in-process, so a later read would give the last run's URI.
+ENV_TRACKING_URI = os.environ.get("MLFLOW_TRACKING_URI", "").strip() or None
+
+
+def default_uri(run_root, env_uri: str | None = None) -> str:
+    """The tracking URI when none is given: ``MLFLOW_TRACKING_URI`` (a cluster's server), else sqlite under the root.
+
+    MLflow itself reads the same variable; honouring it here keeps a cluster job's
+    runs on the server rather than in a sqlite file on a network filesystem.
+    ``env_uri``: instead of the process's variable.
+    """
+    return env_uri or ENV_TRACKING_URI or sqlite_uri(run_root)
 
 
 class Tracker:
@@ -26,9 +42,24 @@ class Tracker:
         exp_id = exp.experiment_id if exp else self.client.create_experiment(experiment)
         if run_id is None:
             run_id = self.client.create_run(exp_id, run_name=run_name, tags=tags or {}).info.run_id
+        else:
+            self._check_run(run_id, uri)
         self.run_id = run_id
         self.uri = uri
         self._buffer = []
+
+    def _check_run(self, run_id: str, uri: str) -> None:
+        from mlflow.exceptions import MlflowException
+
+        try:
+            self.client.get_run(run_id)
+        except MlflowException as e:
+            raise ValueError(f"MLflow run {run_id} is not in the tracking store {uri}: "
+                             f"resume with the run's own --mlflow-uri ({e.error_code})") from None
+
+    def reopen(self) -> None:
+        """Mark a finished or failed run running again: a resumed job logs into it."""
+        self.client.update_run(self.run_id, status="RUNNING")
 
     def params(self, params: dict[str, str]) -> None:
         from mlflow.entities import Param

@@ -10,6 +10,7 @@ from .experts.operator import OperatorConfig
 from .learner.critic import CriticConfig
 from .learner.learner import LearnerConfig
 from .losses import LossConfig
+from .placement import Placement
 from .rollout.worker import RolloutConfig
 
 
@@ -53,6 +54,14 @@ class TrainConfig:
     rollout_actors: int = 1
     #: Use GPUs for the learner when the cluster has them.
     use_gpu: bool = False
+    #: Ray resources of each rollout actor (default: none, so it runs on any node; a cluster: e.g. {"sim": 1}).
+    rollout_placement: Placement = field(default_factory=Placement)
+    #: Ray resources of each learner worker (ScalingConfig.resources_per_worker; use_gpu adds 1 GPU).
+    learner_placement: Placement = field(default_factory=lambda: Placement(num_cpus=1))
+    #: Times Ray restarts a crashed rollout actor (its unfinished episode is dropped and counted).
+    rollout_max_restarts: int = 3
+    #: Learner worker-group failures survived (each restarts from the last checkpoint; Train FailureConfig).
+    learner_max_failures: int = 1
     #: Update-group shape, losses and optimiser.
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     #: Rollout noise, pacing.
@@ -69,6 +78,8 @@ class TrainConfig:
     eval_trials: int = 20
     #: Demos per prompt for the SFT start when no checkpoint is given (None: the paper's 10 / 30).
     sft_demos: int | None = None
+    #: Initialise the replay with the SFT start's demonstrations (the five-task setting does; SPEC §2).
+    offline_demos: bool = False
     #: Seed of rollout episodes (episode k of robot r uses seed + 1000 r + k).
     seed: int = 0
     #: Seconds between progress lines and MLflow flushes.
@@ -83,6 +94,14 @@ class TrainConfig:
             raise unknown("mode", self.mode, MODES)
         if self.learner_workers < 1 or self.rollout_actors < 1:
             raise ValueError("learner_workers and rollout_actors must be >= 1")
+        if self.rollout_max_restarts < 0 or self.learner_max_failures < 0:
+            raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
+                             f"{self.rollout_max_restarts} and {self.learner_max_failures}")
+        positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]
+        positive += [(n, v) for n in ("replay_capacity", "sft_demos") if (v := getattr(self, n)) is not None]
+        bad = [f"{n}={v}" for n, v in positive if not v > 0]
+        if bad:
+            raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")
         if self.learner.batch_size % self.learner_workers:
             raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
                              "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")
@@ -113,6 +132,13 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=32, critic_warmup=40,
                               losses=LossConfig()),
         shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0),
+    # Minutes: the privileged state instead of the cameras (no rendering, no encoder to pretrain),
+    # a real-sized actor and the debug critic; what the learning check and the simulated comparisons run.
+    "state": TrainConfig(
+        policy_preset="state",
+        budget=Budget(online_minutes=5.0),
+        learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200),
+        shard_rows=2048, eval_trials=50, sft_demos=10),
     "default": TrainConfig(),
 }
 

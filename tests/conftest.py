@@ -46,6 +46,14 @@ def run_expert(env, seed, operator=None, noise=0.0, policy=None):
             return r.info, results
 
 
+@pytest.fixture(autouse=True)
+def _no_tracking_server(monkeypatch):
+    """A tracking server named in the developer's MLFLOW_TRACKING_URI never receives the tests' runs."""
+    import rapolicy_ray.tracking
+
+    monkeypatch.setattr(rapolicy_ray.tracking, "ENV_TRACKING_URI", None)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)

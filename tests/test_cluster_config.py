@@ -513,7 +513,7 @@ BROKEN = {
     "no /dev/shm": (lambda d: _ray_container(_group(d, "cpu-rollout"))["volumeMounts"].pop(0), "/dev/shm"),
     "/dev/shm on disk": (lambda d: _group(d, "gpu-learner")["template"]["spec"]["volumes"][0]["emptyDir"].pop("medium"),
                          "medium: Memory"),
-    "unknown flag": (lambda d: _replace_in_entrypoint(d, "--quiet", "--quiet --use-gpu"), "unrecognized arguments"),
+    "unknown flag": (lambda d: _replace_in_entrypoint(d, "--quiet", "--quiet --use-tpu"), "unrecognized arguments"),
     "abbreviated flag": (lambda d: _replace_in_entrypoint(d, "--budget-minutes", "--budget-minute"),
                          "rejects the arguments"),
     "shell in entrypoint": (lambda d: _replace_in_entrypoint(d, "--quiet", "--quiet && echo done"), "shell"),

@@ -11,17 +11,12 @@ The margin asked for (5 more successes in 50) is well inside what was seen
 import pytest
 
 from rapolicy_ray.job import train
-from rapolicy_ray.learner.critic import CriticConfig
-from rapolicy_ray.learner.learner import LearnerConfig
 from rapolicy_ray.train_config import Budget, train_preset
 
 
 @pytest.mark.learning
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
-    cfg = train_preset("debug").replace(
-        task="plug-charger", policy_preset="state", sft_demos=10, eval_trials=50, seed=0,
-        budget=Budget(online_minutes=15.0, groups=600),
-        learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200))
+    cfg = train_preset("state").replace(task="plug-charger", seed=0, budget=Budget(online_minutes=15.0, groups=600))
     s = train(cfg, tmp_path / "run", experiment="learning-check", progress=False, log=lambda *a: None)
     print(f"learning check: SFT {s['sft_success']} -> RAPolicy {s['final_success']} "
           f"({s['episodes']} episodes, {s['groups']} groups)")

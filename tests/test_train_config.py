@@ -46,3 +46,23 @@ def test_train_refuses_a_checkpoint_of_another_task_before_starting(tmp_path):
                         "--budget-minutes", "0", "--run-dir", str(tmp_path / "run")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "budget online_minutes must be > 0" in r.stderr
+
+
+def test_set_overrides_reach_the_config_and_round_trip_through_json():
+    import dataclasses
+    import json
+
+    from rapolicy_ray.cli import build_parser, train_config_from_args
+    from rapolicy_ray.overrides import config_from_dict
+
+    args = build_parser().parse_args(["train", "--task", "plug-charger", "--preset", "debug", "--learner-workers", "3",
+                                      "--set", "learner.batch_size=111", "--set", "learner.losses.beta=0.1",
+                                      "--set", "operator.enabled=off", "--set", "replay_capacity=none",
+                                      "--set", "budget.groups=7"])
+    cfg = train_config_from_args(args)
+    assert (cfg.learner_workers, cfg.learner.batch_size, cfg.learner.losses.beta) == (3, 111, 0.1)
+    assert cfg.operator.enabled is False and cfg.replay_capacity is None and cfg.budget.groups == 7
+    # Untouched fields keep the preset's values.
+    assert cfg.learner.critic == train_preset("debug").learner.critic
+    back = config_from_dict(TrainConfig, json.loads(json.dumps(dataclasses.asdict(cfg))))
+    assert back == cfg

@@ -18,14 +18,15 @@ spec:
   # K8sJobMode: a submitter pod splices this line, unquoted, into its own shell command
   # (`ray job submit ... -- <entrypoint> ; fi ; ...`): no ; & | $ or quotes in it, or they
   # act in the submitter pod. Every flag exists in jobs/train.py (the test parses it).
-  #   --mlflow-uri: a tracking server, literal. jobs/train.py ignores MLFLOW_TRACKING_URI
-  #     (without the flag it logs to sqlite under the run root; sqlite on a network volume
-  #     is unsafe), and a $VAR here would be expanded in the submitter pod.
-  #   --learner-workers 2: TorchTrainer workers, 1 CPU each; must divide the batch (112).
+  #   --mlflow-uri: a tracking server, literal (MLFLOW_TRACKING_URI in the driver's env would
+  #     do too; without either it logs to sqlite under the run root, unsafe on a network
+  #     volume), and a $VAR here would be expanded in the submitter pod.
+  #   --learner-workers 2 --use-gpu: TorchTrainer workers, 1 CPU + 1 GPU each (NCCL); the
+  #     worker count must divide the batch (112).
   #   --rollout-actors 4: one RolloutActor (simulated robot) each.
   entrypoint: >-
     python jobs/train.py --task plug-charger --preset default --budget-minutes 20
-    --learner-workers 2 --rollout-actors 4
+    --learner-workers 2 --use-gpu --rollout-actors 4
     --mlflow-uri http://mlflow.mlflow.svc.cluster.local:5000
     --experiment rapolicy-cluster --quiet
   runtimeEnvYAML: |

@@ -17,6 +17,12 @@ Across several workers, gradients are averaged explicitly (one flattened
 all-reduce per step) instead of wrapping in DDP: the critic and actor are
 called through several methods (v, q, sample), which DDP's forward hooks
 would not see.
+
+On a GPU (``device``) the models, every batch and every tensor handed to a
+collective live on that device (NCCL refuses CPU tensors); the fresh noise
+of the variants is drawn on the CPU generator and moved, so a run draws the
+same numbers on either device; published weights and checkpoints come back
+to CPU.
 """
 
 from __future__ import annotations
@@ -69,6 +75,8 @@ class LearnerConfig:
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
             raise ValueError("LearnerConfig sizes must be non-negative and batch_size positive")
+        if not self.lr > 0:
+            raise ValueError(f"LearnerConfig.lr must be > 0, got {self.lr}")
         if self.flow_steps < 1:
             raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
@@ -85,10 +93,13 @@ class LearnerConfig:
         return self.actor_objective != "bc"
 
 
-def to_torch(batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+def to_torch(batch: dict[str, np.ndarray], device: torch.device | str | None = None) -> dict[str, torch.Tensor]:
+    """A numpy batch as float32 tensors (on ``device``; None or "cpu": no copy beyond the float cast)."""
     out = {}
     for k, v in batch.items():
         t = torch.from_numpy(np.ascontiguousarray(v))
+        if device is not None:
+            t = t.to(device, non_blocking=True)
         out[k] = t.float() if t.dtype in (torch.float16, torch.float64, torch.bool) else t
     return out
 
@@ -109,13 +120,16 @@ def allreduce_mean_(params: list[torch.nn.Parameter]) -> None:
         offset += g.numel()
 
 
-def allreduce_sum(value: float) -> float:
-    """``value`` summed over the process group (itself without one): for decisions every rank must share."""
+def allreduce_sum(value: float, device: torch.device | str = "cpu") -> float:
+    """``value`` summed over the process group (itself without one): for decisions every rank must share.
+
+    ``device`` is the learner's: NCCL reduces CUDA tensors only.
+    """
     import torch.distributed as dist
 
     if not dist.is_initialized() or dist.get_world_size() == 1:
         return value
-    t = torch.tensor([float(value)], dtype=torch.float64)
+    t = torch.tensor([float(value)], dtype=torch.float64, device=device)
     dist.all_reduce(t)
     return float(t.item())
 
@@ -135,12 +149,15 @@ def frozen_copy(actor: FlowActor) -> FlowActor:
 
 
 class Learner:
-    def __init__(self, actor: FlowActor, feature_dim: int, proprio_dim: int, config: LearnerConfig, seed: int = 0):
+    def __init__(self, actor: FlowActor, feature_dim: int, proprio_dim: int, config: LearnerConfig, seed: int = 0,
+                 device: torch.device | str | None = None):
         torch.manual_seed(seed)
         self.config = config
-        self.actor = actor
+        #: Where the models and batches live (``ray.train.torch.get_device()`` in a train worker).
+        self.device = torch.device(device) if device is not None else torch.device("cpu")
+        self.actor = actor.to(self.device)
         self.chunk_len, self.action_dim = actor.chunk_len, actor.action_dim
-        self.critic = Critic(feature_dim, proprio_dim, actor.action_dim, config.critic)
+        self.critic = Critic(feature_dim, proprio_dim, actor.action_dim, config.critic).to(self.device)
         self.critic.obs_mean.copy_(actor.obs_mean)
         self.critic.obs_std.copy_(actor.obs_std)
         self.target = make_target(self.critic)
@@ -177,7 +194,7 @@ class Learner:
         with torch.no_grad():
             if self.frozen_actor is None:
                 return q_target(b["chunk_return"], b["done"], self.target.v(nf, np_), self.discount)
-            z = torch.randn(b["actions"].shape, generator=self.generator, dtype=b["actions"].dtype)
+            z = torch.randn(b["actions"].shape, generator=self.generator, dtype=b["actions"].dtype).to(self.device)
             # The noise-free chunk the policy would execute at s_{t+1} (rollout clips to the action box).
             a_next = self.frozen_actor.sample(nf, np_, z, self.config.flow_steps).clamp(-1.0, 1.0)
             return predicted_action_q_target(b["chunk_return"], b["done"], self.target.q_min(nf, np_, a_next),
@@ -223,7 +240,7 @@ class Learner:
         if self.config.actor_objective == "bc":
             if "is_demo" not in b:
                 raise KeyError("actor objective 'bc' needs batches with 'is_demo' (ReplayBuffer.sample)")
-            if allreduce_sum(float(b["is_demo"].sum())) == 0:
+            if allreduce_sum(float(b["is_demo"].sum()), self.device) == 0:
                 return None
         loss, metrics = self.objective(b)
         self.opt_actor.zero_grad(set_to_none=True)
@@ -252,14 +269,15 @@ class Learner:
         if cfg.trains_critic:
             self.critic.train()
             for i in range(cfg.critic_updates):
-                for k, v in self.critic_step(to_torch({k: b[i] for k, b in batches.items()})).items():
+                for k, v in self.critic_step(to_torch({k: b[i] for k, b in batches.items()}, self.device)).items():
                     metrics.setdefault(k, []).append(v)
         # Behaviour cloning has no critic to wait for.
         acted = not cfg.trains_critic or self.critic_steps >= cfg.critic_warmup
         if acted:
             self.actor.train()
             for i in range(cfg.critic_updates, need):
-                for k, v in (self.actor_step(to_torch({k: b[i] for k, b in batches.items()})) or {}).items():
+                step = self.actor_step(to_torch({k: b[i] for k, b in batches.items()}, self.device))
+                for k, v in (step or {}).items():
                     metrics.setdefault(k, []).append(v)
             self.actor.eval()
             acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows

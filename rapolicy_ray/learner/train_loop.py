@@ -6,11 +6,18 @@ rank samples its share of the batch (112 split across workers), runs 20 critic
 value to the WeightStore and pushes metrics to the Coordinator. Every
 ``checkpoint_every`` groups all ranks call ``ray.train.report`` (a barrier);
 rank 0 attaches the checkpoint (models, optimisers, group counter).
+
+On a GPU worker (``use_gpu``) the learner, its batches and the flags every
+rank shares live on ``ray.train.torch.get_device()`` (NCCL takes CUDA tensors
+only); on CPU that device is the CPU and nothing moves. Each rank reports its
+start (pid, and the group it restored from) to the Coordinator: a restarted
+worker group is visible in the driver's log and in the run's counters.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -24,12 +31,12 @@ from .learner import Learner
 CHECKPOINT_FILE = "learner.pt"
 
 
-def _broadcast_flag(flag: bool, world: int) -> bool:
+def _broadcast_flag(flag: bool, world: int, device: torch.device) -> bool:
     if world == 1:
         return flag
     import torch.distributed as dist
 
-    t = torch.tensor([int(flag)])
+    t = torch.tensor([int(flag)], device=device)
     dist.broadcast(t, 0)
     return bool(t.item())
 
@@ -63,7 +70,8 @@ def _restore(learner: Learner) -> bool:
     if ckpt is None:
         return False
     with ckpt.as_directory() as d:
-        learner.load_state_dict(torch.load(Path(d) / CHECKPOINT_FILE, weights_only=True))
+        # Through the CPU: the checkpoint may come from a GPU worker; load_state_dict moves it to our device.
+        learner.load_state_dict(torch.load(Path(d) / CHECKPOINT_FILE, weights_only=True, map_location="cpu"))
     return True
 
 
@@ -79,6 +87,24 @@ def _wait_for_data(replay, coordinator, batch_size: int) -> float:
     return time.perf_counter() - t0
 
 
+def _start_learner(config: dict, rank: int) -> Learner:
+    """This worker's learner on its device, from the last checkpoint or rank 0's fresh parameters; says so."""
+    import ray.train.torch
+
+    device = ray.train.torch.get_device()  # the CPU without use_gpu: then nothing moves
+    policy = Policy.load(config["policy_dir"])
+    learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, config["learner"], seed=config["seed"],
+                      device=device)
+    restored = _restore(learner)
+    if not restored:
+        learner.broadcast_parameters()
+    # The pid lets an operator (or a fault test) find this worker; restored_from shows a group restart.
+    config["coordinator"].push_learner.remote({"learner/started": rank, "learner/pid": os.getpid(),
+                                               "learner/device": str(device), "time": time.time(),
+                                               "learner/restored_from": learner.groups if restored else None})
+    return learner
+
+
 def train_loop_per_worker(config: dict) -> None:
     import ray
     import ray.train
@@ -87,10 +113,8 @@ def train_loop_per_worker(config: dict) -> None:
     rank, world = ctx.get_world_rank(), ctx.get_world_size()
     torch.set_num_threads(max(1, config.get("torch_threads", 1)))
     lcfg = config["learner"]
-    policy = Policy.load(config["policy_dir"])
-    learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, lcfg, seed=config["seed"])
-    if not _restore(learner):
-        learner.broadcast_parameters()
+    learner = _start_learner(config, rank)
+    device = learner.device
     replay, store, coordinator = config["replay"], config["store"], config["coordinator"]
     max_groups = config.get("max_groups")
     per_worker = lcfg.batch_size // world
@@ -102,7 +126,7 @@ def train_loop_per_worker(config: dict) -> None:
         stop = False
         if rank == 0:
             stop = ray.get(coordinator.should_stop.remote()) or (max_groups is not None and learner.groups >= max_groups)
-        if _broadcast_flag(stop, world):
+        if _broadcast_flag(stop, world, device):
             break
         t0 = time.perf_counter()
         wait = 0.0

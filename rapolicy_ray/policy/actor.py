@@ -108,11 +108,12 @@ def flow_path(actions: torch.Tensor, steps: int, generator: torch.Generator | No
     points, and one step from tau = 0 must land on the chunk.
     """
     b = actions.shape[0]
-    z = torch.randn(actions.shape, generator=generator, dtype=actions.dtype)
+    # Drawn on the (CPU) generator, then moved: a GPU learner draws the same numbers as a CPU one.
+    z = torch.randn(actions.shape, generator=generator, dtype=actions.dtype).to(actions.device)
     uniform = torch.rand(b, generator=generator)
     grid = torch.randint(0, steps, (b,), generator=generator).float() / steps
     on_grid = torch.rand(b, generator=generator) < grid_fraction
-    tau = torch.where(on_grid, grid, uniform)
+    tau = torch.where(on_grid, grid, uniform).to(device=actions.device, dtype=actions.dtype)
     return (1 - tau[:, None, None]) * z + tau[:, None, None] * actions, tau
 
 

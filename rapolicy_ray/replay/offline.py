@@ -14,10 +14,13 @@ all such rows in its demo buffer, outside the top-20 fastest set.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pyarrow as pa
 
-from ..data.demos import column_numpy
+from ..data.demos import column_numpy, read_demos
 from ..policy.policy import Policy
 from ..policy.sft import encode_demo_frames
 from .schema import Episode
@@ -60,3 +63,17 @@ def _episode(c: dict[str, np.ndarray], feats: np.ndarray, h: int, gamma_step: fl
                    policy_version=np.full(len(starts), OFFLINE_VERSION, np.int64),
                    step=starts.astype(np.int32), task_id=int(c["prompt"][0]), success=bool(c["success"][0]),
                    length=n, seed=int(c["seed"][0]))
+
+
+def sft_demo_dir(checkpoint) -> Path:
+    """The demonstrations an SFT checkpoint was trained on (``<sft run>/sft.json`` beside ``<sft run>/policy``)."""
+    meta = Path(checkpoint).resolve().parent / "sft.json"
+    if not meta.exists():
+        raise FileNotFoundError(f"offline_demos needs the SFT start's demonstrations, but {meta} is missing: start "
+                                "from a checkpoint made by `rapolicy sft` (or no checkpoint), or set offline_demos=false")
+    return Path(json.loads(meta.read_text())["demos_dir"])
+
+
+def initial_episodes(checkpoint, policy: Policy, gamma_step: float, seed: int) -> list[Episode]:
+    """The SFT start's demonstrations as replay episodes, for ``TrainConfig.offline_demos``."""
+    return demo_episodes(read_demos(sft_demo_dir(checkpoint)), policy, gamma_step, seed)

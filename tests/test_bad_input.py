@@ -1,0 +1,190 @@
+"""Bad input, as the user meets it: each case through ``rapolicy``'s own entry point.
+
+Every case must give exit status 2 and one line on stderr that names the
+problem (and, where there is one, the fix), with no traceback, before anything
+is started or written. ``python -m tests.test_bad_input`` rewrites
+docs/BAD_INPUT.md from these same cases with the messages they produce now.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from rapolicy_ray.cli import main
+from rapolicy_ray.policy.config import preset
+from rapolicy_ray.policy.policy import Policy
+
+TRAIN = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "{tmp}/run"]
+
+#: (what was tried, argv with {tmp} and {plug} placeholders, fragments the message must hold)
+CASES = [
+    ("unknown task", ["train", "--task", "plug-charge", "--preset", "debug"], ["unknown task", "'plug-charger'"]),
+    ("unknown train preset", ["train", "--task", "plug-charger", "--preset", "debgu"], ["Did you mean 'debug'"]),
+    ("online budget of 0 minutes", TRAIN + ["--budget-minutes", "0"], ["online_minutes must be > 0"]),
+    ("negative online budget", TRAIN + ["--budget-minutes", "-3"], ["online_minutes must be > 0"]),
+    ("budget of 0 update groups", TRAIN + ["--groups", "0"], ["groups must be > 0"]),
+    ("no learner workers", TRAIN + ["--learner-workers", "0"], ["learner_workers", ">= 1"]),
+    ("batch not divisible by the workers",
+     ["train", "--task", "plug-charger", "--learner-workers", "3"], ["not divisible by 3 learner workers"]),
+    ("misspelled config key", TRAIN + ["--set", "learner.lrr=1e-4"], ["unknown config key", "Did you mean 'lr'"]),
+    ("misspelled config section", TRAIN + ["--set", "lerner.lr=1e-4"], ["Did you mean 'learner'"]),
+    ("a number that is not one", TRAIN + ["--set", "learner.lr=fast"], ["learner.lr='fast'", "finite float"]),
+    ("a NaN hyper-parameter", TRAIN + ["--set", "learner.losses.beta=nan"], ["finite float"]),
+    ("negative learning rate", TRAIN + ["--set", "learner.lr=-1"], ["lr must be > 0"]),
+    ("zero likelihood sigma", TRAIN + ["--set", "learner.losses.sigma=0"], ["sigma=0.0 (must be > 0)"]),
+    ("expectile outside (0, 1)", TRAIN + ["--set", "learner.losses.expectile=1.5"], ["expectile=1.5"]),
+    ("a value for a whole section", TRAIN + ["--set", "learner=3"], ["is a section", "lr"]),
+    ("an override without a value", TRAIN + ["--set", "learner.lr"], ["expected KEY=VALUE"]),
+    ("a field treated as a section", TRAIN + ["--set", "learner.lr.max=1"], ["is a value, not a section"]),
+    ("operator patience 0", TRAIN + ["--set", "operator.patience=0"], ["patience", ">= 1"]),
+    ("negative exploration noise", TRAIN + ["--set", "rollout.sigma=-0.1"], ["sigma", ">= 0"]),
+    ("a boolean that is not one", TRAIN + ["--set", "operator.enabled=maybe"], ["expected a bool"]),
+    ("replay capacity 0", TRAIN + ["--set", "replay_capacity=0"], ["replay_capacity=0 must be > 0"]),
+    ("zero evaluation trials", TRAIN + ["--set", "eval_trials=0"], ["eval_trials=0 must be > 0"]),
+    ("unknown actor objective", TRAIN + ["--set", "learner.actor_objective=bcc"], ["Did you mean 'bc'"]),
+    ("contradictory variant fields",
+     TRAIN + ["--set", "learner.actor_objective=bc", "--set", "learner.q_target=predicted-action"],
+     ["has no effect with actor_objective 'bc'"]),
+    ("0 Euler steps", TRAIN + ["--set", "learner.flow_steps=0"], ["flow_steps must be >= 1"]),
+    ("SFT checkpoint that does not exist", TRAIN + ["--sft-checkpoint", "{tmp}/nowhere"], ["nowhere", "missing"]),
+    ("SFT checkpoint of another task",
+     ["train", "--task", "pick-banana", "--preset", "debug", "--sft-checkpoint", "{plug}", "--run-dir", "{tmp}/run"],
+     ["is for task 'plug-charger', not 'pick-banana'"]),
+    ("a directory that is not a checkpoint", TRAIN + ["--sft-checkpoint", "{tmp}/foreign"],
+     ["foreign is not a policy checkpoint"]),
+    ("eval with 0 trials", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--trials", "0"],
+     ["--trials must be positive"]),
+    ("eval of a checkpoint on another task", ["eval", "--checkpoint", "{plug}", "--task", "stack-blocks"],
+     ["is for task 'plug-charger', not 'stack-blocks'"]),
+    ("demos into a directory that holds demos", ["demos", "--task", "plug-charger", "--n", "1", "--no-images",
+                                                 "--quiet", "--out", "{tmp}/used"], ["already", "used"]),
+    ("unknown encoder preset", ["pretrain-encoder", "--preset", "defualt", "--out", "{tmp}/enc"],
+     ["Did you mean 'default'"]),
+    ("a run directory that already holds a run", ["train", "--task", "plug-charger", "--preset", "debug",
+                                                  "--run-dir", "{tmp}/used-run"], ["already holds", "--resume"]),
+    ("resume of a directory that is not a run", ["train", "--resume", "{tmp}/foreign"], ["cannot resume", "run.json"]),
+    ("resume of a run from an incompatible version", ["train", "--resume", "{tmp}/old-run"],
+     ["version 0", "start a new run directory"]),
+]
+
+#: Cases that need an environment: (what, argv, fragments, environment variables).
+ENV_CASES = [
+    ("a job sent to an address with no cluster", TRAIN, ["no Ray cluster at RAY_ADDRESS='127.0.0.1:9'",
+                                                         "ray start --head"], {"RAY_ADDRESS": "127.0.0.1:9"}),
+    ("a dashboard URL as the Ray address", TRAIN, ["dashboard (job API) address"],
+     {"RAY_ADDRESS": "http://127.0.0.1:8265"}),
+]
+
+
+def make_fixtures(tmp: Path) -> dict[str, str]:
+    """What the cases point at: a real plug-charger checkpoint, a foreign directory, a used demo dir."""
+    plug = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10).save(tmp / "plug")
+    (tmp / "foreign").mkdir()
+    (tmp / "foreign" / "policy.json").write_text('{"format": "something-else"}')
+    used = tmp / "used"
+    used.mkdir()
+    with pa.OSFile(str(used / "episode_000000.arrow"), "wb") as f:  # a recording already there
+        with pa.ipc.new_file(f, pa.schema([("x", pa.float32())])) as w:
+            w.write_table(pa.table({"x": np.zeros(3, np.float32)}))
+    (used / "meta.json").write_text("{}")
+    (tmp / "used-run" / "replay").mkdir(parents=True)
+    shutil.copy(used / "episode_000000.arrow", tmp / "used-run" / "replay" / "shard_000000.arrow")
+    (tmp / "old-run").mkdir()
+    (tmp / "old-run" / "run.json").write_text('{"format": "rapolicy-run", "format_version": 0}')
+    (tmp / "old-run" / "train_config.json").write_text("{}")
+    return {"tmp": str(tmp), "plug": str(plug)}
+
+
+def run_case(argv: list[str], where: dict[str, str]) -> tuple[int, str]:
+    """(exit status, stderr) of ``rapolicy ARGV`` run in this process."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main([a.format(**where) for a in argv])
+    return rc, err.getvalue().strip()
+
+
+@pytest.fixture(scope="module")
+def where(tmp_path_factory):
+    return make_fixtures(tmp_path_factory.mktemp("bad_input"))
+
+
+@pytest.mark.parametrize("what,argv,fragments", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_clear_line(what, argv, fragments, where):
+    before = sorted(p.name for p in Path(where["tmp"]).rglob("*"))
+    rc, err = run_case(argv, where)
+    assert rc == 2, f"{what}: exit status {rc}, stderr {err!r}"
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    for fragment in fragments:
+        assert fragment in err, f"{what}: {fragment!r} not in {err!r}"
+    # Nothing written, nothing already recorded touched.
+    assert sorted(p.name for p in Path(where["tmp"]).rglob("*")) == before
+
+
+@pytest.mark.parametrize("what,argv,fragments,env", ENV_CASES, ids=[c[0] for c in ENV_CASES])
+def test_bad_environment_is_one_clear_line(what, argv, fragments, env, where, monkeypatch):
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    test_bad_input_is_one_clear_line(what, argv, fragments, where)
+
+
+def test_there_are_at_least_25_cases():
+    names = [c[0] for c in CASES + ENV_CASES]
+    assert len(names) >= 25 and len(set(names)) == len(names)
+
+
+def write_table(out: Path) -> None:
+    """docs/BAD_INPUT.md from the cases, with the messages they produce now."""
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        where = make_fixtures(Path(d))
+        for what, argv, _, env in [(*c, {}) for c in CASES] + ENV_CASES:
+            saved = {k: os.environ.get(k) for k in env}
+            os.environ.update(env)
+            try:
+                rc, err = run_case(argv, where)
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k)
+                    else:
+                        os.environ[k] = v
+            prefix = "".join(f"{k}={v} " for k, v in env.items())
+            shown = " ".join(a.format(tmp="RUN", plug="PLUG_CKPT") for a in argv)
+            rows.append(f"| {what} | `{prefix}rapolicy {shown}` | {rc} | {err.replace(d, 'RUN').replace('|', '/')} |")
+    out.write_text(TABLE_HEAD + "\n".join(rows) + "\n" + TABLE_TAIL)
+
+
+TABLE_HEAD = """# Bad input: what was tried, what the user sees
+
+Generated by `python -m tests.test_bad_input` from the cases of
+`tests/test_bad_input.py`, each of which is also a test: exit status 2, one
+line on stderr that names the problem (and the fix where there is one), no
+traceback, nothing written or changed on disk. `RUN` is a scratch directory,
+`PLUG_CKPT` a real plug-charger checkpoint.
+
+| what was tried | command | exit | what the user sees |
+| --- | --- | --- | --- |
+"""
+
+TABLE_TAIL = """
+Also covered elsewhere, with real files and processes: a truncated or foreign
+Arrow shard in a replay directory is named and skipped with a warning, the
+rest loaded (`tests/test_replay.py`); a truncated demo episode file is named
+(`tests/test_demos_cli.py`); a non-finite loss stops the learner with the last
+good checkpoint kept and the reason logged, and rollout keeps its last good
+weights (`tests/test_system.py`).
+"""
+
+
+if __name__ == "__main__":
+    write_table(Path(__file__).resolve().parents[1] / "docs" / "BAD_INPUT.md")

@@ -1,0 +1,124 @@
+"""Without Ray: placement options, the run record a resume reads back, the rollout ledger, the tracking URI,
+and the learner's device plumbing on CPU."""
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from rapolicy_ray.cli import build_parser, main, train_config_from_args
+from rapolicy_ray.placement import Placement
+from rapolicy_ray.policy.evaluate import EvalResult
+from rapolicy_ray.resume import RunRecord, check_resume, config_for_resume, read_run_record, write_run_record
+from rapolicy_ray.services import Coordinator
+from rapolicy_ray.tracking import default_uri, sqlite_uri
+from rapolicy_ray.train_config import Budget, TrainConfig, train_preset
+
+
+def test_placement_options_and_bad_input():
+    p = Placement(num_cpus=1, resources={"sim": 1})
+    assert p.actor_options() == {"num_cpus": 1, "num_gpus": 0.0, "resources": {"sim": 1}}
+    assert p.per_worker() == {"CPU": 1.0, "sim": 1.0}
+    assert TrainConfig().learner_placement.per_worker() == {"CPU": 1.0}
+    assert TrainConfig().rollout_placement.actor_options()["num_cpus"] == 0  # today's behaviour
+    with pytest.raises(ValueError, match="give CPUs and GPUs as num_cpus"):
+        Placement(resources={"GPU": 1})
+    with pytest.raises(ValueError, match="'num_cpus' must be a finite number >= 0"):
+        Placement(num_cpus=-1)
+    with pytest.raises(ValueError, match="rollout_max_restarts and learner_max_failures must be >= 0"):
+        TrainConfig(rollout_max_restarts=-1)
+
+
+def record(tmp_path, cfg):
+    rec = RunRecord(cfg, str(tmp_path / "sft"), EvalResult("pick-banana", [("pick", 1, 3)], [40]),
+                    sqlite_uri(tmp_path), "exp", "abc123")
+    write_run_record(tmp_path, rec)
+    return rec
+
+
+def test_run_record_round_trips_the_config_and_the_sft_start(tmp_path):
+    cfg = train_preset("debug").replace(task="pick-banana", rollout_placement=Placement(1, 0, {"sim": 1}))
+    rec = record(tmp_path, cfg)
+    back = read_run_record(tmp_path)
+    assert back.config == cfg and back.sft_eval == rec.sft_eval and back.mlflow_run_id == "abc123"
+    with pytest.raises(FileNotFoundError, match="no train_config.json or run.json"):
+        read_run_record(tmp_path / "elsewhere")
+
+
+def test_resume_may_extend_the_budget_but_not_change_what_is_learnt(tmp_path):
+    cfg = train_preset("debug").replace(task="pick-banana")
+    assert check_resume(cfg, cfg.replace(budget=Budget(groups=40), use_gpu=True)).budget.groups == 40
+    with pytest.raises(ValueError, match="learner_workers: run 1, flags 2; seed: run 0, flags 3"):
+        check_resume(cfg, cfg.replace(seed=3, learner_workers=2))
+    with pytest.raises(ValueError, match="trains on task 'pick-banana', the flags say 'plug-charger'"):
+        check_resume(cfg, cfg.replace(task="plug-charger"))
+
+
+def test_resume_command_line_reads_the_run_config_and_refuses_contradictions(tmp_path, capsys):
+    cfg = train_preset("debug").replace(task="pick-banana")
+    record(tmp_path, cfg)
+    parse = build_parser().parse_args
+    got = config_for_resume(parse(["train", "--resume", str(tmp_path), "--groups", "9"]), train_config_from_args)
+    assert got == cfg.replace(budget=Budget(online_minutes=cfg.budget.online_minutes, groups=9))
+    # The original command line plus --resume gives back the run's config.
+    again = parse(["train", "--resume", str(tmp_path), "--task", "pick-banana", "--preset", "debug"])
+    assert config_for_resume(again, train_config_from_args) == cfg
+    assert main(["train", "--resume", str(tmp_path), "--set", "learner.lr=0.1"]) == 2
+    assert "learner.lr: run 0.0003, flags 0.1" in capsys.readouterr().err
+    assert main(["train", "--groups", "3"]) == 2
+    assert "--task is required (unless --resume RUN_DIR)" in capsys.readouterr().err
+
+
+def test_use_gpu_and_rollout_resources_flags_set_the_config(capsys):
+    args = build_parser().parse_args(["train", "--task", "pick-banana", "--preset", "debug", "--use-gpu",
+                                      "--rollout-resources", '{"sim": 1}', "--set", "rollout_placement.num_cpus=1"])
+    cfg = train_config_from_args(args)
+    assert cfg.use_gpu and cfg.rollout_placement == Placement(num_cpus=1, resources={"sim": 1})
+    assert main(["train", "--task", "pick-banana", "--rollout-resources", "{sim}"]) == 2
+    assert "--rollout-resources '{sim}' is not JSON" in capsys.readouterr().err
+    assert not train_config_from_args(build_parser().parse_args(["train", "--task", "pick-banana"])).use_gpu
+
+
+def test_tracking_uri_from_the_environment_before_sqlite(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    assert default_uri(tmp_path) == sqlite_uri(tmp_path)  # conftest: no variable in the tests
+    assert default_uri(tmp_path, env_uri="http://mlflow.example:5000") == "http://mlflow.example:5000"
+    # A process started with the variable uses it.
+    env = {**os.environ, "MLFLOW_TRACKING_URI": "http://mlflow.example:5000"}
+    out = subprocess.run([sys.executable, "-c", "from rapolicy_ray.tracking import default_uri; print(default_uri('.'))"],
+                         check=True, capture_output=True, text=True, env=env, timeout=60).stdout
+    assert out.strip() == "http://mlflow.example:5000"
+
+
+def test_coordinator_ledger_counts_a_restart_and_its_lost_episode_and_never_reuses_an_index():
+    c = Coordinator({0: 7})
+    assert c.register_rollout(0) is False
+    assert c.claim_episode(0) == 7
+    c.push_rollout({"robot_id": 0})
+    assert c.claim_episode(0) == 8                     # running when the actor dies
+    assert c.register_rollout(0) is True               # Ray ran the constructor again
+    assert c.claim_episode(0) == 9
+    c.episode_failed(0, 9, "RuntimeError: boom")
+    events, counts = c.drain_events()
+    assert counts == {"dropped_episodes": 2, "failed_episodes": 1, "rollout_restarts": 1}
+    assert events == ["rollout: robot 0 restarted; its unfinished episode 8 was dropped",
+                      "rollout: robot 0 episode 9 dropped: RuntimeError: boom"]
+    c.stop()
+    assert c.claim_episode(0) is None
+
+
+def test_learner_on_an_explicit_cpu_device_matches_the_default():
+    from rapolicy_ray.learner.learner import Learner
+    from tests.test_learner import A, F, H, P, bandit_batches, make_learner
+
+    a = make_learner()
+    torch.manual_seed(0)
+    actor = type(a.actor)(F, P, H, A, a.actor.config)
+    b = Learner(actor, F, P, a.config, device=torch.device("cpu"))
+    assert b.device.type == "cpu" and next(b.critic.parameters()).device.type == "cpu"
+    batches = bandit_batches(np.random.default_rng(0), 25, 64)
+    assert a.update_group(batches)["loss/q"] == b.update_group(batches)["loss/q"]
+    assert all(isinstance(v, np.ndarray) for v in b.actor_numpy_state().values())
