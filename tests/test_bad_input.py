@@ -38,7 +38,7 @@ CASES = [
     ("misspelled config section", TRAIN + ["--set", "lerner.lr=1e-4"], ["Did you mean 'learner'"]),
     ("a number that is not one", TRAIN + ["--set", "learner.lr=fast"], ["learner.lr='fast'", "finite float"]),
     ("a NaN hyper-parameter", TRAIN + ["--set", "learner.losses.beta=nan"], ["finite float"]),
-    ("negative learning rate", TRAIN + ["--set", "learner.lr=-1"], ["lr must be > 0"]),
+    ("negative learning rate", TRAIN + ["--set", "learner.lr=-1"], ["must be > 0, got -1.0"]),
     ("zero likelihood sigma", TRAIN + ["--set", "learner.losses.sigma=0"], ["sigma=0.0 (must be > 0)"]),
     ("expectile outside (0, 1)", TRAIN + ["--set", "learner.losses.expectile=1.5"], ["expectile=1.5"]),
     ("a value for a whole section", TRAIN + ["--set", "learner=3"], ["is a section", "lr"]),

@@ -12,7 +12,8 @@ from rapolicy_ray.train_config import train_preset
 
 
 def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
-    cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2)
+    # offline_demos: the SFT start's 2 demos initialise the replay (SPEC §2), as the five-task setting asks.
+    cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2, offline_demos=True)
     t0 = time.time()
     s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lambda *a: None)
     elapsed = time.time() - t0
@@ -36,8 +37,12 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     assert runs.iloc[0]["params.learner_workers"] == "2"
     # Every finished episode is in the Arrow replay on disk.
     back = ReplayBuffer.recover(tmp_path / "run" / "replay")
-    assert len(back._order) == s["episodes"]
+    assert len(back._order) == s["episodes"] + cfg.sft_demos
     assert np.isfinite(back.store.cols["chunk_return"][: back.store.n]).all()
+    # The offline demos came first and sit whole in the demo buffer; the first group already sampled them.
+    offline = back.store.cols["policy_version"][: back.store.n] == -1
+    assert offline[:offline.sum()].all() and set(np.flatnonzero(offline)) <= set(back.demo_rows())
+    assert client.get_metric_history(rid, "replay/demo_size")[0].value >= offline.sum()
 
 
 def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):

@@ -55,8 +55,10 @@ class LearnerConfig:
     critic: CriticConfig = field(default_factory=CriticConfig)
     #: Loss constants (gamma, expectile, beta, clip, sigma, EMA rate).
     losses: LossConfig = field(default_factory=LossConfig)
-    #: Adam learning rate of critic and actor.
+    #: Adam learning rate of the critic (and of the actor unless actor_lr is set).
     lr: float = 3e-4
+    #: Adam learning rate of the actor (None: lr).
+    actor_lr: float | None = None
     #: Global batch size (split across learner workers).
     batch_size: int = 112
     #: Critic steps per update group.
@@ -75,8 +77,8 @@ class LearnerConfig:
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
             raise ValueError("LearnerConfig sizes must be non-negative and batch_size positive")
-        if not self.lr > 0:
-            raise ValueError(f"LearnerConfig.lr must be > 0, got {self.lr}")
+        if not self.lr > 0 or not (self.actor_lr is None or self.actor_lr > 0):
+            raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
         if self.flow_steps < 1:
             raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
@@ -162,7 +164,7 @@ class Learner:
         self.critic.obs_std.copy_(actor.obs_std)
         self.target = make_target(self.critic)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr or config.lr)
         self.critic_steps = 0
         self.actor_steps = 0
         self.groups = 0
