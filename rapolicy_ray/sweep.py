@@ -159,10 +159,11 @@ def ensure_experiment(cfg: SweepConfig) -> None:
     """
     from mlflow.tracking import MlflowClient
 
+    from .tracking import artifact_location
+
     client = MlflowClient(cfg.uri)
     if client.get_experiment_by_name(cfg.experiment) is None:
-        where = (cfg.run_root / "artifacts").as_uri() if cfg.uri.startswith("sqlite:") else None
-        client.create_experiment(cfg.experiment, artifact_location=where)
+        client.create_experiment(cfg.experiment, artifact_location=artifact_location(cfg.uri))
 
 
 def finished_cells(cfg: SweepConfig) -> dict[tuple[str, str, str], str]:

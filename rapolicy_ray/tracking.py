@@ -29,6 +29,17 @@ def default_uri(run_root, env_uri: str | None = None) -> str:
     return env_uri or ENV_TRACKING_URI or sqlite_uri(run_root)
 
 
+def artifact_location(uri: str) -> str | None:
+    """Where a new experiment keeps its artefacts: beside the sqlite file, or the server's default.
+
+    MLflow's default is ./mlruns of the working directory, which inside a Ray
+    job is a temporary copy: figures and summaries would vanish with it.
+    """
+    if uri.startswith("sqlite:///"):
+        return (Path(uri[len("sqlite:///"):]).parent / "artifacts").resolve().as_uri()
+    return None
+
+
 class Tracker:
     """One MLflow run; metrics are buffered and flushed with ``log_batch``."""
 
@@ -39,7 +50,7 @@ class Tracker:
         mlflow.set_tracking_uri(uri)
         self.client = MlflowClient(uri)
         exp = self.client.get_experiment_by_name(experiment)
-        exp_id = exp.experiment_id if exp else self.client.create_experiment(experiment)
+        exp_id = exp.experiment_id if exp else self.client.create_experiment(experiment, artifact_location(uri))
         if run_id is None:
             run_id = self.client.create_run(exp_id, run_name=run_name, tags=tags or {}).info.run_id
         else:

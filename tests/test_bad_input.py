@@ -91,9 +91,9 @@ def make_fixtures(tmp: Path) -> dict[str, str]:
     (tmp / "foreign" / "policy.json").write_text('{"format": "something-else"}')
     used = tmp / "used"
     used.mkdir()
-    with pa.OSFile(str(used / "episode_000000.arrow"), "wb") as f:  # a recording already there
-        with pa.ipc.new_file(f, pa.schema([("x", pa.float32())])) as w:
-            w.write_table(pa.table({"x": np.zeros(3, np.float32)}))
+    schema = pa.schema([("x", pa.float32())])
+    with pa.OSFile(str(used / "episode_000000.arrow"), "wb") as f, pa.ipc.new_file(f, schema) as w:
+        w.write_table(pa.table({"x": np.zeros(3, np.float32)}))  # a recording already there
     (used / "meta.json").write_text("{}")
     (tmp / "used-run" / "replay").mkdir(parents=True)
     shutil.copy(used / "episode_000000.arrow", tmp / "used-run" / "replay" / "shard_000000.arrow")

@@ -35,6 +35,9 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
                 "replay/online_size", "eval/success_rate"):
         assert client.get_metric_history(rid, key), key
     assert runs.iloc[0]["params.learner_workers"] == "2"
+    # Artefacts beside the sqlite file, not in ./mlruns of whatever the working directory is.
+    assert runs.iloc[0]["artifact_uri"].startswith((tmp_path / "artifacts").resolve().as_uri())
+    assert any((tmp_path / "artifacts").rglob("summary.json"))
     # Every finished episode is in the Arrow replay on disk.
     back = ReplayBuffer.recover(tmp_path / "run" / "replay")
     assert len(back._order) == s["episodes"] + cfg.sft_demos

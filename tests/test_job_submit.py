@@ -1,0 +1,69 @@
+"""``ray job submit`` against a real Ray head on loopback: the cluster path of a user, end to end.
+
+A head started by ``ray start --head --block`` in a child process (stopping it
+stops only that cluster: ``ray stop`` would also kill the test session's own
+local Ray), the debug training job submitted with ``--working-dir`` as the
+docs say, SUCCEEDED awaited, and the job's MLflow run checked.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout_s: float) -> None:
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.5)
+    raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout_s} s")
+
+
+def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
+    gcs, dash = free_port(), free_port()
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    head = subprocess.Popen([str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
+                             f"--port={gcs}", f"--dashboard-port={dash}", "--dashboard-host=127.0.0.1",
+                             "--num-cpus=2", "--disable-usage-stats"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        wait_for_port(dash, 90)
+        uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+        r = subprocess.run([str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}",
+                            "--working-dir", str(ROOT), "--", sys.executable, "jobs/train.py", "--task", "pick-banana",
+                            "--preset", "debug", "--run-dir", str(tmp_path / "run"), "--mlflow-uri", uri,
+                            "--experiment", "job-submit", "--quiet"],
+                           env=env, capture_output=True, text=True, timeout=600, check=False)
+        out = r.stdout + r.stderr
+        assert r.returncode == 0 and "succeeded" in out.lower(), out[-4000:]  # the CLI: "Job ... succeeded"
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)  # the head and the processes it started, nothing else
+        head.wait(timeout=60)
+    # The job logged one finished MLflow run with its metrics, and its run directory is where it was told.
+    mlflow.set_tracking_uri(uri)
+    runs = mlflow.search_runs(experiment_names=["job-submit"])
+    assert len(runs) == 1 and runs.iloc[0]["status"] == "FINISHED"
+    client = mlflow.tracking.MlflowClient()
+    rid = runs.iloc[0]["run_id"]
+    assert client.get_metric_history(rid, "loss/q") and client.get_metric_history(rid, "eval/success_rate")
+    assert (tmp_path / "run" / "summary.json").exists() and any((tmp_path / "run" / "replay").glob("**/*.arrow"))
