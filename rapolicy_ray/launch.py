@@ -117,7 +117,9 @@ class OnlineRun:
         store_cls, replay_cls, coord_cls, rollout_cls = _actors()
         cfg = self.cfg
         self.store = store_cls.remote()
-        self.replay = replay_cls.remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity,
+        # A crashed replay actor comes back from its shards; calls in flight are retried on the new one.
+        self.replay = replay_cls.options(max_restarts=cfg.replay_max_restarts,
+                                         max_task_retries=-1 if cfg.replay_max_restarts else 0).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity,
                                         cfg.seed, self.resume)
         first = {}
         if self.resume:

@@ -47,10 +47,21 @@ class WeightStore:
         return self.version
 
 
+def restarted_actor() -> bool:
+    """True inside a Ray actor that Ray has restarted after a crash (False outside Ray)."""
+    try:
+        import ray
+
+        return ray.is_initialized() and bool(ray.get_runtime_context().was_current_actor_reconstructed)
+    except (ImportError, RuntimeError, AttributeError):
+        return False
+
+
 class ReplayService:
     def __init__(self, dims: Dims, directory, shard_rows: int, capacity: int | None, seed: int = 0,
                  recover: bool = False):
-        if recover:
+        # Restarted by Ray (max_restarts) after a crash: what it held is in the shards on disk.
+        if recover or restarted_actor():
             self.buffer = ReplayBuffer.recover(directory, dims, shard_rows=shard_rows, capacity=capacity, seed=seed)
         else:
             self.buffer = ReplayBuffer(dims, directory, shard_rows=shard_rows, capacity=capacity, seed=seed)
@@ -67,6 +78,10 @@ class ReplayService:
     def online_size(self) -> int:
         """Cheap: the learner polls it while waiting for data (``sizes`` walks the demo buffer)."""
         return self.buffer.online_size
+
+    def fastest_episodes(self) -> list[int]:
+        """The demo buffer's fastest successful episodes (ids), fastest first."""
+        return self.buffer.fastest_episodes()
 
     def sizes(self) -> dict[str, int]:
         return {"online": self.buffer.online_size, "demo": self.buffer.demo_size,

@@ -60,6 +60,8 @@ class TrainConfig:
     learner_placement: Placement = field(default_factory=lambda: Placement(num_cpus=1))
     #: Times Ray restarts a crashed rollout actor (its unfinished episode is dropped and counted).
     rollout_max_restarts: int = 3
+    #: Times Ray restarts a crashed ReplayActor (it rebuilds its buffers from the shards on disk).
+    replay_max_restarts: int = 3
     #: Learner worker-group failures survived (each restarts from the last checkpoint; Train FailureConfig).
     learner_max_failures: int = 1
     #: Update-group shape, losses and optimiser.
@@ -94,7 +96,7 @@ class TrainConfig:
             raise unknown("mode", self.mode, MODES)
         if self.learner_workers < 1 or self.rollout_actors < 1:
             raise ValueError("learner_workers and rollout_actors must be >= 1")
-        if self.rollout_max_restarts < 0 or self.learner_max_failures < 0:
+        if min(self.rollout_max_restarts, self.learner_max_failures, self.replay_max_restarts) < 0:
             raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
                              f"{self.rollout_max_restarts} and {self.learner_max_failures}")
         positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]

@@ -49,12 +49,16 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
     try:
         wait_for_port(dash, 90)
         uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-        r = subprocess.run([str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}",
-                            "--working-dir", str(ROOT), "--", sys.executable, "jobs/train.py", "--task", "pick-banana",
-                            "--preset", "debug", "--run-dir", str(tmp_path / "run"), "--mlflow-uri", uri,
-                            "--experiment", "job-submit", "--quiet"],
-                           env=env, capture_output=True, text=True, timeout=600, check=False)
-        out = r.stdout + r.stderr
+        cmd = [str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}", "--working-dir", str(ROOT),
+               "--", sys.executable, "jobs/train.py", "--task", "pick-banana", "--preset", "debug",
+               "--run-dir", str(tmp_path / "run"), "--mlflow-uri", uri, "--experiment", "job-submit", "--quiet"]
+        for _ in range(30):
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
+            out = r.stdout + r.stderr
+            # The dashboard answers before its job agent is up on a slow machine: the CLI says to try again.
+            if "No available agent" not in out:
+                break
+            time.sleep(3)
         assert r.returncode == 0 and "succeeded" in out.lower(), out[-4000:]  # the CLI: "Job ... succeeded"
     finally:
         os.killpg(head.pid, signal.SIGTERM)  # the head and the processes it started, nothing else

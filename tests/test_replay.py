@@ -124,3 +124,18 @@ def test_wrong_shapes_name_the_field():
     ep.latents = ep.latents[:, :2]
     with pytest.raises(ValueError, match="latents has shape"):
         buf.add_episode(ep)
+
+
+def test_foreign_arrow_file_is_named_and_skipped_and_the_rest_loads(tmp_path, caplog):
+    import pyarrow as pa
+
+    buf = ReplayBuffer(DIMS, tmp_path, shard_rows=10)
+    for i in range(6):
+        buf.add_episode(episode(5, seed=i))
+    foreign = tmp_path / "shard_000999.arrow"  # an Arrow file of someone else's schema among the shards
+    with pa.OSFile(str(foreign), "wb") as f, pa.ipc.new_file(f, pa.schema([("x", pa.int32())])) as w:
+        w.write_table(pa.table({"x": pa.array([1, 2, 3], pa.int32())}))
+    with caplog.at_level(logging.WARNING):
+        back = ReplayBuffer.recover(tmp_path, DIMS)
+    assert foreign.name in caplog.text
+    assert back.online_size == buf.online_size and len(back._order) == 6

@@ -4,6 +4,7 @@ import time
 
 import mlflow
 import numpy as np
+import pytest
 
 from rapolicy_ray.job import train
 from rapolicy_ray.replay.buffer import ReplayBuffer
@@ -55,17 +56,22 @@ def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
     from tests.test_replay import DIMS, episode
 
     _, replay_cls, _, _ = _actors()
-    a = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, False)
-    ray.get([a.add_episode.remote(episode(6, success=i % 3 == 0, length=30 + i, intervene=[1] if i % 4 == 0 else (),
-                                          seed=i)) for i in range(10)])
-    before = ray.get(a.sizes.remote())
-    ray.kill(a)
-    b = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, True)
-    assert ray.get(b.sizes.remote()) == before
-    ray.get(b.begin_group.remote())
-    batch = ray.get(b.sample.remote(2, 8))
+    # As launch.OnlineRun makes it: Ray restarts it, and calls in flight are retried on the new one.
+    a = replay_cls.options(max_restarts=1, max_task_retries=-1).remote(DIMS, str(tmp_path), 20, None, 0, False)
+    ray.get([a.add_episode.remote(episode(6, success=i % 2 == 0, length=80 - i, intervene=[1] if i % 4 == 0 else (),
+                                          seed=i)) for i in range(45)])
+    before, fastest = ray.get(a.sizes.remote()), ray.get(a.fastest_episodes.remote())
+    ray.kill(a, no_restart=False)  # a crash: the same handle, a restarted actor behind it
+    assert ray.get(a.sizes.remote()) == before           # zero finished transitions lost, demo buffer the same
+    assert ray.get(a.fastest_episodes.remote()) == fastest and len(fastest) == 20  # of 23 successes
+    ray.get(a.begin_group.remote())
+    batch = ray.get(a.sample.remote(2, 8))
     assert batch["features"].shape == (2, 8, DIMS.feature_dim) and batch["is_demo"].sum() == 8
-    ray.kill(b)
+    # A run directory opened again without recovery is refused: nothing recorded is overwritten.
+    b = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, False)
+    with pytest.raises(ray.exceptions.RayActorError, match="already holds recorded replay"):
+        ray.get(b.sizes.remote())
+    ray.kill(a)
 
 
 def test_non_finite_loss_stops_the_learner_and_keeps_the_last_good_weights(ray_local, tmp_path):
