@@ -7,7 +7,7 @@
 #   ray down cluster/aws-ray-cluster.yaml
 #
 # Step by step, resource mapping and /dev/shm arithmetic: docs/CLUSTER.md.
-# Checked offline (Ray's own schema + structure) by tests/test_cluster_config.py.
+# Checked offline (Ray's own schema + structure) by tests/test_cluster_aws.py.
 
 cluster_name: rapolicy
 

@@ -43,6 +43,13 @@ def _actors():
     return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
 
 
+def remote_task(fn, **options):
+    """``fn`` as a Ray task (a sweep's cell): ``ray.remote`` stays in this module."""
+    import ray
+
+    return ray.remote(**options)(fn)
+
+
 def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
     """Join ``RAY_ADDRESS`` when set (a cluster, or inside ``ray job submit``), else start a local Ray."""
     import ray

@@ -257,10 +257,10 @@ def _cells_on_ray(cfg: SweepConfig, cells: list[Cell], sft: SftStarts, log) -> d
     import ray
 
     from .job import error_text
-    from .launch import init_ray
+    from .launch import init_ray, remote_task
 
     init_ray()
-    task_fn = ray.remote(max_retries=0)(run_cell)
+    task_fn = remote_task(run_cell, max_retries=0)
     checkpoints = {t: sft.get(t) for t in dict.fromkeys(c.task for c in cells)}
     queue, pending, results = list(cells), {}, {}
     while queue or pending:

@@ -46,7 +46,7 @@ spec:
   # A 3-hour cap on the whole job: SFT start, encoder pretraining (first run only), the
   # 20-minute online budget and the final evaluation. Raise it if your nodes are slower.
   activeDeadlineSeconds: 10800
-  # The same cluster as cluster/kuberay/raycluster.yaml (tests/test_cluster_config.py
+  # The same cluster as cluster/kuberay/raycluster.yaml (tests/test_cluster_kuberay.py
   # checks that they are equal).
   rayClusterSpec:
     # KubeRay picks the submitter command and the auth set-up by this; keep it equal to the image's Ray.
