@@ -303,8 +303,15 @@ def parse_checkpoints(text: str | None) -> tuple[tuple[str, str], ...]:
 
 
 def base_config(args) -> TrainConfig:
-    """The preset with the command line's budget and worker counts: the same for every cell."""
+    """The preset with the command line's ``--set`` overrides, budget and worker counts: the same for every cell.
+
+    Each cell's variant edits this base afterwards, so a variant's own fields win over ``--set``.
+    """
     cfg = train_preset(args.preset)
+    if getattr(args, "set", None):
+        from .overrides import apply_overrides
+
+        cfg = apply_overrides(cfg, args.set)
     b = cfg.budget
     limits = {"online_minutes": args.budget_minutes, "robot_minutes": args.robot_minutes, "groups": args.groups}
     b = Budget(**{k: v if v is not None else getattr(b, k) for k, v in limits.items()})

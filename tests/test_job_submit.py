@@ -9,6 +9,7 @@ docs say, SUCCEEDED awaited, and the job's MLflow run checked.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -17,7 +18,6 @@ import time
 from pathlib import Path
 
 import mlflow
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -39,12 +39,21 @@ def wait_for_port(port: int, timeout_s: float) -> None:
     raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout_s} s")
 
 
+def agent_log_tail(temp_dir: Path) -> str:
+    logs = sorted(temp_dir.glob("session_*/logs/dashboard_agent.log"))
+    return logs[-1].read_text()[-2000:] if logs else "(no dashboard_agent.log)"
+
+
 def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
-    gcs, dash = free_port(), free_port()
+    # The agent's HTTP port is fixed (52365) by default: with the test session's own local Ray already
+    # holding it, the second cluster's job agent cannot bind and every submit says "No available agent".
+    gcs, dash, agent = free_port(), free_port(), free_port()
+    temp_dir = Path("/tmp") / f"rapolicy-head-{os.getpid()}"  # short: Ray's socket paths must fit 107 bytes
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
     head = subprocess.Popen([str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
                              f"--port={gcs}", f"--dashboard-port={dash}", "--dashboard-host=127.0.0.1",
+                             f"--dashboard-agent-listen-port={agent}", f"--temp-dir={temp_dir}",
                              "--num-cpus=2", "--disable-usage-stats"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
@@ -53,21 +62,20 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
         cmd = [str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}", "--working-dir", str(ROOT),
                "--", sys.executable, "jobs/train.py", "--task", "pick-banana", "--preset", "debug",
                "--run-dir", str(tmp_path / "run"), "--mlflow-uri", uri, "--experiment", "job-submit", "--quiet"]
-        deadline = time.time() + 60
+        deadline = time.time() + 120
         while True:
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
             out = r.stdout + r.stderr
             # The dashboard answers before its job agent is up on a slow machine: the CLI says to try again.
             if "No available agent" not in out:
                 break
-            if time.time() > deadline:
-                # Seen in a fresh CI venv: the job agent never came up (ray[default] extras?). Not a pass.
-                pytest.skip("the Ray dashboard's job agent did not start within 60 s; see the closing note")
+            assert time.time() < deadline, f"the job agent never came up; its log:\n{agent_log_tail(temp_dir)}"
             time.sleep(3)
         assert r.returncode == 0 and "succeeded" in out.lower(), out[-4000:]  # the CLI: "Job ... succeeded"
     finally:
         os.killpg(head.pid, signal.SIGTERM)  # the head and the processes it started, nothing else
         head.wait(timeout=60)
+        shutil.rmtree(temp_dir, ignore_errors=True)
     # The job logged one finished MLflow run with its metrics, and its run directory is where it was told.
     mlflow.set_tracking_uri(uri)
     runs = mlflow.search_runs(experiment_names=["job-submit"])

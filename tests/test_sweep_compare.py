@@ -143,7 +143,22 @@ def test_bad_sweep_arguments_fail_before_any_run(tmp_path):
         sweep_args("--tasks", "pick-banana", "--seeds", "0,x", "--run-root", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="SFT checkpoint of pick-banana"):
         sweep_args("--tasks", "pick-banana", "--sft-checkpoints", f"pick-banana={tmp_path / 'none'}")
+    with pytest.raises(ValueError, match="offline_demo"):
+        sweep_args("--tasks", "five-task", "--set", "offline_demo=true", "--run-root", str(tmp_path))
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_sweep_set_edits_the_base_of_every_cell_and_the_variant_still_applies(tmp_path):
+    """The five-task setting's sweep: 30 demos, offline demos, 10 trials per prompt, for every variant."""
+    from rapolicy_ray.sweep import Cell
+
+    cfg = sweep_args("--tasks", "five-task", "--variants", "sft,rapolicy,hg-dagger", "--preset", "state",
+                     "--set", "sft_demos=30", "--set", "offline_demos=true", "--set", "eval_trials=10",
+                     "--run-root", str(tmp_path))
+    cells = {v: cfg.cell_config(Cell("five-task", v, 0)) for v in ("sft", "rapolicy", "hg-dagger")}
+    assert all((c.sft_demos, c.offline_demos, c.eval_trials) == (30, True, 10) for c in cells.values())
+    assert [cells[v].mode for v in ("sft", "rapolicy", "hg-dagger")] == ["none", "concurrent", "concurrent"]
+    assert cells["hg-dagger"].learner.actor_objective == "bc" != cells["rapolicy"].learner.actor_objective
 
 
 # -- compare -------------------------------------------------------------------------------------------------
