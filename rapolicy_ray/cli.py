@@ -162,8 +162,10 @@ def _compare(args) -> None:
     from .tracking import sqlite_uri
 
     uri = args.mlflow_uri or sqlite_uri(f"runs/sweep-{args.experiment}")
+    from .sweep import split
+
     out = compare(args.experiment, uri, args.out or f"runs/compare-{args.experiment}", sweep_id=args.sweep_id,
-                  window=args.window)
+                  window=args.window, tasks=split(args.tasks or ""), variants=split(args.variants or ""))
     print(out["table"])
     print("\n".join(str(p) for p in out["paths"]))
 
@@ -242,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--sweep-id", default=None, help="only the runs of this sweep (default: every run)")
     c.add_argument("--out", default=None, help="output directory (default runs/compare-<experiment>)")
     c.add_argument("--window", type=int, default=5, help="log intervals the rollout curves average over")
+    c.add_argument("--tasks", default=None, help="only these tasks, comma-separated (default: all)")
+    c.add_argument("--variants", default=None, help="only these variants, in this order (e.g. an ablation figure)")
     c.set_defaults(func=_compare)
 
     a = sub.add_parser("values", help="plot the learned V(s_t) along rollouts, optionally with a disturbance")

@@ -164,8 +164,27 @@ def group_times(client, runs, tasks, variants, out: Path) -> tuple[str, Path | N
     return "\n".join(lines), png
 
 
-def compare(experiment: str, uri: str, out, *, sweep_id: str | None = None, window: int = 5, log=print) -> dict:
-    """Table, figures and group times of ``experiment``; also the artefacts of a new comparison run."""
+def select(runs, tasks: tuple[str, ...] = (), variants: tuple[str, ...] = ()):
+    """Only the runs of these tasks and variants (empty: all); a name with no run is an error naming those there."""
+    from .choices import unknown
+
+    for col, wanted in (("tags.task", tasks), ("tags.variant", variants)):
+        there = sorted(set(runs[col]))
+        for name in wanted:
+            if name not in there:
+                raise unknown(col.split(".")[1], name, there)
+        if wanted:
+            runs = runs[runs[col].isin(wanted)]
+    return runs
+
+
+def compare(experiment: str, uri: str, out, *, sweep_id: str | None = None, window: int = 5,
+            tasks: tuple[str, ...] = (), variants: tuple[str, ...] = (), log=print) -> dict:
+    """Table, figures and group times of ``experiment``; also the artefacts of a new comparison run.
+
+    ``tasks`` / ``variants``: compare only these (e.g. the paper's ablation figure: one task, the
+    method and its ablations), in the order given.
+    """
     from mlflow.tracking import MlflowClient
 
     from .envs import TASKS
@@ -175,8 +194,12 @@ def compare(experiment: str, uri: str, out, *, sweep_id: str | None = None, wind
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs, left_out = load_runs(uri, experiment, sweep_id)
-    tasks = ordered(runs["tags.task"], list(TASKS))
-    variants = ordered(runs["tags.variant"], list(VARIANTS))
+    if tasks or variants:
+        runs = select(runs, tasks, variants)
+        left_out = left_out[left_out["tags.task"].isin(set(runs["tags.task"]))
+                            & left_out["tags.variant"].isin(set(runs["tags.variant"]))]
+    tasks = list(tasks) or ordered(runs["tags.task"], list(TASKS))
+    variants = list(variants) or ordered(runs["tags.variant"], list(VARIANTS))
     log(f"compare: {len(runs)} runs of {experiment!r}: tasks {', '.join(tasks)}; variants {', '.join(variants)}")
     client = MlflowClient(uri)
     figures = rate_figures(client, runs, tasks, variants, out, window)

@@ -258,3 +258,16 @@ def test_compare_rejects_an_unknown_experiment(store, tmp_path):
     uri, _ = store
     with pytest.raises(ValueError, match="Did you mean 'cmp'"):
         compare("cmpp", uri, tmp_path / "out", log=quiet)
+
+
+def test_compare_of_chosen_tasks_and_variants_keeps_their_order_and_names_a_missing_one(store, tmp_path):
+    """The ablation figure's form: one task, the variants in the order asked for."""
+    uri, _ = store
+    out = compare("cmp", uri, tmp_path / "abl", tasks=("pick-banana",), variants=("hg-dagger", "rapolicy"), log=quiet)
+    lines = out["table"].splitlines()
+    assert lines[0] == "| task | SFT start | hg-dagger | rapolicy |" and len(lines) == 3
+    assert lines[2].startswith("| pick-banana | ") and out["runs"] == 4
+    md = (tmp_path / "abl" / "comparison.md").read_text()
+    assert "pick-banana/rapolicy/seed2 (FAILED" in md and "plug-charger" not in md
+    with pytest.raises(ValueError, match="Did you mean 'hg-dagger'"):
+        compare("cmp", uri, tmp_path / "bad", variants=("rapolicy", "hg-dager"), log=quiet)
