@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 RUN_DIR ?= runs/make-run
 
-.PHONY: venv run test bench clean
+.PHONY: venv run test bench results clean
 
 $(BIN)/rapolicy: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -31,6 +31,10 @@ test: venv
 bench: venv
 	$(BIN)/python benchmarks/env_speed.py
 	$(BIN)/python benchmarks/expert_success.py
+
+# docs/RESULTS.md section 5: the comparison sweeps (those not finished; hours from nothing), then the tables.
+results: venv
+	$(BIN)/python benchmarks/learning/results.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

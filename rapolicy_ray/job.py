@@ -256,6 +256,8 @@ def _finish(s: Start, o: Outcome) -> dict:
                "mlflow_run_id": t.run_id, "mlflow_uri": t.uri,
                "sft_success": [s.sft_eval.successes, s.sft_eval.trials],
                "final_success": [result.successes, result.trials], "final_policy": str(final_dir),
+               # (prompt, successes, trials): the five-task table is per prompt (the paper's Table II).
+               "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
                "final_version": o.version, **o.totals,
                "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
                "episodes_history": o.history}
