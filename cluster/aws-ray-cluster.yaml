@@ -183,10 +183,12 @@ available_node_types:
 
   cpu_rollout:
     # Rollout and simulation (MuJoCo + EGL rendering, the frozen encoder) and CPU-only
-    # learner workers (ScalingConfig resources_per_worker CPU 1 each).
-    resources: {CPU: 16}
-    # 1: keep one node up, since the rollout actors ask for no CPU and so never make the
-    # autoscaler start one.
+    # learner workers (ScalingConfig resources_per_worker CPU 1 each). sim: simulated robots
+    # per node (16 vCPU at about 2 each); `--rollout-resources sim=1` puts one RolloutActor on
+    # each, off the head and the GPU nodes, and more robots than the nodes advertise make the
+    # autoscaler add a node.
+    resources: {CPU: 16, sim: 8}
+    # 1: keep one node up, so the first robots need not wait for a node to boot.
     min_workers: 1
     max_workers: 4
     node_config:

@@ -115,8 +115,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field, e.g. --set learner.losses.beta=0.1 (repeatable)")
     t.add_argument("--use-gpu", action="store_true", help="one GPU per learner worker (NCCL); CPU and gloo otherwise")
-    t.add_argument("--rollout-resources", default=None, metavar="JSON",
-                   help='custom Ray resources per rollout actor, e.g. \'{"sim": 1}\' (a resource of the CPU nodes)')
+    t.add_argument("--rollout-resources", default=None, metavar="RESOURCES",
+                   help="custom Ray resources per rollout actor: sim=1 or '{\"sim\": 1}' (the CPU nodes advertise sim)")
     t.add_argument("--resume", default=None, metavar="RUN_DIR",
                    help="go on with this stopped run (its config; flags may only extend the budget)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")

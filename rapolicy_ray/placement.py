@@ -49,12 +49,34 @@ class Placement:
 
 
 def parse_resources(text: str, flag: str = "--rollout-resources") -> dict[str, float]:
-    """A JSON object of custom resources from the command line, e.g. '{"sim": 1}'."""
+    """Custom resources from the command line: a JSON object ('{"sim": 1}') or ``name=amount[,name=amount]``.
+
+    The second form has no quotes or braces, so it fits a KubeRay RayJob entrypoint (which forbids quotes).
+    """
+    text = text.strip()
+    if not text.startswith("{"):
+        return _pairs(text, flag)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as e:
-        raise ValueError(f"{flag} {text!r} is not JSON ({e.msg}); expected e.g. '{{\"sim\": 1}}'") from None
+        raise ValueError(f"{flag} {text!r} is not JSON ({e.msg}); expected e.g. '{{\"sim\": 1}}' or sim=1") from None
     if not isinstance(data, dict):  # a ValueError: the CLI reports those as one line
         raise ValueError(  # noqa: TRY004
             f"{flag} {text!r}: expected a JSON object of resource names to amounts, e.g. '{{\"sim\": 1}}'")
     return data
+
+
+def _pairs(text: str, flag: str) -> dict[str, float]:
+    out = {}
+    for item in filter(None, (p.strip() for p in text.split(","))):
+        name, sep, amount = item.partition("=")
+        try:
+            out[name.strip()] = float(amount)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            raise ValueError(f"{flag} {text!r}: expected name=amount[,name=amount] (e.g. sim=1) "
+                             "or a JSON object (e.g. '{\"sim\": 1}')")
+    if not out:
+        raise ValueError(f"{flag} is empty; expected e.g. sim=1")
+    return out

@@ -65,8 +65,10 @@ def test_gpu_group_for_the_learner_and_cpu_group_for_rollout(aws_prepared):
     gpu = [t for t in workers.values() if t["resources"].get("GPU", 0) >= 1]
     cpu = [t for t in workers.values() if not t["resources"].get("GPU") and t["resources"].get("CPU", 0) > 0]
     assert gpu and all(t["min_workers"] == 0 and t["max_workers"] >= 1 for t in gpu)
-    # Rollout actors ask for no CPU, so only min_workers brings a CPU node up.
     assert cpu and any(t["min_workers"] >= 1 for t in cpu)
+    # `--rollout-resources sim=1` (docs/CLUSTER.md): only the CPU group advertises robots.
+    assert all(t["resources"].get("sim", 0) >= 1 for t in cpu)
+    assert not any("sim" in t["resources"] for t in gpu)
     assert sum(t["min_workers"] for t in workers.values()) <= aws_prepared["max_workers"]
 
 

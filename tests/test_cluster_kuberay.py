@@ -6,6 +6,7 @@ run depends on, and that the RayJob entrypoint uses only flags jobs/train.py acc
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shlex
 from dataclasses import dataclass
@@ -258,6 +259,27 @@ def check_entrypoint(entrypoint: str, path: str) -> list[str]:
     return errors
 
 
+def advertised(group: dict) -> dict:
+    """A group's custom resources: rayStartParams.resources, KubeRay's JSON inside double quotes."""
+    text = group.get("rayStartParams", {}).get("resources")
+    return json.loads(json.loads(text)) if text else {}
+
+
+def check_rollout_resources(spec: dict, path: str) -> list[str]:
+    """Each custom resource the job's rollout actors ask for is advertised by a CPU (no GPU) worker group."""
+    from rapolicy_ray.placement import parse_resources
+
+    tokens = shlex.split(spec.get("entrypoint", ""))
+    if "--rollout-resources" not in tokens[:-1]:
+        return []
+    wanted = parse_resources(tokens[tokens.index("--rollout-resources") + 1])
+    groups = spec["rayClusterSpec"].get("workerGroupSpecs", [])
+    cpu_groups = [g for g in groups if "nvidia.com/gpu" not in _ray_container(g)["resources"].get("limits", {})]
+    return [f"{path}.entrypoint: --rollout-resources asks for {name!r}, which no CPU worker group advertises "
+            "(rayStartParams.resources); the rollout actors would never be placed"
+            for name in wanted if not any(advertised(g).get(name, 0) >= wanted[name] for g in cpu_groups)]
+
+
 def check_job_paths(spec: dict, path: str) -> list[str]:
     """Run root on a volume every pod shares; no local working_dir (RayJob cannot upload one)."""
     env = yaml.safe_load(spec.get("runtimeEnvYAML") or "{}") or {}
@@ -295,7 +317,7 @@ def check_rayjob(doc: dict) -> list[str]:
     if not spec.get("shutdownAfterJobFinishes"):
         errors.append(f"{path}: shutdownAfterJobFinishes must be true (the GPU nodes would stay up)")
     errors += check_entrypoint(spec.get("entrypoint", ""), f"{path}.entrypoint")
-    return errors + check_job_paths(spec, path)
+    return errors + check_job_paths(spec, path) + check_rollout_resources(spec, path)
 
 
 @pytest.fixture
@@ -375,6 +397,11 @@ BROKEN = {
                           "working_dir"),
     "run root not shared": (lambda d: _set(d["spec"], "runtimeEnvYAML", "env_vars: {RAPOLICY_RUN_ROOT: /tmp/runs}\n"),
                             "not on a shared volume"),
+    "robots not advertised": (lambda d: _group(d, "cpu-rollout")["rayStartParams"].pop("resources"),
+                              "no CPU worker group advertises"),
+    "robots on the GPU group": (lambda d: _set(_group(d, "gpu-learner")["rayStartParams"], "resources",
+                                               _group(d, "cpu-rollout")["rayStartParams"].pop("resources")),
+                                "no CPU worker group advertises"),
     "cluster kept": (lambda d: _set(d["spec"], "shutdownAfterJobFinishes", False), "shutdownAfterJobFinishes"),
 }
 

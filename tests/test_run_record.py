@@ -80,6 +80,17 @@ def test_use_gpu_and_rollout_resources_flags_set_the_config(capsys):
     assert not train_config_from_args(build_parser().parse_args(["train", "--task", "pick-banana"])).use_gpu
 
 
+def test_rollout_resources_also_take_quote_free_pairs_for_rayjob_entrypoints(capsys):
+    from rapolicy_ray.placement import parse_resources
+
+    assert parse_resources("sim=1") == {"sim": 1.0} == parse_resources('{"sim": 1}')
+    assert parse_resources(" sim=0.5, robot_arm=1 ") == {"sim": 0.5, "robot_arm": 1.0}
+    for bad in ("sim", "sim=one", "=1", ","):
+        assert main(["train", "--task", "pick-banana", "--rollout-resources", bad]) == 2
+        err = capsys.readouterr().err
+        assert "--rollout-resources" in err and "sim=1" in err and "Traceback" not in err, err
+
+
 def test_tracking_uri_from_the_environment_before_sqlite(tmp_path, monkeypatch):
     import subprocess
     import sys

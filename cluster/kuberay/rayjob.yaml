@@ -24,9 +24,10 @@ spec:
   #   --learner-workers 2 --use-gpu: TorchTrainer workers, 1 CPU + 1 GPU each (NCCL); the
   #     worker count must divide the batch (112).
   #   --rollout-actors 4: one RolloutActor (simulated robot) each.
+  #   --rollout-resources sim=1: each on a cpu-rollout pod (they advertise `sim`; quote-free form).
   entrypoint: >-
     python jobs/train.py --task plug-charger --preset default --budget-minutes 20
-    --learner-workers 2 --use-gpu --rollout-actors 4
+    --learner-workers 2 --use-gpu --rollout-actors 4 --rollout-resources sim=1
     --mlflow-uri http://mlflow.mlflow.svc.cluster.local:5000
     --experiment rapolicy-cluster --quiet
   runtimeEnvYAML: |
@@ -170,13 +171,17 @@ spec:
                 operator: Exists
                 effect: NoSchedule
       - groupName: cpu-rollout
-        # At least 1: the rollout actors ask for no CPU, so they never make the autoscaler add a
-        # pod; CPU-only learner workers (1 CPU each) do.
+        # At least 1: rollout actors ask for `sim` (below) but no CPU; the autoscaler adds a pod
+        # when more robots are asked for than the pods advertise, or for CPU-only learner workers.
         replicas: 1
         minReplicas: 1
         maxReplicas: 4
         rayStartParams:
           object-store-memory: "3000000000"
+          # Simulated robots per pod (16 CPUs at about 2 each: physics, EGL rendering, the frozen
+          # encoder). The job asks for one per RolloutActor (`--rollout-resources sim=1`), which keeps
+          # rollout off the head and the GPU pods. KubeRay wants this JSON string in double quotes.
+          resources: '"{\"sim\": 8}"'
         template:
           spec:
             containers:
