@@ -183,7 +183,13 @@ def _values(args) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rapolicy", description="RAPolicy on Ray: tasks, demos, training.")
     sub = p.add_subparsers(dest="command", required=True)
+    _add_policy_commands(sub)
+    _add_online_commands(sub)
+    return p
 
+
+def _add_policy_commands(sub) -> None:
+    """demos, render, pretrain-encoder, sft, eval: everything before the online phase."""
     d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files")
     d.add_argument("--task", required=True, help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
     d.add_argument("--n", type=int, default=10, help="successful episodes per prompt (five-task: per prompt)")
@@ -229,6 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_eval)
 
+
+def _add_online_commands(sub) -> None:
+    """train, sweep, compare, values: the online runs and what is read from them."""
     t = sub.add_parser("train", help="SFT start (if none given), then online RAPolicy on Ray")
     add_train_arguments(t)
     t.set_defaults(func=_train)
@@ -264,7 +273,6 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
     a.add_argument("--quiet", action="store_true", help="no per-rollout lines")
     a.set_defaults(func=_values)
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:
