@@ -98,32 +98,47 @@ def cost_ratios(experiment: str, slow: str = "predicted-action-target", base: st
     return lines
 
 
-def per_prompt_table(experiment: str) -> str:
-    """Table II: final success per prompt (rows) and variant (columns), from each run's summary.json."""
+def summaries(experiment: str):
+    """(variant order, [(run row, summary.json dict)]) of the experiment's latest FINISHED runs."""
     from rapolicy_ray.compare import load_runs, ordered
     from rapolicy_ray.variants import VARIANTS
 
-    uri = uri_of(experiment)
-    runs, _ = load_runs(uri, experiment)
-    variants = ordered(runs["tags.variant"], list(VARIANTS))
-    cells: dict[str, dict[str, list[tuple[int, int]]]] = {}
+    runs, _ = load_runs(uri_of(experiment), experiment)
+    got = []
     for _, r in runs.iterrows():
-        summary = Path(urlparse(r["artifact_uri"]).path) / "summary.json"  # the sqlite store's artefacts are local
-        for prompt, s, n in json.loads(summary.read_text()).get("final_per_prompt", []):
-            cells.setdefault(prompt, {}).setdefault(r["tags.variant"], []).append((s, n))
+        path = Path(urlparse(r["artifact_uri"]).path) / "summary.json"  # the sqlite store's artefacts are local
+        got.append((r, json.loads(path.read_text())))
+    return ordered(runs["tags.variant"], list(VARIANTS)), got
+
+
+def per_prompt_table(experiment: str) -> str:
+    """Table II: final success per prompt (rows) and variant (columns), summed over seeds."""
+    variants, got = summaries(experiment)
+    cells: dict[str, dict[str, list[int]]] = {}
+    for r, summary in got:
+        for prompt, s, n in summary.get("final_per_prompt", []):
+            c = cells.setdefault(prompt, {}).setdefault(r["tags.variant"], [0, 0])
+            c[0], c[1] = c[0] + s, c[1] + n
     lines = ["| prompt | " + " | ".join(variants) + " |", "|" + " --- |" * (len(variants) + 1)]
-    totals = {v: [0, 0] for v in variants}
     for prompt, by_variant in cells.items():
-        row = [prompt]
+        lines.append("| " + " | ".join([prompt] + [f"{by_variant[v][0]}/{by_variant[v][1]}" if v in by_variant
+                                                   else "–" for v in variants]) + " |")
+    totals = [[sum(c[v][i] for c in cells.values() if v in c) for i in (0, 1)] for v in variants]
+    lines.append("| **all** | " + " | ".join(f"**{s}/{n} ({s / n:.0%})**" if n else "–" for s, n in totals) + " |")
+    return "\n".join(lines)
+
+
+def totals_table(experiment: str) -> str:
+    """What each variant did in its budget: episodes, update groups, robot minutes (means over seeds)."""
+    variants, got = summaries(experiment)
+    lines = ["| task | variant | seeds | episodes | update groups | robot minutes |", "|" + " --- |" * 6]
+    for task in dict.fromkeys(r["tags.task"] for r, _ in got):
         for v in variants:
-            got = by_variant.get(v, [])
-            s, n = sum(a for a, _ in got), sum(b for _, b in got)
-            totals[v][0] += s
-            totals[v][1] += n
-            row.append(f"{s}/{n}" if n else "–")
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("| **all** | " + " | ".join(f"**{s}/{n} ({s / n:.0%})**" if n else "–"
-                                          for s, n in totals.values()) + " |")
+            sel = [s for r, s in got if r["tags.task"] == task and r["tags.variant"] == v and s.get("episodes")]
+            if sel:
+                mean = {k: np.mean([s[k] for s in sel]) for k in ("episodes", "groups", "robot_s")}
+                lines.append(f"| {task} | {v} | {len(sel)} | {mean['episodes']:,.0f} | {mean['groups']:,.0f} | "
+                             f"{mean['robot_s'] / 60:,.0f} |")
     return "\n".join(lines)
 
 
@@ -152,6 +167,8 @@ def render() -> str:
              "with exploration noise off on unseen seeds (50 trials; five-task 10 per prompt).", "",
              "### Single-task table (the paper's Table I)", "",
              "Final success, mean ± std over seeds, then n/N per seed:", "", table["table"], "",
+             "What each cell did in its budget (the sft cells have no online phase):", "",
+             totals_table("sim-table"), "",
              "### Update-group cost", "",
              "Mean `time/group_s` per run, then over runs:", "", table["group_times"], "",
              "predicted-action-target over rapolicy (the paper reports more than 3×):", "",
