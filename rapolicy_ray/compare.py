@@ -151,6 +151,8 @@ def group_times(client, runs, tasks, variants, out: Path) -> tuple[str, Path | N
     lines = ["| variant | " + " | ".join(tasks) + " | all |", "|" + " --- |" * (len(tasks) + 2)]
     overall = {}
     for v in variants:
+        if not any(len(per_run[r]) for r in runs[runs["tags.variant"] == v]["run_id"]):
+            continue  # no update groups at all (the sft variant): no row of dashes
         row = [v]
         for task in tasks + [None]:
             sel = runs[(runs["tags.variant"] == v) & ((runs["tags.task"] == task) if task else True)]

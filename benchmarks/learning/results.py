@@ -108,7 +108,7 @@ def summaries(experiment: str):
     for _, r in runs.iterrows():
         path = Path(urlparse(r["artifact_uri"]).path) / "summary.json"  # the sqlite store's artefacts are local
         got.append((r, json.loads(path.read_text())))
-    return ordered(runs["tags.variant"], list(VARIANTS)), got
+    return ordered(runs["tags.variant"], [*TABLE_ORDER, *VARIANTS]), got
 
 
 def per_prompt_table(experiment: str) -> str:
@@ -144,7 +144,9 @@ def totals_table(experiment: str) -> str:
 
 def left_out_section(out_dir: Path) -> list[str]:
     md = (out_dir / "comparison.md").read_text()
-    return md[md.index("## Runs left out"):].splitlines()[3:] if "## Runs left out" in md else []
+    if "## Runs left out" not in md:
+        return []
+    return [line for line in md[md.index("## Runs left out"):].splitlines()[1:] if line.startswith("- ")]
 
 
 def render() -> str:
