@@ -142,6 +142,24 @@ def totals_table(experiment: str) -> str:
     return "\n".join(lines)
 
 
+def final_success_bars(experiment: str, task: str, variants: tuple[str, ...]) -> str:
+    """A bar per variant: final evaluation success on ``task``, mean ± std over seeds; path relative to docs/."""
+    from rapolicy_ray.compare import load_runs, mean_std
+    from rapolicy_ray.plots import bars
+
+    runs, _ = load_runs(uri_of(experiment), experiment)
+    values = {}
+    for v in ("sft", *variants):
+        sel = runs[(runs["tags.task"] == task) & (runs["tags.variant"] == v)].dropna(subset=["metrics.eval/successes"])
+        if len(sel):
+            rates = sel["metrics.eval/successes"] / sel["metrics.eval/trials"]
+            values[f"{v} ({len(sel)})"] = mean_std(100 * rates)
+    IMAGES.mkdir(parents=True, exist_ok=True)
+    path = bars(values, IMAGES / f"final-{task}.png", "final success (%)",
+                f"{task}: final evaluation, mean ± std over seeds (n seeds)")
+    return str(path.relative_to(RESULTS.parent))
+
+
 def left_out_section(out_dir: Path) -> list[str]:
     md = (out_dir / "comparison.md").read_text()
     if "## Runs left out" not in md:
@@ -175,7 +193,10 @@ def render() -> str:
              "Mean `time/group_s` per run, then over runs:", "", table["group_times"], "",
              "predicted-action-target over rapolicy (the paper reports more than 3×):", "",
              *cost_ratios("sim-table"), "",
-             "### Ablation curves on plug-charger (mean over seeds)", "",
+             "### Ablation on plug-charger (mean over seeds)", "",
+             "Final evaluation (exploration noise off) of each variant at the end of its budget:", "",
+             f"![final success]({final_success_bars('sim-table', 'plug-charger', ABLATION + ('hg-dagger',))})", "",
+             "Rollout success (with exploration noise, without intervention) and intervention rate:", "",
              f"![success]({fig_a['success_vs_online_minutes']})",
              f"![intervention]({fig_a['intervention_vs_online_minutes']})", "",
              "Against robot minutes: " + ", ".join(f"[{k}]({fig_a[k]})" for k in fig_a if "robot" in k), "", "",
