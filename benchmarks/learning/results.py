@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import shutil
 from pathlib import Path
@@ -44,6 +45,9 @@ SWEEPS = (
                       "--set sft_demos=30 --set offline_demos=true --set eval_trials=10"),
     ("sim-table", f"--tasks plug-charger --variants {TABLE_VARIANTS},flow-steps-2,flow-steps-3 --seeds 1,2 "
                   "--budget-minutes 3"),
+    # A diagnostic added after seeing the table (not a seed choice): hg-dagger held to rapolicy's ~400 groups.
+    ("sim-matched-groups", "--tasks plug-charger --variants hg-dagger --seeds 0,1,2 --groups 400 --budget-minutes 3 "
+                           "--sft-checkpoints plug-charger=runs/sweep-sim-table/sft/plug-charger/policy"),
 )
 
 
@@ -203,6 +207,12 @@ def render() -> str:
              "### Every task: rollout success and intervention against online minutes", "",
              f"![success]({fig_t['success_vs_online_minutes']})",
              f"![intervention]({fig_t['intervention_vs_online_minutes']})", "",
+             "### Diagnostic: hg-dagger held to 400 update groups (plug-charger)", "",
+             "Added after the table above showed hg-dagger ahead (a question, not a seed choice): in 3 minutes "
+             "hg-dagger runs about 3.5x rapolicy's update groups, since it has no critic steps. The same seeds and "
+             "SFT start, stopped at 400 groups (rapolicy's count in its 3 minutes):", "",
+             compare("sim-matched-groups", uri_of("sim-matched-groups"), runs_dir / "compare-sim-matched-groups",
+                     log=quiet)["table"], "",
              "### Five-task setting (the paper's Table II)", "",
              "One policy for the five prompts, SFT on 30 demos per prompt, the demos in the buffers from the "
              "start (`offline_demos`), 10 trials per prompt:", "", per_prompt_table("sim-five-task"), "",
@@ -222,6 +232,7 @@ def splice(text: str, block: str) -> str:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--render-only", action="store_true", help="no sweeps: render from the stores as they are")
+    os.chdir(ROOT)  # the sweeps' paths (run roots, SFT checkpoints) are relative to the repository
     if not p.parse_args().render_only:
         run_sweeps()
     RESULTS.write_text(splice(RESULTS.read_text(), render()))
