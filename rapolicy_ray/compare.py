@@ -145,11 +145,12 @@ def rate_figures(client, runs, tasks, variants, out: Path, window: int) -> list[
     return paths
 
 
-def group_times(client, runs, tasks, variants, out: Path) -> tuple[str, Path | None]:
-    """Markdown of mean update-group time (s) per task and variant (mean ± std over seeds), and a bar PNG."""
+def group_times(client, runs, tasks, variants, out: Path) -> tuple[str, Path | None, dict]:
+    """Markdown of mean update-group time (s) per task and variant (mean ± std over seeds), a bar PNG, and
+    the means themselves as ``{(task, variant): seconds}`` (the mean over runs of each run's mean)."""
     per_run = {r: history(client, r, "time/group_s")[1] for r in runs["run_id"]}
     lines = ["| variant | " + " | ".join(tasks) + " | all |", "|" + " --- |" * (len(tasks) + 2)]
-    overall = {}
+    overall, by_cell = {}, {}
     for v in variants:
         if not any(len(per_run[r]) for r in runs[runs["tags.variant"] == v]["run_id"]):
             continue  # no update groups at all (the sft variant): no row of dashes
@@ -159,11 +160,13 @@ def group_times(client, runs, tasks, variants, out: Path) -> tuple[str, Path | N
             means = [per_run[r].mean() for r in sel["run_id"] if len(per_run[r])]
             m, sd = mean_std(means) if means else (0.0, 0.0)
             row.append("–" if not means else f"{m:.3f}" if len(means) == 1 else f"{m:.3f} ± {sd:.3f}")
+            if means:
+                by_cell[(task, v)] = m
             if task is None and means:
                 overall[v] = mean_std(means)
         lines.append("| " + " | ".join(row) + " |")
     png = bars(overall, out / "group_time.png", "mean time/group_s (s)", "update-group time") if overall else None
-    return "\n".join(lines), png
+    return "\n".join(lines), png, {k: v for k, v in by_cell.items() if k[0] is not None}
 
 
 def select(runs, tasks: tuple[str, ...] = (), variants: tuple[str, ...] = ()):
@@ -205,7 +208,7 @@ def compare(experiment: str, uri: str, out, *, sweep_id: str | None = None, wind
     log(f"compare: {len(runs)} runs of {experiment!r}: tasks {', '.join(tasks)}; variants {', '.join(variants)}")
     client = MlflowClient(uri)
     figures = rate_figures(client, runs, tasks, variants, out, window)
-    times_md, times_png = group_times(client, runs, tasks, variants, out)
+    times_md, times_png, times = group_times(client, runs, tasks, variants, out)
     table = final_table(runs, tasks, variants)
     md = out / "comparison.md"
     md.write_text(_markdown(experiment, table, times_md, runs, left_out))
@@ -217,7 +220,8 @@ def compare(experiment: str, uri: str, out, *, sweep_id: str | None = None, wind
         tracker.artifact(p)
     tracker.finish()
     log(f"compare: wrote {len(paths)} files to {out}; MLflow comparison run {tracker.run_id}")
-    return {"table": table, "group_times": times_md, "paths": paths, "run_id": tracker.run_id, "runs": len(runs)}
+    return {"table": table, "group_times": times_md, "group_seconds": times, "paths": paths, "run_id": tracker.run_id,
+            "runs": len(runs)}
 
 
 def _markdown(experiment: str, table: str, times_md: str, runs, left_out) -> str:

@@ -69,14 +69,15 @@ def parse_resources(text: str, flag: str = "--rollout-resources") -> dict[str, f
 def _pairs(text: str, flag: str) -> dict[str, float]:
     out = {}
     for item in filter(None, (p.strip() for p in text.split(","))):
-        name, sep, amount = item.partition("=")
+        name, sep, amount = (part.strip() for part in item.partition("="))
         try:
-            out[name.strip()] = float(amount)
+            value = float(amount)
         except ValueError:
-            sep = ""
-        if not sep or not name.strip():
+            value = None
+        if not (sep and name) or value is None:
             raise ValueError(f"{flag} {text!r}: expected name=amount[,name=amount] (e.g. sim=1) "
                              "or a JSON object (e.g. '{\"sim\": 1}')")
+        out[name] = value
     if not out:
         raise ValueError(f"{flag} is empty; expected e.g. sim=1")
     return out

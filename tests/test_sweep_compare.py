@@ -220,6 +220,9 @@ def test_compare_builds_the_table_figures_and_a_comparison_run(store, tmp_path):
     times = {line.split(" | ")[0][2:]: line.strip("| ").split(" | ") for line in out["group_times"].splitlines()[2:]}
     assert times["rapolicy"] == ["rapolicy", "0.305 ± 0.007", "0.305 ± 0.007", "0.305 ± 0.006"]
     assert times["hg-dagger"][1] == "0.105 ± 0.007"
+    assert out["group_seconds"][("plug-charger", "rapolicy")] == pytest.approx(0.305)
+    assert set(out["group_seconds"]) == {(t, v) for t in ("plug-charger", "pick-banana")
+                                         for v in ("rapolicy", "hg-dagger")}
     names = sorted(p.name for p in out["paths"])
     assert names == sorted(["comparison.md", "group_time.png", "success_vs_online_minutes.png",
                             "success_vs_robot_minutes.png", "intervention_vs_online_minutes.png",

@@ -79,26 +79,13 @@ def figures(out: dict, stem: str) -> dict[str, str]:
     return got
 
 
-def cost_ratios(experiment: str, slow: str = "predicted-action-target", base: str = "rapolicy") -> list[str]:
-    """Per task: mean update-group time of ``slow`` over ``base`` (each the mean of its runs' group means)."""
-    from mlflow.tracking import MlflowClient
-
-    from rapolicy_ray.compare import history, load_runs
-
-    uri = uri_of(experiment)
-    runs, _ = load_runs(uri, experiment)
-    client = MlflowClient(uri)
+def cost_ratios(group_seconds: dict, slow: str = "predicted-action-target", base: str = "rapolicy") -> list[str]:
+    """Per task: mean update-group time of ``slow`` over ``base`` (compare's ``group_seconds``)."""
     lines = []
-    for task in dict.fromkeys(runs["tags.task"]):
-        means = {}
-        for v in (slow, base):
-            sel = runs[(runs["tags.task"] == task) & (runs["tags.variant"] == v)]
-            per = [history(client, r, "time/group_s")[1] for r in sel["run_id"]]
-            per = [p.mean() for p in per if len(p)]
-            if per:
-                means[v] = float(np.mean(per))
-        if len(means) == 2:
-            lines.append(f"- {task}: {means[slow]:.3f} s / {means[base]:.3f} s = **{means[slow] / means[base]:.2f}×**")
+    for task in dict.fromkeys(t for t, _ in group_seconds):
+        a, b = group_seconds.get((task, slow)), group_seconds.get((task, base))
+        if a and b:
+            lines.append(f"- {task}: {a:.3f} s / {b:.3f} s = **{a / b:.2f}×**")
     return lines
 
 
@@ -196,7 +183,7 @@ def render() -> str:
              "### Update-group cost", "",
              "Mean `time/group_s` per run, then over runs:", "", table["group_times"], "",
              "predicted-action-target over rapolicy (the paper reports more than 3×):", "",
-             *cost_ratios("sim-table"), "",
+             *cost_ratios(table["group_seconds"]), "",
              "### Ablation on plug-charger (mean over seeds)", "",
              "Final evaluation (exploration noise off) of each variant at the end of its budget:", "",
              f"![final success]({final_success_bars('sim-table', 'plug-charger', ABLATION + ('hg-dagger',))})", "",
