@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import services
+from .clock import RobotClock
 from .envs import PROPRIO_DIM
 from .replay.schema import Dims
 from .train_config import TrainConfig
@@ -76,7 +77,11 @@ class Window:
     intervened: int = 0
     robot_s: float = 0.0
     idle_s: float = 0.0
+    pace_wait_s: float = 0.0
+    steps: int = 0
+    operator_steps: int = 0
     latencies: list = None
+    reasons: dict = None
 
     def add(self, s: dict) -> None:
         self.episodes += 1
@@ -84,9 +89,18 @@ class Window:
         self.intervened += bool(s["intervened"])
         self.robot_s += s["robot_seconds"]
         self.idle_s += s["idle_s"]
+        self.pace_wait_s += s.get("pace_wait_s", 0.0)
+        self.steps += s["steps"]
+        self.operator_steps += s.get("operator_steps", 0)
+        self.reasons = self.reasons or {}
+        for why in s.get("takeovers", []):
+            self.reasons[why] = self.reasons.get(why, 0) + 1
         if s.get("sync_latency_s") is not None:
             self.latencies = (self.latencies or []) + [s["sync_latency_s"]]
 
+
+#: Learner metrics logged per update group (step = group), by prefix (SPEC §6 names).
+LEARNER_PREFIXES = ("loss/", "critic/", "actor/", "time/", "replay/")
 
 #: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
 PROGRESS_FILE = "online_progress.json"
@@ -139,7 +153,10 @@ class OnlineRun:
         if initial and not self.resume:  # on resume they are in the recovered replay already
             ray.get([self.replay.add_episode.remote(ep) for ep in initial])
             self.log(f"replay initialised with {len(initial)} offline demonstrations")
-        self.coordinator = coord_cls.remote(first)
+        rows = ray.get(self.replay.online_size.remote())  # offline demos, or a resumed run's replay
+        limit = cfg.budget.robot_minutes * 60 if cfg.budget.robot_minutes is not None else None
+        clock = RobotClock(cfg.robot_seconds_per_group, cfg.learner.batch_size, limit, self.before["robot_s"], rows)
+        self.coordinator = coord_cls.remote(first, clock)
         # A crashed rollout actor is restarted by Ray, and its pending run() call retried there.
         opts = {**cfg.rollout_placement.actor_options(), "max_restarts": cfg.rollout_max_restarts,
                 "max_task_retries": -1 if cfg.rollout_max_restarts else 0}
@@ -161,6 +178,7 @@ class OnlineRun:
         loop_config = {"policy_dir": str(self.policy_dir), "learner": cfg.learner, "seed": cfg.seed,
                        "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
                        "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
+                       "slowdown_s": cfg.learner_slowdown_s,
                        "mlflow_run_id": self.tracker.run_id if self.tracker else None}
         # The same name and storage path on every job of a run: fit() then restores the last checkpoint
         # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig).
@@ -191,8 +209,8 @@ class OnlineRun:
             thread.join(timeout=self.cfg.log_every_s)
             self._drain(t_start, totals)
             online_min = (time.time() - t_start) / 60
-            over = ((budget.online_minutes is not None and online_min >= budget.online_minutes)
-                    or (budget.robot_minutes is not None and totals["robot_s"] / 60 >= budget.robot_minutes))
+            # Robot time is the clock's to end (rollout stops at it, the learner once its groups cover it).
+            over = budget.online_minutes is not None and online_min >= budget.online_minutes
             if over:
                 ray.get(self.coordinator.stop.remote())
         ray.get(self.coordinator.stop.remote())
@@ -201,6 +219,10 @@ class OnlineRun:
         if "error" in fit_result:
             raise fit_result["error"]
         totals["online_s"] = time.time() - t_start
+        clock = ray.get(self.coordinator.clock_snapshot.remote())
+        # Every executed decision, the budget's last (unrecorded) partial episode included.
+        totals["robot_s"] = max(totals["robot_s"], clock["robot_s"])
+        totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
         totals.update(self._totals_extra())
         return totals
 
@@ -279,7 +301,12 @@ class OnlineRun:
             vals = {"rollout/success_rate": win.autonomous / win.episodes,
                     "rollout/intervention_rate": win.intervened / win.episodes,
                     "rollout/episodes": self.before["episodes"] + totals["episodes"], "time/robot_idle_s": win.idle_s,
-                    "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9)}
+                    "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9),
+                    "time/robot_pace_wait_s": win.pace_wait_s,
+                    "operator/step_share": win.operator_steps / max(win.steps, 1),
+                    "operator/takeovers_per_episode": sum((win.reasons or {}).values()) / win.episodes}
+            for why, n in (win.reasons or {}).items():  # take-over reasons over time
+                vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
             if win.latencies:
                 vals["sync/latency_s"] = float(np.mean(win.latencies))
             for k, v in vals.items():
@@ -291,13 +318,10 @@ class OnlineRun:
                      ("rollout/restarts", self.counts.get("rollout_restarts", 0)),
                      ("learner/restarts", max(0, rank0 - 1))):
             t.metric(k, v, int(now))
-        for m in learner:
-            for k in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
-                      "time/compute_s", "actor/chunk_mse", "critic/q_mean",
-                      "time/sample_s", "time/publish_s", "time/learner_wait_s", "replay/online_size",
-                      "replay/demo_size"):
-                if k in m:
-                    t.metric(k, m[k], int(m["learner/groups"]))
+        for m in learner:  # per group: losses, times, sizes, and the critic's and actor's instruments
+            for k, v in m.items():
+                if k.startswith(LEARNER_PREFIXES):
+                    t.metric(k, v, int(m["learner/groups"]))
         t.flush()
 
     def final_weights(self):

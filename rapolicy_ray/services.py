@@ -18,8 +18,10 @@ from dataclasses import asdict
 
 import numpy as np
 
+from .clock import DONE, WAIT, RobotClock
 from .replay.buffer import ReplayBuffer
 from .replay.schema import Dims, Episode
+from .rollout.worker import BudgetSpent
 
 log = logging.getLogger(__name__)
 
@@ -107,8 +109,10 @@ class Coordinator:
     reset seed was never used, so no recorded seed is reused).
     """
 
-    def __init__(self, first_episodes: dict[int, int] | None = None):
+    def __init__(self, first_episodes: dict[int, int] | None = None, clock: RobotClock | None = None):
         self.stopped = False
+        #: The robot clock (SPEC §8): paced, or free running with only its budget.
+        self.clock = clock or RobotClock(None, batch_rows=1)
         self.learner: list[dict] = []
         self.rollout: list[dict] = []
         self.events: list[str] = []
@@ -145,6 +149,11 @@ class Coordinator:
         self.running[robot_id] = k
         return k
 
+    def episode_cut(self, robot_id: int, episode: int) -> None:
+        """The robot-time budget ended ``episode`` before it finished: not recorded, not a fault."""
+        self.running[robot_id] = None
+        self.counts["cut_episodes"] = self.counts.get("cut_episodes", 0) + 1
+
     def episode_failed(self, robot_id: int, episode: int, reason: str) -> None:
         """The operator or env raised inside the episode: it is dropped, and logged by the driver."""
         self.counts["dropped_episodes"] += 1
@@ -157,7 +166,29 @@ class Coordinator:
 
     def push_rollout(self, stats: dict) -> None:
         self.running[int(stats["robot_id"])] = None
+        self.clock.episode_finished(int(stats["decisions"]))
         self.rollout.append(stats)
+
+    # -- the robot clock (rapolicy_ray.clock) ---------------------------------------
+    def advance_robot(self, seconds: float) -> str:
+        """A decision executed ``seconds`` of robot time; returns whether rollout may go on."""
+        self.clock.advance(seconds)
+        return self.clock.rollout_state()
+
+    def rollout_state(self) -> str:
+        return self.clock.rollout_state()
+
+    def learner_state(self, groups: int) -> str:
+        return self.clock.learner_state(groups)
+
+    def resync_learner(self, groups: int) -> None:
+        self.clock.resync(groups)
+
+    def waited(self, side: str, seconds: float) -> None:
+        self.clock.waited(side, seconds)
+
+    def clock_snapshot(self) -> dict:
+        return self.clock.snapshot()
 
     def drain(self) -> tuple[list[dict], list[dict]]:
         out = (self.learner, self.rollout)
@@ -203,9 +234,11 @@ class RolloutService:
         self.robot_id = rollout_config.robot_id
         self.seed = seed + 1000 * self.robot_id
         self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self._weights,
-                                    seed=self.seed)
+                                    seed=self.seed, pace=self._pace)
         self._latencies: list[float] = []
         self._idle = 0.0
+        self._pace_wait = 0.0
+        self.budget_spent = False
         self._pending = None
         self._stop = threading.Event()
         self.episodes = 0
@@ -231,19 +264,43 @@ class RolloutService:
         self._idle += time.perf_counter() - t0
         return out
 
+    def _pace(self, seconds: float) -> bool:
+        """The robot clock after a decision: wait while a group ahead of the learner; True once the budget is spent.
+
+        The sim stands still while it waits, as a robot's time would not pass;
+        the wait is the clock's, not the method's idle time (``time/robot_pace_wait_s``).
+        """
+        import ray
+
+        state = ray.get(self.coordinator.advance_robot.remote(seconds))
+        t0 = time.perf_counter()
+        while state == WAIT and not self._stop.is_set():
+            time.sleep(0.005)
+            state = ray.get(self.coordinator.rollout_state.remote())
+        if (waited := time.perf_counter() - t0) > 1e-3:
+            self._pace_wait += waited
+            self.coordinator.waited.remote("rollout", waited)
+        self.budget_spent = self.budget_spent or state == DONE
+        return self.budget_spent
+
     def run(self, max_episodes: int | None = None) -> int:
         """Episodes until stopped (or ``max_episodes`` by this actor); returns how many it started."""
         import ray
 
         pending = None
         while not self._stop.is_set() and (max_episodes is None or self.episodes < max_episodes):
+            if self.budget_spent or ray.get(self.coordinator.rollout_state.remote()) == DONE:
+                break
             k = ray.get(self.coordinator.claim_episode.remote(self.robot_id))
             if k is None:
                 break
-            self._idle, self._latencies = 0.0, []
+            self._idle, self._latencies, self._pace_wait = 0.0, [], 0.0
             self.episodes += 1
             try:
                 ep, stats = self.worker.run_episode(self.seed + k)
+            except BudgetSpent:  # the robot's time is up: the unfinished episode is not recorded
+                self.coordinator.episode_cut.remote(self.robot_id, k)
+                break
             except Exception as e:  # the operator or env raised: drop the episode, go on
                 reason = f"{type(e).__name__}: {e}"
                 log.error("rollout: robot %d episode %d (seed %d) dropped: %s", self.robot_id, k, self.seed + k, reason)
@@ -256,7 +313,7 @@ class RolloutService:
             pending = self.replay.add_episode.remote(ep)
             self._idle += time.perf_counter() - t0
             report = asdict(stats)
-            report.update(idle_s=self._idle, sync_latency_s=float(np.mean(self._latencies)) if self._latencies else None,
+            report.update(idle_s=self._idle, pace_wait_s=self._pace_wait, sync_latency_s=float(np.mean(self._latencies)) if self._latencies else None,
                           robot_id=self.robot_id, time=time.time(), autonomous=stats.autonomous_success, episode=k)
             self.coordinator.push_rollout.remote(report)
         if pending is not None:

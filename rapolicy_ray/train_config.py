@@ -90,6 +90,10 @@ class TrainConfig:
     mode: str = "concurrent"
     #: Name of the SPEC §5 variant this config is (rapolicy_ray.variants); tags the MLflow run.
     variant: str = "rapolicy"
+    #: The paced robot clock (SPEC §8): robot seconds per update group, enforced both ways (None: free running).
+    robot_seconds_per_group: float | None = 2.0
+    #: Extra wall seconds the learner sleeps after each group: a slower machine on purpose (tests, benchmarks).
+    learner_slowdown_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -100,10 +104,14 @@ class TrainConfig:
             raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
                              f"{self.rollout_max_restarts} and {self.learner_max_failures}")
         positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]
-        positive += [(n, v) for n in ("replay_capacity", "sft_demos") if (v := getattr(self, n)) is not None]
+        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group")
+                     if (v := getattr(self, n)) is not None]
+
         bad = [f"{n}={v}" for n, v in positive if not v > 0]
         if bad:
             raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")
+        if self.learner_slowdown_s < 0:
+            raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
         if self.learner.batch_size % self.learner_workers:
             raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
                              "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")

@@ -87,8 +87,28 @@ def _wait_for_data(replay, coordinator, batch_size: int) -> float:
     return time.perf_counter() - t0
 
 
+def _pace(coordinator, groups: int) -> tuple[bool, float]:
+    """The robot clock before a group (SPEC §8): (budget covered, wall seconds waited for robot time)."""
+    import ray
+
+    from ..clock import DONE, WAIT
+
+    t0 = time.perf_counter()
+    state = ray.get(coordinator.learner_state.remote(groups))
+    while state == WAIT:
+        if ray.get(coordinator.should_stop.remote()):
+            break
+        time.sleep(0.005)
+        state = ray.get(coordinator.learner_state.remote(groups))
+    waited = time.perf_counter() - t0
+    if waited > 1e-3:
+        coordinator.waited.remote("learner", waited)
+    return state == DONE, waited
+
+
 def _start_learner(config: dict, rank: int) -> Learner:
     """This worker's learner on its device, from the last checkpoint or rank 0's fresh parameters; says so."""
+    import ray
     import ray.train.torch
 
     device = ray.train.torch.get_device()  # the CPU without use_gpu: then nothing moves
@@ -98,6 +118,8 @@ def _start_learner(config: dict, rank: int) -> Learner:
     restored = _restore(learner)
     if not restored:
         learner.broadcast_parameters()
+    if rank == 0:
+        ray.get(config["coordinator"].resync_learner.remote(learner.groups))  # a restored learner goes on in step
     # The pid lets an operator (or a fault test) find this worker; restored_from shows a group restart.
     config["coordinator"].push_learner.remote({"learner/started": rank, "learner/pid": os.getpid(),
                                                "learner/device": str(device), "time": time.time(),
@@ -122,10 +144,13 @@ def train_loop_per_worker(config: dict) -> None:
     every = config["checkpoint_every"]
     metrics: dict = {}
     bad: list[str] = []
+    slowdown = config.get("slowdown_s", 0.0)
     while True:
-        stop = False
+        stop, paced_wait = False, 0.0
         if rank == 0:
             stop = ray.get(coordinator.should_stop.remote()) or (max_groups is not None and learner.groups >= max_groups)
+            if not stop:
+                stop, paced_wait = _pace(coordinator, learner.groups)
         if _broadcast_flag(stop, world, device):
             break
         t0 = time.perf_counter()
@@ -149,9 +174,12 @@ def train_loop_per_worker(config: dict) -> None:
             break
         if rank == 0 and metrics["learner/actor_updated"]:
             ray.get(store.publish.remote(learner.groups, learner.actor_numpy_state()))
+        if slowdown:
+            time.sleep(slowdown)  # a slower machine, on purpose (the pacing test and benchmark)
         t4 = time.perf_counter()
         metrics.update({"time/group_s": t4 - t0, "time/sample_s": t2 - t1, "time/publish_s": t4 - t3,
-                        "time/learner_wait_s": wait, "learner/world_size": world})
+                        "time/learner_wait_s": wait, "time/learner_pace_wait_s": paced_wait,
+                        "learner/world_size": world})
         if rank == 0:
             metrics.update({f"replay/{k}_size": v for k, v in (("online", sizes["online_size"]),
                                                                ("demo", sizes["demo_size"]))})

@@ -21,6 +21,13 @@ from ..replay.schema import Episode
 
 #: Returns (version, actor state dict of numpy arrays) when a version newer than the argument exists.
 WeightSource = Callable[[int], "tuple[int, dict] | None"]
+#: Told the robot seconds of each executed decision; waits while the robot is ahead of the learner
+#: (the paced clock, SPEC §8) and returns True once the robot-time budget is spent.
+Pace = Callable[[float], bool]
+
+
+class BudgetSpent(Exception):
+    """The robot-time budget ran out inside an episode: the unfinished episode is not recorded."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,8 @@ class EpisodeStats:
     policy_versions: list[int] = field(default_factory=list)
     operator_steps: int = 0
     prompt: int = 0
+    #: Why the operator took over, one entry per take-over (SimulatedOperator.reasons).
+    takeovers: list[str] = field(default_factory=list)
 
     @property
     def autonomous_success(self) -> bool:
@@ -66,13 +75,18 @@ class EpisodeStats:
         return self.success and not self.intervened
 
 
+def takeover_reasons(operator) -> list[str]:
+    """The operator's take-over reasons this episode (none for an operator that keeps no reasons)."""
+    return list(getattr(operator, "reasons", []))
+
+
 class RolloutWorker:
     def __init__(self, env, policy, operator, config: RolloutConfig | None = None,
                  weights: WeightSource | None = None, sink: Callable[[Episode], None] | None = None,
-                 seed: int = 0):
+                 seed: int = 0, pace: Pace | None = None):
         self.env, self.policy, self.operator = env, policy, operator
         self.config = config or RolloutConfig()
-        self.weights, self.sink = weights, sink
+        self.weights, self.sink, self.pace = weights, sink, pace
         self.rng = np.random.default_rng(seed)
         self.version = 0
         self.weight_updates = 0
@@ -132,7 +146,10 @@ class RolloutWorker:
                 if lag > 0:
                     time.sleep(lag)
             feats, obs = next_feats, r.obs
-            if r.terminated or r.truncated:
+            ended = r.terminated or r.truncated
+            if self.pace is not None and self.pace(r.n_steps * period) and not ended:
+                raise BudgetSpent(f"robot-time budget spent at control step {steps} of the episode (seed {seed})")
+            if ended:
                 break
         arrays = {k: np.asarray(v) for k, v in rec.items()}
         ep = Episode(**arrays, task_id=cfg.task_id, robot_id=cfg.robot_id, success=bool(r.info["success"]),
@@ -140,7 +157,8 @@ class RolloutWorker:
         stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
                              len(arrays["step"]), steps * period, time.perf_counter() - t0,
                              sorted(set(int(v) for v in arrays["policy_version"])),
-                             int(arrays["intervened"].sum()), int(r.info.get("prompt", 0)))
+                             int(arrays["intervened"].sum()), int(r.info.get("prompt", 0)),
+                             takeover_reasons(self.operator))
         if self.sink is not None:
             self.sink(ep)
         return ep, stats
