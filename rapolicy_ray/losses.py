@@ -32,8 +32,10 @@ class LossConfig:
     beta: float = 0.5
     #: Clip of the log weight: w = exp(clip(A / beta, -c, c)).
     weight_clip: float = 3.0
-    #: Std of the Gaussian likelihood (and of the rollout's exploration noise), normalised units.
+    #: Std of the Gaussian likelihood, normalised units: the rollout's exploration noise (TrainConfig checks they match).
     sigma: float = 0.1
+    #: Likelihood of a recorded entry at the action bound as the clipped Gaussian's mass there (eq. 4, censored).
+    clip_aware: bool = True
     #: EMA rate of the target networks V' and Q'.
     ema: float = 0.005
 
@@ -78,14 +80,26 @@ def advantage_weights(q_min_target: torch.Tensor, v: torch.Tensor, beta: float, 
     return torch.exp(torch.clamp(adv / beta, -clip, clip))
 
 
-def gaussian_log_prob(behaviour_chunk: torch.Tensor, predicted_chunk: torch.Tensor, sigma: float) -> torch.Tensor:
+def gaussian_log_prob(behaviour_chunk: torch.Tensor, predicted_chunk: torch.Tensor, sigma: float,
+                      mask: torch.Tensor | None = None, clip_aware: bool = False) -> torch.Tensor:
     """Eq. (4): log p(a^b | s, z) = -1/2 e^T Sigma^-1 e - 1/2 log det(2 pi Sigma), Sigma = sigma^2 I.
 
-    e = a^b - F_theta(s, z) over the whole (H, A) chunk; returns (B,).
+    e = a^b - F_theta(s, z) over the chunk's (H, A) entries; returns (B,).
+    ``mask`` (B, H): only the steps that ran count (a chunk's steps after the
+    episode ended were never executed). ``clip_aware``: the robot executed
+    clip(F + eps, -1, 1), so a recorded entry at the bound has the likelihood
+    P(F + eps >= 1) (or <= -1), the censored Gaussian, instead of the density
+    at the bound, which would pull a saturated F back inside every update.
     """
-    e = (behaviour_chunk - predicted_chunk).flatten(1)
-    n = e.shape[1]
-    return -0.5 * (e ** 2).sum(1) / sigma ** 2 - 0.5 * n * math.log(2 * math.pi * sigma ** 2)
+    e = behaviour_chunk - predicted_chunk
+    dens = -0.5 * e ** 2 / sigma ** 2 - 0.5 * math.log(2 * math.pi * sigma ** 2)
+    if clip_aware:
+        upper, lower = behaviour_chunk >= 1.0 - 1e-6, behaviour_chunk <= -1.0 + 1e-6
+        dens = torch.where(upper, torch.special.log_ndtr((predicted_chunk - 1.0) / sigma), dens)
+        dens = torch.where(lower, torch.special.log_ndtr((-1.0 - predicted_chunk) / sigma), dens)
+    if mask is not None:
+        dens = dens * mask[..., None].to(dens.dtype)
+    return dens.flatten(1).sum(1)
 
 
 def actor_loss(weights: torch.Tensor, log_prob: torch.Tensor) -> torch.Tensor:
@@ -106,13 +120,18 @@ def predicted_action_q_target(chunk_return: torch.Tensor, done: torch.Tensor, q_
     return q_target(chunk_return, done, q_min_next_target, chunk_discount)
 
 
-def chunk_sq_error(predicted_chunk: torch.Tensor, behaviour_chunk: torch.Tensor) -> torch.Tensor:
-    """Mean squared error per chunk over its (H, A) entries: (B,)."""
-    return ((predicted_chunk - behaviour_chunk) ** 2).flatten(1).mean(1)
+def chunk_sq_error(predicted_chunk: torch.Tensor, behaviour_chunk: torch.Tensor,
+                   mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean squared error per chunk over its (H, A) entries, only the steps that ran where ``mask`` (B, H): (B,)."""
+    sq = (predicted_chunk - behaviour_chunk) ** 2
+    if mask is None:
+        return sq.flatten(1).mean(1)
+    m = mask[..., None].to(sq.dtype).expand_as(sq)
+    return (sq * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1.0)
 
 
 def flow_matching_actor_loss(weights: torch.Tensor, predicted_clean: torch.Tensor,
-                             behaviour_chunk: torch.Tensor) -> torch.Tensor:
+                             behaviour_chunk: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
     """Ablation actor loss (paper: "Flow-Matching Updates", ALOE): L = E[w_t ||a_hat(x_tau, tau) - a_t^b||^2].
 
     The advantage-weighted flow-matching objective in the actor's
@@ -122,10 +141,11 @@ def flow_matching_actor_loss(weights: torch.Tensor, predicted_clean: torch.Tenso
     weights w_t are eqs. (5)-(6), detached. ||.||^2 is averaged over the chunk's
     entries, as in SFT, so w = 1 gives the SFT loss.
     """
-    return (weights.detach() * chunk_sq_error(predicted_clean, behaviour_chunk)).mean()
+    return (weights.detach() * chunk_sq_error(predicted_clean, behaviour_chunk, mask)).mean()
 
 
-def bc_loss(predicted_clean: torch.Tensor, behaviour_chunk: torch.Tensor, is_demo: torch.Tensor) -> torch.Tensor:
+def bc_loss(predicted_clean: torch.Tensor, behaviour_chunk: torch.Tensor, is_demo: torch.Tensor,
+            mask: torch.Tensor | None = None) -> torch.Tensor:
     """HG-DAgger (Kelly et al. 2019) behaviour cloning: the SFT flow-matching loss on demo-buffer rows only.
 
     E_{rows with is_demo}[||a_hat(x_tau, tau) - a_t^b||^2] (interventions and
@@ -133,8 +153,8 @@ def bc_loss(predicted_clean: torch.Tensor, behaviour_chunk: torch.Tensor, is_dem
     no critic. Rows with is_demo False contribute nothing, to the value or the
     gradient; with no demo row the loss is 0 (the learner skips such a batch).
     """
-    mask = is_demo.detach().float()
-    return (mask * chunk_sq_error(predicted_clean, behaviour_chunk)).sum() / mask.sum().clamp(min=1.0)
+    rows = is_demo.detach().float()
+    return (rows * chunk_sq_error(predicted_clean, behaviour_chunk, mask)).sum() / rows.sum().clamp(min=1.0)
 
 
 @torch.no_grad()

@@ -39,6 +39,7 @@ from ..losses import (LossConfig, actor_loss, advantage_weights, bc_loss, ema_up
                       predicted_action_q_target, q_loss, q_target, v_loss)
 from ..policy.actor import FlowActor, flow_matching_loss, flow_matching_prediction
 from .critic import Critic, CriticConfig, make_target
+from .instruments import critic_instruments, latent_spread, monte_carlo_return, valid_steps, weight_instruments
 
 
 #: Valid ``LearnerConfig.actor_objective`` values: the method, then the SPEC §5 comparisons.
@@ -189,6 +190,14 @@ class Learner:
                     dist.broadcast(p.data, 0)
         self.refresh_frozen_actor()
 
+    def prepare(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Mark the chunk steps that ran (``valid``) and zero the rest: after an episode ended, a chunk's
+        remaining steps hold an unexecuted proposal, which neither the chunk encoder nor a likelihood may see."""
+        if "step" in b and "length" in b:
+            b["valid"] = valid_steps(b["step"], b["length"], self.chunk_len)
+            b["actions"] = b["actions"] * b["valid"][..., None].to(b["actions"].dtype)
+        return b
+
     # -- one step each ----------------------------------------------------------
     def bootstrap_target(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
         """y_Q, detached: from V'(s_{t+1}) (eq. 1), or from min Q'(s_{t+1}, a_hat_{t+1}) ("predicted-action")."""
@@ -223,19 +232,32 @@ class Learner:
         """The configured actor loss on one batch, with its metrics."""
         cfg = self.config
         f, p, a = b["features"], b["proprio"], b["actions"]
+        mask = b.get("valid")
         if cfg.actor_objective == "bc":
             a_hat = flow_matching_prediction(self.actor, f, p, a, self.generator, steps=cfg.flow_steps)
-            return bc_loss(a_hat, a, b["is_demo"]), {"actor/demo_fraction": float(b["is_demo"].mean())}
+            return bc_loss(a_hat, a, b["is_demo"], mask), {"actor/demo_fraction": float(b["is_demo"].mean())}
         with torch.no_grad():
-            w = advantage_weights(self.target.q_min(f, p, a), self.critic.v(f, p), cfg.losses.beta,
-                                  cfg.losses.weight_clip)
+            q_min, v = self.target.q_min(f, p, a), self.critic.v(f, p)
+            w = advantage_weights(q_min, v, cfg.losses.beta, cfg.losses.weight_clip)
+        metrics = {"actor/weight_mean": float(w.mean()), **self.instruments(b, q_min - v, w, v)}
         if cfg.actor_objective == "flow-matching":
-            loss = flow_matching_loss(self.actor, f, p, a, self.generator, weights=w, steps=cfg.flow_steps)
-            return loss, {"actor/weight_mean": float(w.mean())}
+            loss = flow_matching_loss(self.actor, f, p, a, self.generator, weights=w, steps=cfg.flow_steps, mask=mask)
+            return loss, metrics
         pred = self.actor.sample(f, p, b["latents"], cfg.flow_steps)
-        loss = actor_loss(w, gaussian_log_prob(a, pred, cfg.losses.sigma))
-        return loss, {"actor/weight_mean": float(w.mean()),
-                      "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}
+        loss = actor_loss(w, gaussian_log_prob(a, pred, cfg.losses.sigma, mask, cfg.losses.clip_aware))
+        return loss, {**metrics, "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}
+
+    def instruments(self, b: dict[str, torch.Tensor], adv: torch.Tensor, w: torch.Tensor,
+                    v: torch.Tensor) -> dict[str, float]:
+        """The critic's and the weights' instruments on this actor batch (learner.instruments)."""
+        if not all(k in b for k in ("is_demo", "intervened", "success", "step", "length")):
+            return {}  # a hand-made batch without the replay's bookkeeping columns
+        cfg = self.config.losses
+        is_demo, success = b["is_demo"].bool(), b["success"].bool()
+        out = weight_instruments(adv, w, cfg.beta, cfg.weight_clip, is_demo, b["intervened"].bool().any(1), success)
+        mc = monte_carlo_return(b["step"], b["length"], success, cfg.gamma_step)
+        out.update(critic_instruments(v, mc, ~is_demo))
+        return out
 
     def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float] | None:
         """One actor update; None (no update) for behaviour cloning on a batch without demo rows on any rank."""
@@ -271,17 +293,23 @@ class Learner:
         if cfg.trains_critic:
             self.critic.train()
             for i in range(cfg.critic_updates):
-                for k, v in self.critic_step(to_torch({k: b[i] for k, b in batches.items()}, self.device)).items():
+                batch = self.prepare(to_torch({k: b[i] for k, b in batches.items()}, self.device))
+                for k, v in self.critic_step(batch).items():
                     metrics.setdefault(k, []).append(v)
         # Behaviour cloning has no critic to wait for.
         acted = not cfg.trains_critic or self.critic_steps >= cfg.critic_warmup
         if acted:
             self.actor.train()
             for i in range(cfg.critic_updates, need):
-                step = self.actor_step(to_torch({k: b[i] for k, b in batches.items()}, self.device))
+                batch = self.prepare(to_torch({k: b[i] for k, b in batches.items()}, self.device))
+                step = self.actor_step(batch)
                 for k, v in (step or {}).items():
                     metrics.setdefault(k, []).append(v)
             self.actor.eval()
+            if cfg.actor_updates:  # the actor's spread over z at replay states, once a group
+                metrics["actor/latent_spread"] = [latent_spread(self.actor, batch["features"][:32],
+                                                                batch["proprio"][:32], cfg.flow_steps,
+                                                                generator=torch.Generator().manual_seed(self.groups))]
             acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows
             self.refresh_frozen_actor()
         self.groups += 1
