@@ -274,6 +274,17 @@ def _add_online_commands(sub) -> None:
     a.add_argument("--quiet", action="store_true", help="no per-rollout lines")
     a.set_defaults(func=_values)
 
+    g = sub.add_parser("diagnose", help="a run's instruments (critic vs Monte-Carlo return, weights, operator) as a PNG")
+    g.add_argument("run_dir", help="a finished run's directory (holds summary.json)")
+    g.add_argument("--out", default=None, help="PNG path (default <run dir>/instruments.png)")
+    g.set_defaults(func=_diagnose)
+
+
+def _diagnose(args) -> None:
+    from .diagnose import instrument_figure
+
+    print(instrument_figure(args.run_dir, args.out))
+
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)

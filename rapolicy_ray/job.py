@@ -262,6 +262,11 @@ def _finish(s: Start, o: Outcome) -> dict:
                "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
                "episodes_history": o.history}
     write_json(run / "summary.json", summary)
+    if cfg.mode == "concurrent":
+        from .diagnose import instrument_figure
+
+        t.flush()
+        artefacts.append(instrument_figure(run))
     for path in artefacts:
         t.artifact(path)
     t.finish()

@@ -147,3 +147,26 @@ def test_takeover_near_the_socket_corrects_in_place(state_env):
             break
     assert info["success"]
     assert max(heights) < seat_z + LOW_HOVER + 0.01 < CARRY_Z
+
+
+@pytest.mark.parametrize("risk_height, takes_over", [(0.012, True), (0.002, False)])
+def test_misaligned_plug_above_the_socket_is_a_risk_only_within_risk_height(state_env, risk_height, takes_over):
+    """The operator's rule: 5 mm off the hole's axis, 5-12 mm above the socket, is "about to fail" for an eager
+    operator (the default) and not for one that waits until contact is near (the policy may still correct)."""
+    from rapolicy_ray.experts.operator import OperatorConfig, SimulatedOperator
+
+    env = state_env("plug-charger")
+    env.reset(seed=3)
+    op = SimulatedOperator(env, OperatorConfig(risk_height=risk_height), seed=3)
+    expert = op.expert
+    for _ in range(100):  # the expert brings the prong down over the hole, to about 8 mm above the socket
+        if expert.phase_name == "lower" and env.task.alignment(env.sim)[0] > -0.016:
+            break
+        env.step(expert.act())
+    env.step(np.array([0.005 / env.config.pos_limit, 0, 0, 0, 1], np.float32))  # the policy's 5 mm slip
+    depth, xy, _, _ = env.task.alignment(env.sim)
+    assert -0.012 < depth < -0.002 and xy > 0.003, (depth, xy)
+    op.begin_decision()
+    _, by_operator = op.act(np.zeros(5, np.float32))
+    assert by_operator == takes_over
+    assert op.reasons == (["plug misaligned near the socket"] if takes_over else [])

@@ -119,3 +119,45 @@ def test_actor_loss_pulls_the_stored_latent_prediction_harder_for_higher_advanta
     err1 = ((actor.sample(s, p, z, 1) - a_b) ** 2).flatten(1).sum(1).detach()
     gain = (err0 - err1) / err0
     assert gain[0] > 0.2 and gain[0] > 5 * gain[1].abs(), gain
+
+
+def test_likelihood_ignores_the_steps_after_the_episode_ended():
+    from rapolicy_ray.learner.instruments import valid_steps
+
+    a_b, pred = torch.zeros(2, 5, 3), torch.zeros(2, 5, 3, requires_grad=True)
+    step, length = torch.tensor([0, 10]), torch.tensor([100, 12])  # the second chunk: 2 of 5 steps ran
+    mask = valid_steps(step, length, 5)
+    assert mask.sum(1).tolist() == [5, 2]
+    moved = a_b.clone()
+    moved[1, 2:] = 0.7  # the unexecuted proposal after the end
+    assert torch.equal(gaussian_log_prob(moved, pred, 0.1, mask), gaussian_log_prob(a_b, pred, 0.1, mask))
+    gaussian_log_prob(moved, pred, 0.1, mask).sum().backward()
+    assert pred.grad[1, 2:].abs().sum() == 0 and pred.grad[0].abs().sum() == 0  # a_b = pred on the valid steps
+
+
+def test_clip_aware_likelihood_does_not_pull_a_saturated_action_back_inside():
+    """The robot ran clip(F + eps): a recorded 1.0 says F + eps >= 1; the density at 1 would drag F = 1.2 down."""
+    a_b = torch.ones(1, 1, 1)
+    pred = torch.full((1, 1, 1), 1.2, requires_grad=True)
+    gaussian_log_prob(a_b, pred, 0.1).sum().backward()
+    assert pred.grad.item() < 0  # plain Gaussian: ascent moves F towards 1
+    pred.grad = None
+    gaussian_log_prob(a_b, pred, 0.1, clip_aware=True).sum().backward()
+    assert pred.grad.item() > 0  # censored: more mass beyond the bound, F stays out
+    inside = torch.full((1, 1, 1), 0.3)
+    assert torch.equal(gaussian_log_prob(inside, pred, 0.1, clip_aware=True), gaussian_log_prob(inside, pred, 0.1))
+
+
+def test_instruments_monte_carlo_return_and_effective_sample_size():
+    from rapolicy_ray.learner.instruments import monte_carlo_return, weight_instruments
+
+    g = monte_carlo_return(torch.tensor([95, 0, 40]), torch.tensor([100, 100, 60]), torch.tensor([1.0, 1.0, 0.0]), 0.99)
+    assert torch.allclose(g, torch.tensor([10 * 0.99 ** 4, 10 * 0.99 ** 99, 0.0]))
+    adv = torch.tensor([0.0, 0.0, 0.0, 0.0])
+    flags = torch.tensor([True, False, True, False])
+    m = weight_instruments(adv, torch.ones(4), 0.5, 3.0, flags, ~flags, flags)
+    assert m["actor/weight_ess"] == pytest.approx(1.0) and m["actor/weight_clip_share"] == 0.0
+    m = weight_instruments(torch.tensor([5.0, 0, 0, 0]), torch.tensor([20.0, 1, 1, 1]), 0.5, 3.0, flags, ~flags, flags)
+    assert m["actor/weight_ess"] == pytest.approx(23 ** 2 / (4 * 403)) and m["actor/weight_clip_share"] == 0.25
+    assert m["actor/weight_mean_demo"] == pytest.approx(10.5) and m["actor/weight_mean_operator"] == 1.0
+    assert "actor/weight_mean_own" not in m  # every row here is demo or operator: left out, not NaN

@@ -28,6 +28,9 @@ class Expert:
 
     #: Phase names in order; progress counts through them.
     phases: tuple[str, ...] = ()
+    #: How far above its goal (m) a misaligned approach counts as about to fail (the operator's risk rule;
+    #: plug-charger); set from ``OperatorConfig.risk_height``.
+    risk_height: float = 0.012
 
     def __init__(self, env: ManipulationEnv, noise: float = 0.0, seed: int | None = None):
         if noise < 0:

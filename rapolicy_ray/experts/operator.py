@@ -41,13 +41,16 @@ class OperatorConfig:
     watch_risk: bool = True
     #: Std of the operator's own action noise (normalised units): an imperfect person.
     noise: float = 0.0
+    #: Height (m) above the goal within which a misaligned approach is "about to fail" (plug-charger's risk);
+    #: small: the operator waits until contact is near, leaving the policy room to correct itself.
+    risk_height: float = 0.012
 
     def __post_init__(self) -> None:
         if self.patience < 1 or self.takeover_steps < 1:
             raise ValueError("OperatorConfig.patience and takeover_steps must be >= 1, "
                              f"got {self.patience} and {self.takeover_steps}")
-        if self.noise < 0 or self.min_progress < 0:
-            raise ValueError("OperatorConfig.noise and min_progress must be >= 0")
+        if self.noise < 0 or self.min_progress < 0 or self.risk_height < 0:
+            raise ValueError("OperatorConfig.noise, min_progress and risk_height must be >= 0")
 
 
 class Operator(Protocol):
@@ -81,6 +84,7 @@ class SimulatedOperator:
         self.env = env
         self.config = config or OperatorConfig()
         self.expert = make_expert(env, noise=self.config.noise, seed=seed)
+        self.expert.risk_height = self.config.risk_height
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:

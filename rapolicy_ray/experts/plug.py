@@ -30,7 +30,7 @@ class PlugExpert(PickPlaceExpert):
         if why:
             return why
         depth, xy, heading, _ = self.env.task.alignment(self.sim)
-        low = depth > -0.012  # prong tip within 12 mm above the socket's top
+        low = depth > -self.risk_height  # prong tip within risk_height above the socket's top
         if low and xy < 0.02 and (xy > 0.003 or heading > math.radians(8)) and depth < 0.005:
             return "plug misaligned near the socket"
         return ""

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Paced learning runs (SPEC §8), at most PARALLEL (2) `rapolicy train` processes on the machine at once
+# (runs started elsewhere count). Each line of the job file:  NAME TASK SEED ARGS...  (ARGS go to
+# `rapolicy train`). Each run has its own MLflow sqlite store (ROOT/NAME/mlflow.db): concurrent first
+# writers of one sqlite file race on MLflow's schema migration. A finished run (summary.json) is skipped.
+set -u
+JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLEL=${PARALLEL:-2}
+mkdir -p "$ROOT"
+run() {
+  name=$1 task=$2 seed=$3; shift 3
+  [ -f "$ROOT/$name/run/summary.json" ] && { echo "skip $name"; return; }
+  rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
+  MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
+    --budget-minutes 90 --sft-checkpoint "runs/sft-state/$task/policy" --run-dir "$ROOT/$name/run" \
+    --mlflow-uri "sqlite:///$PWD/$ROOT/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
+  echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
+}
+grep -v '^#' "$JOBS" | grep . | while read -r line; do
+  while [ "$(pgrep -fc 'bin/rapolicy train')" -ge "$PARALLEL" ]; do sleep 5; done
+  run $line &
+  sleep 20  # let it start (and count) before the next check
+done
+wait
