@@ -150,7 +150,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
     # a real-sized actor and the debug critic; what the learning check and the simulated comparisons run.
     "state": TrainConfig(
         policy_preset="state",
-        budget=Budget(online_minutes=5.0),
+        budget=Budget(online_minutes=None, robot_minutes=30.0),  # paced (SPEC §8): robot time is the budget
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200,
                               actor_lr=1e-4),  # 3e-4: same mean, far wider spread between runs (RESULTS.md §4)
         shard_rows=2048, eval_trials=50, sft_demos=10),

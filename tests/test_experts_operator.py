@@ -170,3 +170,20 @@ def test_misaligned_plug_above_the_socket_is_a_risk_only_within_risk_height(stat
     _, by_operator = op.act(np.zeros(5, np.float32))
     assert by_operator == takes_over
     assert op.reasons == (["plug misaligned near the socket"] if takes_over else [])
+
+
+def test_an_operator_with_a_take_over_limit_stops_rescuing(state_env):
+    env = state_env("plug-charger")
+    counts = {}
+    for limit in (None, 1):
+        op = SimulatedOperator(env, OperatorConfig(max_takeovers=limit), seed=0)
+        takeovers, successes = [], 0
+        for seed in range(4):
+            # A policy that pushes the plug sideways every step: the operator must step in again and again.
+            info, _ = run_expert(env, seed, operator=op,
+                                 policy=lambda e: np.tile(np.array([[0.4, 0.3, -0.2, 0.0, 1.0]], np.float32), (5, 1)))
+            takeovers.append(op.takeovers)
+            successes += bool(info["success"])
+        counts[limit] = (takeovers, successes)
+    assert max(counts[1][0]) == 1 and min(counts[None][0]) >= 2, counts
+    assert counts[1][1] == 0, counts  # left alone after its one rescue, the pushing policy fails

@@ -1,11 +1,12 @@
-"""A learning check (seeded, not timed): online RAPolicy beats its SFT start on a debug-sized task.
+"""A learning check (seeded, not timed): online RAPolicy beats its SFT start by 20 points in 20 robot minutes.
 
 State-only plug-charger (no rendering), the `state` policy fine-tuned on 10 expert
-demonstrations, then online RAPolicy with the simulated operator on a real
-local Ray for 600 update groups (a budget in updates, not minutes, so a slower
-machine runs the same learning); both evaluated on the same 50 unseen seeds.
-The margin asked for (5 more successes in 50) is well inside what was seen
-(docs/RESULTS.md §4), and well outside evaluation noise at the SFT start's rate.
+demonstrations, then online RAPolicy with the simulated operator on a real local
+Ray, on the paced robot clock (SPEC §8: 2 robot seconds per update group, so a
+slower machine runs the same learning, only slower); both evaluated on the same
+50 unseen seeds. The margin asked for (10 more successes in 50: 20 points) sits
+below what the same 30-minute runs reached (docs/RESULTS.md §6) and far outside
+the evaluation noise at the SFT start's rate.
 """
 
 import pytest
@@ -16,9 +17,12 @@ from rapolicy_ray.train_config import Budget, train_preset
 
 @pytest.mark.learning
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
-    cfg = train_preset("state").replace(task="plug-charger", seed=0, budget=Budget(online_minutes=15.0, groups=600))
+    cfg = train_preset("state").replace(task="plug-charger", seed=0,
+                                        budget=Budget(online_minutes=25.0, robot_minutes=20.0))
     s = train(cfg, tmp_path / "run", experiment="learning-check", progress=False, log=lambda *a: None)
     print(f"learning check: SFT {s['sft_success']} -> RAPolicy {s['final_success']} "
-          f"({s['episodes']} episodes, {s['groups']} groups)")
-    assert s["groups"] >= 600, "the budget in groups was not reached within the 15-minute ceiling"
-    assert s["final_success"][0] >= s["sft_success"][0] + 5
+          f"({s['episodes']} episodes, {s['groups']} groups, {s['robot_s'] / 60:.1f} robot minutes)")
+    assert s["robot_s"] >= 20 * 60, "the robot-minute budget was not reached within the 25-minute wall ceiling"
+    # Paced: the groups follow from the robot time, whatever this machine's speed.
+    assert abs(s["groups"] - (20 * 60 - s["pace"]["origin_s"]) / 2.0) <= 1
+    assert s["final_success"][0] >= s["sft_success"][0] + 10

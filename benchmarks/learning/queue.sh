@@ -8,7 +8,9 @@ JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLE
 mkdir -p "$ROOT"
 run() {
   name=$1 task=$2 seed=$3; shift 3
-  [ -f "$ROOT/$name/run/summary.json" ] && { echo "skip $name"; return; }
+  [ -f "$ROOT/$name/run/summary.json" ] && { echo "skip $name (finished)"; return; }
+  # A live `rapolicy train` on this run directory: another queue runs it.
+  pgrep -f -- "--run-dir $ROOT/$name/run " > /dev/null && { echo "skip $name (running)"; return; }
   rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
   MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
     --budget-minutes 90 --sft-checkpoint "runs/sft-state/$task/policy" --run-dir "$ROOT/$name/run" \

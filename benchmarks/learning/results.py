@@ -34,7 +34,9 @@ TABLE_VARIANTS = "sft,rapolicy,hg-dagger,flow-matching-actor,predicted-action-ta
 TABLE_ORDER = ("sft", "rapolicy", "hg-dagger", "flow-matching-actor", "predicted-action-target", "flow-steps-2",
                "flow-steps-3")
 ABLATION = ("rapolicy", "flow-steps-2", "flow-steps-3", "predicted-action-target", "flow-matching-actor")
-COMMON = "--preset state --quiet"
+# Section 5 was measured free running, before the paced clock (SPEC §8) existed; it stays reproducible as it was.
+# The paced comparisons are section 6 (benchmarks/learning/paced.py).
+COMMON = "--preset state --quiet --set robot_seconds_per_group=none"
 #: (experiment, sweep arguments), run in this order: seed 0 of every task first, extra seeds last.
 SWEEPS = (
     ("sim-table", f"--tasks plug-charger --variants {TABLE_VARIANTS},flow-steps-2,flow-steps-3 --seeds 0 "

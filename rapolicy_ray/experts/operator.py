@@ -41,11 +41,16 @@ class OperatorConfig:
     watch_risk: bool = True
     #: Std of the operator's own action noise (normalised units): an imperfect person.
     noise: float = 0.0
+    #: Take-overs per episode at most (None: every time the rule fires); after them the robot is on its own
+    #: and the episode can fail, as when a person stops rescuing a hopeless attempt.
+    max_takeovers: int | None = None
     #: Height (m) above the goal within which a misaligned approach is "about to fail" (plug-charger's risk);
     #: small: the operator waits until contact is near, leaving the policy room to correct itself.
     risk_height: float = 0.012
 
     def __post_init__(self) -> None:
+        if self.max_takeovers is not None and self.max_takeovers < 0:
+            raise ValueError(f"OperatorConfig.max_takeovers must be >= 0 (or None: no limit), got {self.max_takeovers}")
         if self.patience < 1 or self.takeover_steps < 1:
             raise ValueError("OperatorConfig.patience and takeover_steps must be >= 1, "
                              f"got {self.patience} and {self.takeover_steps}")
@@ -97,8 +102,12 @@ class SimulatedOperator:
         self.takeovers = 0
         self.reasons: list[str] = []
 
+    def _may_take_over(self) -> bool:
+        limit = self.config.max_takeovers
+        return self.config.enabled and (limit is None or self.takeovers < limit)
+
     def begin_decision(self) -> None:
-        if not self.config.enabled or self.active:
+        if not self._may_take_over() or self.active:
             return
         progress = self.expert.observed_progress()
         if progress > self.best + self.config.min_progress:
@@ -111,7 +120,7 @@ class SimulatedOperator:
     def act(self, proposed: np.ndarray) -> tuple[np.ndarray, bool]:
         if not self.config.enabled:
             return proposed, False
-        if not self.active and self.config.watch_risk:
+        if not self.active and self.config.watch_risk and self._may_take_over():
             why = self.expert.risk(self.memory)
             if why:
                 self._take_over(why, self.expert.observed_progress())
