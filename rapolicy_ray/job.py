@@ -78,6 +78,7 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
     ``resume``: go on with the stopped run in ``run_dir`` (its recorded config, SFT start, MLflow run, replay
     and last learner checkpoint); ``cfg`` may extend the budget, any other change is refused (rapolicy_ray.resume).
     """
+    cfg.check()
     record = None
     if resume:
         cfg, record = resume_job(run_dir, cfg, mlflow_uri, sft_checkpoint)
@@ -132,11 +133,13 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
                                        trials=cfg.eval_trials, progress=progress, log=log)
     checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
     policy = Policy.load(checkpoint, task=task)
+    if cfg.rollout.flow_steps not in (None, policy.config.actor.flow_steps):
+        sft_eval = None  # flow-steps-2/3: the start is measured with the Euler steps the variant acts with
     if sft_eval is None:
         chunk_len = make_env(task, render=False).task.chunk_len
         if policy.chunk_len != chunk_len:
             raise ValueError(f"SFT checkpoint makes chunks of {policy.chunk_len}, task {task!r} uses H = {chunk_len}")
-        sft_eval = evaluate(policy, task, cfg.eval_trials, progress=progress)
+        sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress)
     log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
     return checkpoint, policy, sft_eval
 

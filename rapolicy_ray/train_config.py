@@ -110,15 +110,19 @@ class TrainConfig:
         bad = [f"{n}={v}" for n, v in positive if not v > 0]
         if bad:
             raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")
-        if self.learner.losses.sigma != self.rollout.sigma and self.learner.actor_objective == "stored-latent":
-            raise ValueError(f"the likelihood's sigma (learner.losses.sigma={self.learner.losses.sigma}) and the rollout "
-                             f"noise (rollout.sigma={self.rollout.sigma}) are one value (SPEC §4): set both, e.g. "
-                             f"--set rollout.sigma={self.rollout.sigma} --set learner.losses.sigma={self.rollout.sigma}")
         if self.learner_slowdown_s < 0:
             raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
         if self.learner.batch_size % self.learner_workers:
             raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
                              "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")
+
+    def check(self) -> "TrainConfig":
+        """Checks across sections, once every override is applied (each ``--set`` alone re-validates its field)."""
+        if self.learner.losses.sigma != self.rollout.sigma and self.learner.actor_objective == "stored-latent":
+            raise ValueError(f"the likelihood's sigma (learner.losses.sigma={self.learner.losses.sigma}) and the rollout "
+                             f"noise (rollout.sigma={self.rollout.sigma}) are one value (SPEC §4): set both, e.g. "
+                             f"--set rollout.sigma={self.rollout.sigma} --set learner.losses.sigma={self.rollout.sigma}")
+        return self
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
