@@ -166,20 +166,21 @@ class Coordinator:
 
     def push_rollout(self, stats: dict) -> None:
         self.running[int(stats["robot_id"])] = None
-        self.clock.episode_finished(int(stats["decisions"]))
+        self.clock.episode_finished(int(stats.get("decisions", 0)))
         self.rollout.append(stats)
 
     # -- the robot clock (rapolicy_ray.clock) ---------------------------------------
     def advance_robot(self, seconds: float) -> str:
         """A decision executed ``seconds`` of robot time; returns whether rollout may go on."""
         self.clock.advance(seconds)
-        return self.clock.rollout_state()
+        return self.rollout_state()
 
     def rollout_state(self) -> str:
-        return self.clock.rollout_state()
+        # Stopped (another budget, an error, the driver): a robot waiting for the learner must not wait on.
+        return DONE if self.stopped else self.clock.rollout_state()
 
     def learner_state(self, groups: int) -> str:
-        return self.clock.learner_state(groups)
+        return DONE if self.stopped else self.clock.learner_state(groups)
 
     def resync_learner(self, groups: int) -> None:
         self.clock.resync(groups)

@@ -134,7 +134,8 @@ def test_learner_worker_killed_restarts_from_the_checkpoint_in_the_same_mlflow_r
     totals, fault = run_with(online, dims, kill)
     tracker.finish()
     groups = [int(m["learner/groups"]) for m in online.learner_history]
-    restart = next(i for i in range(1, len(groups)) if groups[i] <= groups[i - 1])
+    # The first group after the kill (on the paced clock a learner waiting for robot time may have lost none).
+    restart = next(i for i, m in enumerate(online.learner_history) if m["time"] > fault["killed_at"])
     restored = totals["learner_restored_from"]
     print(f"learner kill: pid {fault['pid']}, restored from {restored}, groups {groups[restart - 1]} -> "
           f"{groups[restart]}, final {totals['groups']}")
