@@ -32,9 +32,11 @@ bench: venv
 	$(BIN)/python benchmarks/env_speed.py
 	$(BIN)/python benchmarks/expert_success.py
 
-# docs/RESULTS.md section 5: the comparison sweeps (those not finished; hours from nothing), then the tables.
+# docs/RESULTS.md sections 5 and 6: the comparison sweeps and the paced runs (those not finished; hours from
+# nothing), then the tables and figures.
 results: venv
 	$(BIN)/python benchmarks/learning/results.py
+	$(BIN)/python benchmarks/learning/paced.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
