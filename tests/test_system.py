@@ -33,8 +33,12 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     rid = s["mlflow_run_id"]
     for key in ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
                 "rollout/success_rate", "rollout/intervention_rate", "robot_time/rollout/success_rate",
-                "replay/online_size", "eval/success_rate"):
+                "replay/online_size", "eval/success_rate",
+                # the instruments (issue 11): critic against the Monte-Carlo return, weights, actor, operator
+                "critic/v_mc_bias", "critic/adv_std", "actor/weight_ess", "actor/weight_mean_demo",
+                "actor/latent_spread", "operator/step_share", "time/learner_pace_wait_s"):
         assert client.get_metric_history(rid, key), key
+    assert (tmp_path / "run" / "instruments.png").stat().st_size > 10_000  # rapolicy diagnose's figure
     assert runs.iloc[0]["params.learner_workers"] == "2"
     # Artefacts beside the sqlite file, not in ./mlruns of whatever the working directory is.
     assert runs.iloc[0]["artifact_uri"].startswith((tmp_path / "artifacts").resolve().as_uri())
