@@ -6,11 +6,13 @@
 set -u
 JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLEL=${PARALLEL:-2}
 mkdir -p "$ROOT"
+skip() {  # finished (summary.json), or a live `rapolicy train` on its run directory (another queue runs it)
+  [ -f "$ROOT/$1/run/summary.json" ] && { echo "skip $1 (finished)"; return 0; }
+  pgrep -f -- "--run-dir $ROOT/$1/run " > /dev/null && { echo "skip $1 (running)"; return 0; }
+  return 1
+}
 run() {
   name=$1 task=$2 seed=$3; shift 3
-  [ -f "$ROOT/$name/run/summary.json" ] && { echo "skip $name (finished)"; return; }
-  # A live `rapolicy train` on this run directory: another queue runs it.
-  pgrep -f -- "--run-dir $ROOT/$name/run " > /dev/null && { echo "skip $name (running)"; return; }
   rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
   MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
     --budget-minutes 90 --sft-checkpoint "runs/sft-state/$task/policy" --run-dir "$ROOT/$name/run" \
@@ -18,6 +20,7 @@ run() {
   echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
 }
 grep -v '^#' "$JOBS" | grep . | while read -r line; do
+  skip ${line%% *} && continue
   while [ "$(pgrep -fc 'bin/rapolicy train')" -ge "$PARALLEL" ]; do sleep 5; done
   run $line &
   sleep 20  # let it start (and count) before the next check
