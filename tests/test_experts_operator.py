@@ -187,3 +187,20 @@ def test_an_operator_with_a_take_over_limit_stops_rescuing(state_env):
         counts[limit] = (takeovers, successes)
     assert max(counts[1][0]) == 1 and min(counts[None][0]) >= 2, counts
     assert counts[1][1] == 0, counts  # left alone after its one rescue, the pushing policy fails
+
+
+def test_a_slower_operator_moves_at_a_fraction_of_the_expert_and_keeps_its_gripper(state_env):
+    moves = {}
+    for speed in (1.0, 0.5):
+        env = state_env("pick-banana")
+        env.reset(seed=2)
+        op = SimulatedOperator(env, OperatorConfig(speed=speed), seed=2)
+        op.begin_decision()
+        op._take_over("test", op.expert.observed_progress())
+        action, by_operator = op.act(np.zeros(5, np.float32))
+        assert by_operator
+        moves[speed] = action
+    assert np.allclose(moves[0.5][:4], 0.5 * moves[1.0][:4]) and moves[0.5][4] == moves[1.0][4]
+    assert np.abs(moves[1.0][:3]).max() > 0.1  # the expert was moving, so the scale shows
+    with pytest.raises(ValueError, match="speed must be in"):
+        OperatorConfig(speed=0.0)

@@ -41,6 +41,9 @@ class OperatorConfig:
     watch_risk: bool = True
     #: Std of the operator's own action noise (normalised units): an imperfect person.
     noise: float = 0.0
+    #: Speed of the operator's corrections against the scripted expert's (a person at a teleop device is slower:
+    #: < 1 scales its motion, not its gripper), so a rescue costs the time a person's would.
+    speed: float = 1.0
     #: Take-overs per episode at most (None: every time the rule fires); after them the robot is on its own
     #: and the episode can fail, as when a person stops rescuing a hopeless attempt.
     max_takeovers: int | None = None
@@ -54,6 +57,8 @@ class OperatorConfig:
         if self.patience < 1 or self.takeover_steps < 1:
             raise ValueError("OperatorConfig.patience and takeover_steps must be >= 1, "
                              f"got {self.patience} and {self.takeover_steps}")
+        if not 0 < self.speed <= 1:
+            raise ValueError(f"OperatorConfig.speed must be in (0, 1] (a fraction of the expert's), got {self.speed}")
         if self.noise < 0 or self.min_progress < 0 or self.risk_height < 0:
             raise ValueError("OperatorConfig.noise, min_progress and risk_height must be >= 0")
 
@@ -127,6 +132,8 @@ class SimulatedOperator:
         if not self.active:
             return proposed, False
         action = self.expert.act()
+        if self.config.speed != 1.0:
+            action = np.concatenate([action[:-1] * self.config.speed, action[-1:]]).astype(action.dtype)
         self.active -= 1
         progress = self.expert.observed_progress()
         if self.config.handback_on_subgoal and math.floor(progress) > self.stage:
