@@ -83,37 +83,50 @@ def table(runs: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+#: The panels of the intervention figure: a title and which rows (cell names) it draws.
+PANELS = (("three seeds each", lambda row, n: n >= 3),
+          ("exploration noise (seed 0)", lambda row, n: "sigma" in row or row.endswith(("-rapolicy", "-hgdagger"))),
+          ("operator (seed 0)", lambda row, n: any(k in row for k in ("mt1", "slowop", "-rh"))
+           or row.endswith(("-rapolicy", "-w1"))))
+
+
 def curves(runs: dict[str, dict], path: Path) -> Path:
     """Intervention rate against robot minutes, one line per cell (mean over its seeds, 2-minute bins)."""
     from rapolicy_ray.plots import pyplot
 
     plt = pyplot()
-    tasks = sorted({r["task"] for r in runs.values()})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(6 * len(tasks), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(5.2 * len(PANELS), 4.0), squeeze=False)
     bins = np.arange(0, 32, 2.0)
-    for ax, task in zip(axes[0], tasks):
-        rows = sorted({r["row"] for r in runs.values() if r["task"] == task})
+    rows = sorted({r["row"] for r in runs.values()})
+    for ax, (title, keep) in zip(axes[0], PANELS):
         for row in rows:
             rs = [r for r in runs.values() if r["row"] == row]
+            if not keep(row, len(rs)):
+                continue
             ys = [[window_rate(r["episodes_history"], lo, lo + 2) for lo in bins[:-1]] for r in rs]
-            ax.plot(bins[:-1] + 1, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)} seeds)")
-        ax.set_title(f"{task}: intervention rate", fontsize=10)
+            ax.plot(bins[:-1] + 1, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)})")
+        ax.set_title(f"intervention rate: {title}", fontsize=9)
         ax.set_xlabel("robot minutes (paced clock)")
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6, loc="lower left")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
 
+#: The runs whose instrument figures RESULTS §6 shows (every run writes one: RUNS/<name>/run/instruments.png).
+INSTRUMENT_FIGURES = ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plug-rapolicy-sigma02-s0",
+                      "banana-rapolicy-s0")
+
+
 def render(runs: dict[str, dict]) -> None:
     IMAGES.mkdir(parents=True, exist_ok=True)
     figs = [curves(runs, IMAGES / "intervention_curves.png")]
-    for name in sorted(runs):  # seed 0's instruments of each cell
+    for name in INSTRUMENT_FIGURES:
         src = RUNS / name / "run" / "instruments.png"
-        if name.endswith("-s0") and src.exists():
+        if src.exists():
             figs.append(Path(shutil.copy(src, IMAGES / f"{name}-instruments.png")))
     block = [BEGIN, "", table(runs), ""]
     block += [f"![{p.stem}](images/results/paced/{p.name})" for p in figs]
