@@ -66,8 +66,10 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
         while True:
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
             out = r.stdout + r.stderr
-            # The dashboard answers before its job agent is up on a slow machine: the CLI says to try again.
-            if "No available agent" not in out:
+            # The dashboard answers before its job agent is up on a slow machine: the CLI says to try again,
+            # or (on a loaded one) the submit request's connection is dropped before any job was created.
+            dropped = "Connection aborted" in out and "submitted successfully" not in out
+            if "No available agent" not in out and not dropped:
                 break
             assert time.time() < deadline, f"the job agent never came up; its log:\n{agent_log_tail(temp_dir)}"
             time.sleep(3)
