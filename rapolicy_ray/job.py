@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .envs import PROPRIO_DIM, make_env, resolve_task
-from .launch import OnlineRun, init_ray, write_json
+from .launch import OnlineRun, init_ray, log_learner_group, write_json
 from .plots import rollout_curves
 from .policy.config import preset as policy_preset
 from .policy.evaluate import EvalResult, evaluate
@@ -26,11 +26,6 @@ from .replay.schema import Dims
 from .resume import RunRecord, resume_job, write_run_record
 from .tracking import Tracker, default_uri
 from .train_config import TrainConfig
-
-#: Learner metrics copied per update group (step = group), as launch.OnlineRun logs them.
-LEARNER_KEYS = ("loss/q", "loss/v", "loss/actor", "critic/v_mean", "actor/weight_mean", "time/group_s",
-                "time/compute_s", "actor/chunk_mse", "critic/q_mean", "time/sample_s", "time/publish_s",
-                "time/learner_wait_s", "replay/online_size", "replay/demo_size")
 
 #: Titles of the rollout-curve figure per mode.
 MODE_TITLES = {"concurrent": "online", "sequential": "sequential rounds"}
@@ -237,9 +232,7 @@ def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -
 def log_learner_history(tracker: Tracker, learner_history: list[dict]) -> None:
     """Per-group learner metrics (step = group), the names launch.OnlineRun uses."""
     for m in learner_history:
-        for k in LEARNER_KEYS:
-            if k in m:
-                tracker.metric(k, m[k], int(m["learner/groups"]))
+        log_learner_group(tracker, m)
     tracker.flush()
 
 

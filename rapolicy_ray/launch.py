@@ -13,7 +13,7 @@ import json
 import os
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +80,9 @@ class Window:
     pace_wait_s: float = 0.0
     steps: int = 0
     operator_steps: int = 0
-    latencies: list = None
-    reasons: dict = None
+    latencies: list = field(default_factory=list)
+    #: Take-overs by reason.
+    reasons: dict = field(default_factory=dict)
 
     def add(self, s: dict) -> None:
         self.episodes += 1
@@ -92,15 +93,21 @@ class Window:
         self.pace_wait_s += s.get("pace_wait_s", 0.0)
         self.steps += s["steps"]
         self.operator_steps += s.get("operator_steps", 0)
-        self.reasons = self.reasons or {}
         for why in s.get("takeovers", []):
             self.reasons[why] = self.reasons.get(why, 0) + 1
         if s.get("sync_latency_s") is not None:
-            self.latencies = (self.latencies or []) + [s["sync_latency_s"]]
+            self.latencies.append(s["sync_latency_s"])
 
 
 #: Learner metrics logged per update group (step = group), by prefix (SPEC §6 names).
 LEARNER_PREFIXES = ("loss/", "critic/", "actor/", "time/", "replay/")
+
+
+def log_learner_group(tracker, m: dict) -> None:
+    """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
+    for k, v in m.items():
+        if k.startswith(LEARNER_PREFIXES):
+            tracker.metric(k, v, int(m["learner/groups"]))
 
 #: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
 PROGRESS_FILE = "online_progress.json"
@@ -304,8 +311,8 @@ class OnlineRun:
                     "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9),
                     "time/robot_pace_wait_s": win.pace_wait_s,
                     "operator/step_share": win.operator_steps / max(win.steps, 1),
-                    "operator/takeovers_per_episode": sum((win.reasons or {}).values()) / win.episodes}
-            for why, n in (win.reasons or {}).items():  # take-over reasons over time
+                    "operator/takeovers_per_episode": sum(win.reasons.values()) / win.episodes}
+            for why, n in win.reasons.items():  # take-over reasons over time
                 vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
             if win.latencies:
                 vals["sync/latency_s"] = float(np.mean(win.latencies))
@@ -318,10 +325,8 @@ class OnlineRun:
                      ("rollout/restarts", self.counts.get("rollout_restarts", 0)),
                      ("learner/restarts", max(0, rank0 - 1))):
             t.metric(k, v, int(now))
-        for m in learner:  # per group: losses, times, sizes, and the critic's and actor's instruments
-            for k, v in m.items():
-                if k.startswith(LEARNER_PREFIXES):
-                    t.metric(k, v, int(m["learner/groups"]))
+        for m in learner:
+            log_learner_group(t, m)
         t.flush()
 
     def final_weights(self):
@@ -359,4 +364,4 @@ def _read_progress(run_dir: Path) -> dict:
     return {"online_s": float(data["online_s"]), "robot_s": float(data["robot_s"])}
 
 
-__all__ = ["PROPRIO_DIM", "OnlineRun", "init_ray", "write_json"]
+__all__ = ["PROPRIO_DIM", "OnlineRun", "init_ray", "log_learner_group", "write_json"]

@@ -38,8 +38,8 @@ def run_learner(run: Path, retrain: int = 0, hidden: int | None = None) -> tuple
     lcfg = record.config.learner
     if hidden:
         lcfg = dataclasses.replace(lcfg, critic=CriticConfig(hidden=hidden, chunk_hidden=hidden // 2))
-    learner = Learner(Policy.load(record.sft_checkpoint).actor, Policy.load(record.sft_checkpoint).feature_dim,
-                      PROPRIO_DIM, lcfg)
+    policy = Policy.load(record.sft_checkpoint)
+    learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, lcfg)
     buf = ReplayBuffer.recover(run / "replay")
     if not retrain:
         ckpt = sorted((run / "ray_results" / "learner").glob("checkpoint_*/learner.pt"))[-1]
