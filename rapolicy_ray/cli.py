@@ -65,6 +65,12 @@ def train_config_from_args(args, base=None):
     # The variant edits the preset first, so --set and the flags below refine the variant, not the reverse.
     cfg = apply_variant((base or train_preset(args.preset)).replace(task=args.task),
                         getattr(args, "variant", "rapolicy"))
+    if getattr(args, "operator", None):
+        from .choices import pick
+        from .experts.operator import OPERATOR_PRESETS
+
+        # Before --set, so `--operator person --set operator.attention=0.5` refines the person.
+        cfg = cfg.replace(operator=pick(OPERATOR_PRESETS, args.operator, "operator"))
     if getattr(args, "set", None):
         from .overrides import apply_overrides
 
@@ -101,6 +107,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--preset", default="default", help="train preset: debug, state or default")
     t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
                    "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
+    t.add_argument("--operator", default=None, help="simulated operator: perfect (the preset's), person or poor "
+                   "(docs/OPERATOR.md); --set operator.FIELD=... refines it")
     t.add_argument("--budget-minutes", type=float, default=None, help="online wall-clock minutes")
     t.add_argument("--robot-minutes", type=float, default=None, help="robot minutes (all robots)")
     t.add_argument("--groups", type=int, default=None, help="update groups")

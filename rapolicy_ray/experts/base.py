@@ -73,6 +73,15 @@ class Expert:
     def policy(self) -> np.ndarray:
         raise NotImplementedError
 
+    # -- what a person watching decides (experts.operator) -----------------
+    def danger_persists(self, why: str) -> bool:
+        """Whether the danger that ``risk`` named is still there (a late operator acts only then)."""
+        return True
+
+    def settled(self, why: str) -> bool:
+        """Whether a take-over for ``why`` has put the danger behind (a person hands back then)."""
+        return False
+
     @property
     def progress(self) -> float:
         """Phase index plus the fraction of the current phase's distance covered."""

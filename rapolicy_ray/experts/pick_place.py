@@ -167,6 +167,21 @@ class PickPlaceExpert(Expert):
         g, _ = self.grasp_pose()
         return 0.99 * (1.0 - min(1.0, float(np.linalg.norm(g - self.sim.tcp)) / 0.4))
 
+    def danger_persists(self, why: str) -> bool:
+        if why in ("dropped", "knocked away"):
+            return not self.sim.grasped(self.obj) and not self._near_goal()
+        return super().danger_persists(why)
+
+    def settled(self, why: str) -> bool:
+        """A dropped or knocked object: held again and carried (the expert is past its lift)."""
+        if why in ("dropped", "knocked away"):
+            return self.sim.grasped(self.obj) and self.phase >= 4
+        return super().settled(why)
+
+    def _near_goal(self) -> bool:
+        target = self.place(self.sim).pos
+        return float(np.linalg.norm(self.sim.pos(self.obj)[:2] - target[:2])) < 0.03
+
     def risk(self, memory: dict) -> str:
         """Why the robot is about to fail, or "": the object dropped away from its
         placement, or knocked away while nobody held it."""
@@ -174,8 +189,7 @@ class PickPlaceExpert(Expert):
         pos = self.sim.pos(self.obj)
         was_held, last = memory.get("held", False), memory.get("pos", pos)
         memory["held"], memory["pos"] = held, pos
-        target = self.place(self.sim).pos
-        near_goal = float(np.linalg.norm(pos[:2] - target[:2])) < 0.03
+        near_goal = self._near_goal()
         if was_held and not held and not near_goal:
             return "dropped"
         if not held and not was_held and float(np.linalg.norm(pos[:2] - last[:2])) > 0.015 and not near_goal:

@@ -13,6 +13,9 @@ from ..envs.tasks.plug import HOLE, TIP_BELOW
 from .pick_place import Placement, PickPlaceExpert
 
 
+MISALIGNED = "plug misaligned near the socket"
+
+
 def seated(sim):
     # Charger origin where the prong tip rests 2 mm above the hole's floor.
     return Placement(sim.pos("socket") + [0.0, 0.0, TIP_BELOW + 0.002], sim.yaw("socket"), math.pi)
@@ -29,8 +32,19 @@ class PlugExpert(PickPlaceExpert):
         why = super().risk(memory)
         if why:
             return why
+        return MISALIGNED if self._misaligned() else ""
+
+    def _misaligned(self) -> bool:
         depth, xy, heading, _ = self.env.task.alignment(self.sim)
         low = depth > -self.risk_height  # prong tip within risk_height above the socket's top
-        if low and xy < 0.02 and (xy > 0.003 or heading > math.radians(8)) and depth < 0.005:
-            return "plug misaligned near the socket"
-        return ""
+        return low and xy < 0.02 and (xy > 0.003 or heading > math.radians(8)) and depth < 0.005
+
+    def danger_persists(self, why: str) -> bool:
+        return self._misaligned() if why == MISALIGNED else super().danger_persists(why)
+
+    def settled(self, why: str) -> bool:
+        """Misaligned: the prong is in the hole again (a person guides it in and lets go; the push is the robot's)."""
+        if why == MISALIGNED:
+            depth, xy, heading, _ = self.env.task.alignment(self.sim)
+            return depth > 0.003 and xy < 0.003 and heading < math.radians(8)
+        return super().settled(why)

@@ -9,6 +9,8 @@ import numpy as np
 from ..envs.tasks.wipe import BOARD, BOARD_TOP, ERASER, SUCCESS_FRACTION
 from .pick_place import Placement, PickPlaceExpert
 
+LIFTED = "eraser lifted off the board"
+
 #: How far the eraser is pushed below the board surface (m): keeps contact under noise.
 PRESS = 0.0008
 
@@ -83,14 +85,27 @@ class WipeExpert(PickPlaceExpert):
             return 5
         return super().infer_phase()
 
+    def _lifted(self) -> bool:
+        return self.sim.pos(self.obj)[2] - ERASER[2] > BOARD_TOP + 0.01
+
+    def danger_persists(self, why: str) -> bool:
+        if why == LIFTED:
+            return self._lifted() and self.env.task.erased_fraction < SUCCESS_FRACTION
+        return super().danger_persists(why)
+
+    def settled(self, why: str) -> bool:
+        """Lifted off: the eraser held on the board again."""
+        if why == LIFTED:
+            return self.sim.grasped(self.obj) and self.on_board()
+        return super().settled(why)
+
     def risk(self, memory: dict) -> str:
         """Adds wiping's own failure: the eraser lifted off the board with writing left."""
         task = self.env.task
         memory["wiped"] = memory.get("wiped", False) or task.wiping(self.sim)
-        lifted = self.sim.pos(self.obj)[2] - ERASER[2] > BOARD_TOP + 0.01
-        if memory["wiped"] and lifted and task.erased_fraction < SUCCESS_FRACTION:
+        if memory["wiped"] and self._lifted() and task.erased_fraction < SUCCESS_FRACTION:
             memory["wiped"] = False
-            return "eraser lifted off the board"
+            return LIFTED
         if task.erased.any():
             memory["held"] = self.sim.grasped(self.obj)
             return ""  # between marks the eraser is wherever the writing is
