@@ -132,6 +132,7 @@ def add_train_arguments(t) -> None:
 
 def _train(args) -> None:
     from .job import train
+    from .stats import rate_text
 
     if args.resume:
         from .resume import config_for_resume
@@ -142,8 +143,8 @@ def _train(args) -> None:
         run_dir = args.run_dir or f"runs/train-{args.preset}/{run_dir_name(cfg)}"
     s = train(cfg, run_dir, sft_checkpoint=args.sft_checkpoint, encoder_dir=args.encoder, mlflow_uri=args.mlflow_uri,
               experiment=args.experiment, resume=bool(args.resume), progress=not args.quiet)
-    print(f"success: SFT {s['sft_success'][0]}/{s['sft_success'][1]} -> {cfg.variant} "
-          f"{s['final_success'][0]}/{s['final_success'][1]}; MLflow run {s['mlflow_run_id']}")
+    print(f"success: SFT {rate_text(*s['sft_success'])} -> {cfg.variant} {rate_text(*s['final_success'])}; "
+          f"MLflow run {s['mlflow_run_id']}")
 
 
 def _add_sweep_arguments(w) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .plots import bars, rolling, task_panels
+from .stats import ci_text
 
 #: Rates against the two clocks of SPEC §6: (metric prefix, x label, file stem part).
 CLOCKS = (("", "online minutes", "online"), ("robot_time/", "robot minutes", "robot"))
@@ -61,10 +62,13 @@ def mean_std(values) -> tuple[float, float]:
 
 
 def success_cell(pairs: list[tuple[int, int]]) -> str:
-    """``mean ± std% (n/N, n/N, ...)`` over seeds; one seed: ``rate% (n/N)``."""
+    """``mean ± std% (n/N, ...; 95% CI lo-hi%)`` over seeds, the Wilson interval of the pooled trials;
+    one seed: ``rate% (n/N; 95% CI lo-hi%)``."""
     m, sd = mean_std([s / n for s, n in pairs])
     counts = ", ".join(f"{s}/{n}" for s, n in pairs)
-    return f"{100 * m:.0f}% ({counts})" if len(pairs) == 1 else f"{100 * m:.0f} ± {100 * sd:.0f}% ({counts})"
+    ci = ci_text(sum(s for s, _ in pairs), sum(n for _, n in pairs))
+    spread = f"{100 * m:.0f}%" if len(pairs) == 1 else f"{100 * m:.0f} ± {100 * sd:.0f}%"
+    return f"{spread} ({counts}; 95% CI {ci})"
 
 
 def _pairs(df, prefix: str = "eval/") -> list[tuple[int, int]]:

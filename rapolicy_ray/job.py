@@ -24,6 +24,7 @@ from .policy.policy import Policy
 from .policy.workflow import run_sft
 from .replay.schema import Dims
 from .resume import RunRecord, resume_job, write_run_record
+from .stats import wilson
 from .tracking import Tracker, default_uri
 from .train_config import TrainConfig
 
@@ -252,6 +253,8 @@ def _finish(s: Start, o: Outcome) -> dict:
                "mlflow_run_id": t.run_id, "mlflow_uri": t.uri,
                "sft_success": [s.sft_eval.successes, s.sft_eval.trials],
                "final_success": [result.successes, result.trials], "final_policy": str(final_dir),
+               "sft_success_ci95": list(wilson(s.sft_eval.successes, s.sft_eval.trials)),
+               "final_success_ci95": list(wilson(result.successes, result.trials)),
                # (prompt, successes, trials): the five-task table is per prompt (the paper's Table II).
                "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
                "final_version": o.version, **o.totals,

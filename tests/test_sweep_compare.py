@@ -83,7 +83,7 @@ def test_sweep_cells_are_mlflow_runs_and_a_rerun_skips_the_finished_ones(ray_loc
     # The sweep's own store compares: both variants in the pick-banana row, the figures written.
     c = compare("sw", uri, tmp_path / "cmp", log=quiet)
     row = next(line for line in c["table"].splitlines() if line.startswith("| pick-banana"))
-    assert row.count("/3)") == 3, row                       # SFT start, rapolicy, sequential: n/3 each
+    assert row.count("/3; 95% CI") == 3, row                # SFT start, rapolicy, sequential: n/3 each
     assert all(p.stat().st_size > 0 for p in c["paths"])
 
 
@@ -212,10 +212,11 @@ def test_compare_builds_the_table_figures_and_a_comparison_run(store, tmp_path):
     rows = {line.split(" | ")[0][2:]: line.strip("| ").split(" | ") for line in out["table"].splitlines()[2:]}
     assert out["table"].splitlines()[0] == "| task | SFT start | rapolicy | hg-dagger |"
     # plug-charger, rapolicy: 14/20 and 18/20 -> mean 80%, std (ddof=1) sqrt(2 * 0.1^2 / 1) = 14%.
-    assert rows["plug-charger"] == ["plug-charger", "5% (1/20)", "80 ± 14% (14/20, 18/20)", "50 ± 0% (10/20, 10/20)"]
+    assert rows["plug-charger"] == ["plug-charger", "5% (1/20; 95% CI 1-24%)", "80 ± 14% (14/20, 18/20; 95% CI 65-90%)",
+                                    "50 ± 0% (10/20, 10/20; 95% CI 35-65%)"]
     # pick-banana, hg-dagger: 65% and 35% -> mean 50%, std 0.3 / sqrt(2) = 21%.
-    assert rows["pick-banana"][3] == "50 ± 21% (13/20, 7/20)"
-    assert rows["pick-banana"][2] == "90 ± 7% (19/20, 17/20)"   # the FAILED seed-2 run is not averaged
+    assert rows["pick-banana"][3] == "50 ± 21% (13/20, 7/20; 95% CI 35-65%)"
+    assert rows["pick-banana"][2] == "90 ± 7% (19/20, 17/20; 95% CI 77-96%)"   # the FAILED seed-2 run is not averaged
     # Update-group time: per run the mean of its groups (0.30 + 0.01 seed), then over a task's seeds 0.305 ± 0.007.
     times = {line.split(" | ")[0][2:]: line.strip("| ").split(" | ") for line in out["group_times"].splitlines()[2:]}
     assert times["rapolicy"] == ["rapolicy", "0.305 ± 0.007", "0.305 ± 0.007", "0.305 ± 0.006"]
@@ -254,7 +255,8 @@ def test_compare_curves_weight_intervals_by_episodes_and_average_seeds(store, tm
     grid, mean = mean_over_seeds([(np.array([0.0, 2.0]), np.array([0.0, 1.0])), (np.array([0.0, 1.0]), np.ones(2))],
                                  points=3)
     assert np.allclose(grid, [0, 1, 2]) and np.allclose(mean, [0.5, 0.75, 1.0])  # the short seed ends at 1 min
-    assert success_cell([(3, 20)]) == "15% (3/20)"
+    assert success_cell([(3, 20)]) == "15% (3/20; 95% CI 5-36%)"
+    assert success_cell([(10, 20), (20, 20)]) == "75 ± 35% (10/20, 20/20; 95% CI 60-86%)"  # the pooled 30/40
 
 
 def test_compare_rejects_an_unknown_experiment(store, tmp_path):

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rapolicy_ray.stats import ci_text
+
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 RUNS = ROOT / "runs" / "i11"
@@ -69,29 +71,34 @@ def table(runs: dict[str, dict]) -> str:
     rows: dict[str, list[dict]] = {}
     for r in runs.values():
         rows.setdefault(r["row"], []).append(r)
-    lines = ["| cell | task | seeds | final successes / 50 (per seed) | mean | SFT | groups | robot min | "
-             "IR first 5 min | IR last 5 min |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| cell | task | seeds | final successes / 50 (per seed) | mean | 95% CI (pooled) | SFT | groups | "
+             "robot min | take-overs | IR first 5 min | IR last 5 min |", "|" + " --- |" * 12]
     for row, rs in rows.items():
         rs = sorted(rs, key=lambda r: r["seed"])
         finals = [r["final_success"][0] for r in rs]
         robot = np.mean([r["robot_s"] for r in rs]) / 60
         first = np.nanmean([window_rate(r["episodes_history"], 0, 5) for r in rs])
         last = np.nanmean([window_rate(r["episodes_history"], robot - 5, robot + 1) for r in rs])
+        trials = sum(r["final_success"][1] for r in rs)
+        takeovers = np.mean([sum(len(h["takeovers"]) for h in r["episodes_history"]) for r in rs])
         lines.append(f"| {row} | {rs[0]['task']} | {','.join(str(r['seed']) for r in rs)} | "
-                     f"{', '.join(map(str, finals))} | {np.mean(finals):.1f} | {rs[0]['sft_success'][0]} | "
-                     f"{np.mean([r['groups'] for r in rs]):.0f} | {robot:.1f} | {first:.0%} | {last:.0%} |")
+                     f"{', '.join(map(str, finals))} | {np.mean(finals):.1f} | {ci_text(sum(finals), trials)} | "
+                     f"{rs[0]['sft_success'][0]} | {np.mean([r['groups'] for r in rs]):.0f} | {robot:.1f} | "
+                     f"{takeovers:.0f} | {first:.0%} | {last:.0%} |")
     return "\n".join(lines)
 
 
 #: The panels of the intervention figure: a title and which rows (cell names) it draws.
-PANELS = (("three seeds each", lambda row, n: n >= 3),
+PANELS = (("three seeds each", lambda row, n: n >= 3 and "person" not in row),
+          ("person-like operator", lambda row, n: "person" in row),
           ("exploration noise (seed 0)", lambda row, n: "sigma" in row or row.endswith(("-rapolicy", "-hgdagger"))),
           ("operator (seed 0)", lambda row, n: any(k in row for k in ("mt1", "slowop", "-rh"))
            or row.endswith(("-rapolicy", "-w1"))))
 
 
-def curves(runs: dict[str, dict], path: Path) -> Path:
-    """Intervention rate against robot minutes, one line per cell (mean over its seeds, 2-minute bins)."""
+def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate") -> Path:
+    """``key``'s rate (intervention; success without take-over) against robot minutes, one line per cell (mean
+    over its seeds, 2-minute bins)."""
     from rapolicy_ray.plots import pyplot
 
     plt = pyplot()
@@ -103,9 +110,9 @@ def curves(runs: dict[str, dict], path: Path) -> Path:
             rs = [r for r in runs.values() if r["row"] == row]
             if not keep(row, len(rs)):
                 continue
-            ys = [[window_rate(r["episodes_history"], lo, lo + 2) for lo in bins[:-1]] for r in rs]
+            ys = [[window_rate(r["episodes_history"], lo, lo + 2, key) for lo in bins[:-1]] for r in rs]
             ax.plot(bins[:-1] + 1, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)})")
-        ax.set_title(f"intervention rate: {title}", fontsize=9)
+        ax.set_title(f"{what}: {title}", fontsize=9)
         ax.set_xlabel("robot minutes (paced clock)")
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
@@ -123,7 +130,8 @@ INSTRUMENT_FIGURES = ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plu
 
 def render(runs: dict[str, dict]) -> None:
     IMAGES.mkdir(parents=True, exist_ok=True)
-    figs = [curves(runs, IMAGES / "intervention_curves.png")]
+    figs = [curves(runs, IMAGES / "intervention_curves.png"),
+            curves(runs, IMAGES / "autonomous_success_curves.png", "autonomous", "rollout success without take-over")]
     for name in INSTRUMENT_FIGURES:
         src = RUNS / name / "run" / "instruments.png"
         if src.exists():

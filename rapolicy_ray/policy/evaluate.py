@@ -9,6 +9,7 @@ from tqdm import tqdm
 
 from ..envs import EnvConfig, make_env
 from ..envs.chunking import execute_chunk
+from ..stats import rate_text
 from .policy import Policy
 
 #: Evaluation reset seeds start here: apart from demo (0..) and corpus (100000..) seeds.
@@ -37,9 +38,9 @@ class EvalResult:
     def table(self) -> str:
         lines = ["| task | instruction | success |", "| --- | --- | --- |"]
         for prompt, s, n in self.rows:
-            lines.append(f"| {self.task} | {prompt} | {s}/{n} ({s / n:.0%}) |")
+            lines.append(f"| {self.task} | {prompt} | {rate_text(s, n)} |")
         if len(self.rows) > 1:
-            lines.append(f"| {self.task} | all | {self.successes}/{self.trials} ({self.success_rate:.0%}) |")
+            lines.append(f"| {self.task} | all | {rate_text(self.successes, self.trials)} |")
         return "\n".join(lines)
 
 
