@@ -144,11 +144,13 @@ class OnlineRun:
 
         store_cls, replay_cls, coord_cls, rollout_cls = _actors()
         cfg = self.cfg
-        self.store = store_cls.remote()
+        names = services.ServiceNames.for_new_run()
+        self.store = store_cls.options(name=names.store).remote()
         # A crashed replay actor comes back from its shards; calls in flight are retried on the new one.
-        self.replay = replay_cls.options(max_restarts=cfg.replay_max_restarts,
-                                         max_task_retries=-1 if cfg.replay_max_restarts else 0).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity,
-                                        cfg.seed, self.resume)
+        self.replay = replay_cls.options(
+            name=names.replay, max_restarts=cfg.replay_max_restarts,
+            max_task_retries=-1 if cfg.replay_max_restarts else 0,
+        ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume)
         first = {}
         if self.resume:
             self.before.update(_read_progress(self.run_dir))
@@ -163,7 +165,7 @@ class OnlineRun:
         rows = ray.get(self.replay.online_size.remote())  # offline demos, or a resumed run's replay
         limit = cfg.budget.robot_minutes * 60 if cfg.budget.robot_minutes is not None else None
         clock = RobotClock(cfg.robot_seconds_per_group, cfg.learner.batch_size, limit, self.before["robot_s"], rows)
-        self.coordinator = coord_cls.remote(first, clock)
+        self.coordinator = coord_cls.options(name=names.coordinator).remote(first, clock)
         # A crashed rollout actor is restarted by Ray, and its pending run() call retried there.
         opts = {**cfg.rollout_placement.actor_options(), "max_restarts": cfg.rollout_max_restarts,
                 "max_task_retries": -1 if cfg.rollout_max_restarts else 0}
@@ -171,8 +173,7 @@ class OnlineRun:
         for r in range(cfg.rollout_actors):
             rcfg = RolloutConfig(**{**asdict(cfg.rollout), "robot_id": r})
             self.rollouts.append(rollout_cls.options(**opts).remote(
-                cfg.task, str(self.policy_dir), self.operator, rcfg, self.replay, self.store, self.coordinator,
-                cfg.seed))
+                cfg.task, str(self.policy_dir), self.operator, rcfg, names, cfg.seed))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
 
     def trainer(self):

@@ -14,7 +14,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import asdict
+import uuid
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -202,6 +203,31 @@ class Coordinator:
         return out, dict(self.counts)
 
 
+@dataclass(frozen=True)
+class ServiceNames:
+    """The Ray names of one run's replay, weight store and coordinator.
+
+    A rollout actor gets these names, not the actors' handles: Ray keeps a
+    constructor argument that holds a handle in its object store, where a
+    restart after a crash cannot count on finding it (ray-project/ray#53727);
+    a name is looked up again by every restart."""
+
+    replay: str
+    store: str
+    coordinator: str
+
+    @classmethod
+    def for_new_run(cls) -> "ServiceNames":
+        tag = uuid.uuid4().hex[:12]  # unique per run: two runs in one cluster never share a name
+        return cls(f"rapolicy-{tag}-replay", f"rapolicy-{tag}-store", f"rapolicy-{tag}-coordinator")
+
+    def handles(self):
+        """(replay, store, coordinator), looked up by name."""
+        import ray
+
+        return ray.get_actor(self.replay), ray.get_actor(self.store), ray.get_actor(self.coordinator)
+
+
 class RolloutService:
     """Runs episodes until told to stop; episode k of robot r resets with seed + 1000 * r + k.
 
@@ -212,7 +238,7 @@ class RolloutService:
     Operator`` (a person's device, or any other ``experts.operator.Operator``).
     """
 
-    def __init__(self, task: str, policy_dir: str, operator, rollout_config, replay, store, coordinator,
+    def __init__(self, task: str, policy_dir: str, operator, rollout_config, services: ServiceNames,
                  seed: int = 0):
         import ray
 
@@ -231,7 +257,7 @@ class RolloutService:
         else:
             raise TypeError(f"operator must be an OperatorConfig or a callable (env, seed) -> Operator, "
                             f"got {type(operator).__name__}")
-        self.replay, self.store, self.coordinator = replay, store, coordinator
+        self.replay, self.store, self.coordinator = services.handles()
         self.robot_id = rollout_config.robot_id
         self.seed = seed + 1000 * self.robot_id
         self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self._weights,
@@ -245,7 +271,7 @@ class RolloutService:
         self.episodes = 0
         self.dropped = 0
         # After a crash Ray runs this constructor again: the ledger counts the restart and the lost episode.
-        self.restarted = ray.get(coordinator.register_rollout.remote(self.robot_id))
+        self.restarted = ray.get(self.coordinator.register_rollout.remote(self.robot_id))
 
     def _weights(self, current: int):
         """Asynchronous poll: the question asked at one decision is answered by the next,

@@ -22,6 +22,7 @@ from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims
 from rapolicy_ray.rollout.worker import RolloutConfig
+from rapolicy_ray.services import ServiceNames
 from rapolicy_ray.tracking import Tracker, sqlite_uri
 from rapolicy_ray.train_config import Budget, train_preset
 
@@ -210,10 +211,10 @@ def test_operator_raising_inside_an_episode_drops_it_and_rollout_goes_on(ray_loc
 
     policy_dir, dims = sft_start(tmp_path)
     store_cls, replay_cls, coord_cls, rollout_cls = _actors()
-    coordinator, store = coord_cls.remote(), store_cls.remote()
-    replay = replay_cls.remote(dims, str(tmp_path / "replay"), 256, None, 0, False)
-    actor = rollout_cls.remote(TASK, str(policy_dir), RaisingOperatorFactory({1, 3}), RolloutConfig(), replay, store,
-                               coordinator, 0)
+    names = ServiceNames.for_new_run()
+    coordinator, store = coord_cls.options(name=names.coordinator).remote(), store_cls.options(name=names.store).remote()
+    replay = replay_cls.options(name=names.replay).remote(dims, str(tmp_path / "replay"), 256, None, 0, False)
+    actor = rollout_cls.remote(TASK, str(policy_dir), RaisingOperatorFactory({1, 3}), RolloutConfig(), names, 0)
     try:
         started = ray.get(actor.run.remote(max_episodes=5))
         events, counts = ray.get(coordinator.drain_events.remote())

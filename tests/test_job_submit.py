@@ -12,6 +12,7 @@ import os
 import shutil
 import signal
 import socket
+import re
 import subprocess
 import sys
 import time
@@ -37,6 +38,10 @@ def wait_for_port(port: int, timeout_s: float) -> None:
                 return
         time.sleep(0.5)
     raise TimeoutError(f"nothing listening on 127.0.0.1:{port} after {timeout_s} s")
+
+
+#: An error-level log line: glog's "[date time E pid tid]" (Ray's C++ core) or a Python logger's ERROR.
+ERROR_LINE = re.compile(r"\[\d{4}-\d\d-\d\d [\d:,.]+ E \d+ \d+\]|\bERROR\b")
 
 
 def agent_log_tail(temp_dir: Path) -> str:
@@ -74,6 +79,10 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
             assert time.time() < deadline, f"the job agent never came up; its log:\n{agent_log_tail(temp_dir)}"
             time.sleep(3)
         assert r.returncode == 0 and "succeeded" in out.lower(), out[-4000:]  # the CLI: "Job ... succeeded"
+        # A user reads an error-level line as a failure: neither Ray (glog "E", Python "ERROR") nor the project
+        # may print one on a run that succeeded.
+        errors = [line for line in out.splitlines() if ERROR_LINE.search(line)]
+        assert not errors, "\n".join(errors[:5])
     finally:
         os.killpg(head.pid, signal.SIGTERM)  # the head and the processes it started, nothing else
         head.wait(timeout=60)
