@@ -46,12 +46,13 @@ def _sft(args) -> None:
 
 def _eval(args) -> None:
     from .envs import resolve_task
-    from .policy.evaluate import evaluate
+    from .policy.evaluate import EVAL_SEED, evaluate
     from .policy.policy import Policy
 
     task = resolve_task(args.task)
     policy = Policy.load(args.checkpoint, task=task)
-    print(evaluate(policy, task, args.trials, steps=args.flow_steps, progress=not args.quiet).table())
+    seed = EVAL_SEED if args.seed is None else args.seed
+    print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet).table())
 
 
 def train_config_from_args(args, base=None):
@@ -240,6 +241,8 @@ def _add_policy_commands(sub) -> None:
     v.add_argument("--checkpoint", required=True, help="policy checkpoint directory")
     v.add_argument("--task", required=True, help="the task to evaluate on")
     v.add_argument("--trials", type=int, default=20, help="trials per prompt")
+    v.add_argument("--seed", type=int, default=None, help="reset seed of the first trial; trial k uses seed+k "
+                   "(default: the project's evaluation seeds, 1000000..., unseen by demos and training)")
     v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_eval)

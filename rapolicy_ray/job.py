@@ -243,7 +243,8 @@ def _finish(s: Start, o: Outcome) -> dict:
     final_dir = o.final_dir or o.policy.save(run / "final_policy")
     result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,
                                       progress=s.progress)
-    _log_eval(t, "eval/", result, 1)
+    # After the periodic evaluations' steps (online seconds), so the latest eval/ value is the final one.
+    _log_eval(t, "eval/", result, int(o.totals.get("online_s", 0)) + 1)
     artefacts = [run / "eval.md", run / "summary.json"]
     if o.history:
         title = f"{s.task}: {cfg.variant} ({MODE_TITLES.get(cfg.mode, cfg.mode)})"

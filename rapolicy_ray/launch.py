@@ -21,6 +21,7 @@ import numpy as np
 from . import services
 from .clock import RobotClock
 from .envs import PROPRIO_DIM
+from .periodic_eval import Evaluator, PeriodicEvaluation
 from .replay.schema import Dims
 from .train_config import TrainConfig
 
@@ -42,6 +43,17 @@ def _actors():
         # Two threads: one runs the episode loop, the other answers stop/version calls.
         RolloutActor = ray.remote(num_cpus=0, max_concurrency=2)(services.RolloutService)
     return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
+
+
+def _start_periodic_eval(cfg: TrainConfig, policy_dir, store, tracker, log, robot_s0: float):
+    """The evaluation actor and its driver-side poller, or None when the config turns it off."""
+    import ray
+
+    pe = cfg.periodic_eval
+    if pe.every_robot_minutes is None or cfg.mode != "concurrent":
+        return None
+    actor = ray.remote(num_cpus=0)(Evaluator).remote(str(policy_dir), cfg.task, pe.trials, cfg.rollout.flow_steps)
+    return PeriodicEvaluation(pe, actor, store, tracker, log, robot_s0)
 
 
 def remote_task(fn, **options):
@@ -175,6 +187,8 @@ class OnlineRun:
             self.rollouts.append(rollout_cls.options(**opts).remote(
                 cfg.task, str(self.policy_dir), self.operator, rcfg, names, cfg.seed))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
+        self.periodic = _start_periodic_eval(cfg, self.policy_dir, self.store, self.tracker, self.log,
+                                             self.before["robot_s"])
 
     def trainer(self):
         from ray.train import FailureConfig, RunConfig, ScalingConfig
@@ -216,6 +230,8 @@ class OnlineRun:
         while thread.is_alive():
             thread.join(timeout=self.cfg.log_every_s)
             self._drain(t_start, totals)
+            if self.periodic is not None:
+                self.periodic.poll(totals["robot_s"], time.time() - t_start)
             online_min = (time.time() - t_start) / 60
             # Robot time is the clock's to end (rollout stops at it, the learner once its groups cover it).
             over = budget.online_minutes is not None and online_min >= budget.online_minutes
@@ -231,6 +247,8 @@ class OnlineRun:
         # Every executed decision, the budget's last (unrecorded) partial episode included.
         totals["robot_s"] = max(totals["robot_s"], clock["robot_s"])
         totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
+        if self.periodic is not None:
+            totals["periodic_eval"] = self.periodic.finish()
         totals.update(self._totals_extra())
         return totals
 
@@ -280,9 +298,11 @@ class OnlineRun:
         recent = self.history[-20:]
         sr = np.mean([h["autonomous"] for h in recent]) if recent else float("nan")
         ir = np.mean([h["intervened"] for h in recent]) if recent else float("nan")
+        last = self.periodic.last if self.periodic is not None else None
+        ev = f" | eval {last['successes']}/{last['trials']} at v{last['version']}" if last else ""
         self.log(f"online {int(now // 60):02d}:{int(now % 60):02d} | episodes {totals['episodes']} | "
                  f"SR {sr:.0%} IR {ir:.0%} (last {len(recent)}) | groups {totals['groups']} | "
-                 f"policy v{totals['version']} | robot {totals['robot_s'] / 60:.1f} min")
+                 f"policy v{totals['version']} | robot {totals['robot_s'] / 60:.1f} min{ev}")
 
     def _learner_event(self, m: dict) -> bool:
         """Log a learner's error or (re)start message; True when ``m`` was one (not a group's metrics)."""
@@ -342,7 +362,8 @@ class OnlineRun:
     def shutdown(self) -> None:
         import ray
 
-        for a in self.rollouts + [self.replay, self.store, self.coordinator]:
+        extra = [self.periodic.actor] if getattr(self, "periodic", None) is not None else []
+        for a in self.rollouts + [self.replay, self.store, self.coordinator] + extra:
             ray.kill(a)
 
 

@@ -10,6 +10,7 @@ from .experts.operator import OperatorConfig
 from .learner.critic import CriticConfig
 from .learner.learner import LearnerConfig
 from .losses import LossConfig
+from .periodic_eval import PeriodicEval
 from .placement import Placement
 from .rollout.worker import RolloutConfig
 
@@ -78,6 +79,8 @@ class TrainConfig:
     checkpoint_every: int = 50
     #: Final evaluation trials per prompt (no exploration noise).
     eval_trials: int = 20
+    #: Noise-free evaluation of the newest weights during training, in simulation (concurrent mode).
+    periodic_eval: PeriodicEval = field(default_factory=PeriodicEval)
     #: Demos per prompt for the SFT start when no checkpoint is given (None: the paper's 10 / 30).
     sft_demos: int | None = None
     #: Initialise the replay with the SFT start's demonstrations (the five-task setting does; SPEC §2).
@@ -149,7 +152,8 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         budget=Budget(online_minutes=3.0, groups=12),
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=32, critic_warmup=40,
                               losses=LossConfig()),
-        shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0),
+        shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0,
+        periodic_eval=PeriodicEval(every_robot_minutes=0.1, trials=2)),
     # Minutes: the privileged state instead of the cameras (no rendering, no encoder to pretrain),
     # a real-sized actor and the debug critic; what the learning check and the simulated comparisons run.
     "state": TrainConfig(
@@ -157,7 +161,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         budget=Budget(online_minutes=None, robot_minutes=30.0),  # paced (SPEC §8): robot time is the budget
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200,
                               actor_lr=1e-4),  # 3e-4: same mean, far wider spread between runs (RESULTS.md §4)
-        shard_rows=2048, eval_trials=50, sft_demos=10),
+        shard_rows=2048, eval_trials=50, sft_demos=10, periodic_eval=PeriodicEval(every_robot_minutes=3.0)),
     "default": TrainConfig(),
 }
 

@@ -31,6 +31,11 @@ def test_sft_then_eval_on_the_debug_preset(tmp_path):
     r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "stack-blocks", "--trials", "1", "--quiet")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "stack the yellow block on top of the green block" in r.stdout and "/1 (" in r.stdout
+    # On seeds of the user's own, with the interval beside the rate.
+    r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "stack-blocks", "--trials", "2", "--seed", "77",
+            "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "/2 (" in r.stdout and "95% CI" in r.stdout
 
     r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "pick-banana", "--trials", "1")
     assert r.returncode == 2 and "is for task 'stack-blocks', not 'pick-banana'" in r.stderr

@@ -16,7 +16,8 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     # offline_demos: the SFT start's 2 demos initialise the replay (SPEC §2), as the five-task setting asks.
     cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2, offline_demos=True)
     t0 = time.time()
-    s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lambda *a: None)
+    lines = []
+    s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lines.append)
     elapsed = time.time() - t0
     print(f"end-to-end debug run: {elapsed:.0f} s, {s['episodes']} episodes, {s['groups']} groups")
     # Rollout used several published policies while learning went on.
@@ -39,6 +40,17 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
                 "actor/latent_spread", "operator/step_share", "time/learner_pace_wait_s"):
         assert client.get_metric_history(rid, key), key
     assert (tmp_path / "run" / "instruments.png").stat().st_size > 10_000  # rapolicy diagnose's figure
+    # Periodic noise-free evaluation (every 0.1 robot minutes in debug): published weights, on both clocks,
+    # each with its Wilson interval; the final evaluation is the latest eval/ value.
+    periodic = s["periodic_eval"]
+    assert len(periodic) >= 2 and all(p["trials"] == 2 and p["ci_low"] <= p["successes"] / 2 <= p["ci_high"]
+                                      for p in periodic), periodic
+    assert [p["robot_s"] for p in periodic] == sorted(p["robot_s"] for p in periodic)
+    assert all(p["version"] > 0 for p in periodic)  # newest published weights, not the SFT start
+    assert sum(line.startswith("eval at robot ") for line in lines) == len(periodic)
+    evals = client.get_metric_history(rid, "eval/success_rate")
+    assert len(evals) == len(periodic) + 1 and len(client.get_metric_history(rid, "robot_time/eval/ci_high")) == len(periodic)
+    assert runs.iloc[0]["metrics.eval/trials"] == cfg.eval_trials  # the final evaluation, not a periodic one
     assert runs.iloc[0]["params.learner_workers"] == "2"
     # Artefacts beside the sqlite file, not in ./mlruns of whatever the working directory is.
     assert runs.iloc[0]["artifact_uri"].startswith((tmp_path / "artifacts").resolve().as_uri())
