@@ -83,6 +83,8 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
         # may print one on a run that succeeded.
         errors = [line for line in out.splitlines() if ERROR_LINE.search(line)]
         assert not errors, "\n".join(errors[:5])
+        # Written to a file, progress is a line per interval, not thousands of carriage-return updates.
+        assert "\r" not in out and len(out.splitlines()) < 400, len(out.splitlines())
     finally:
         os.killpg(head.pid, signal.SIGTERM)  # the head and the processes it started, nothing else
         head.wait(timeout=60)

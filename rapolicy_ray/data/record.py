@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tqdm import tqdm
 
 from ..envs import EnvConfig, make_env
 from ..experts import make_expert
+from ..progress import bar as progress_bar
 from .demos import DemoWriter, EpisodeBuffer
 
 
@@ -38,7 +38,7 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
         "noise": noise, "first_seed": seed, "control_hz": config.control_hz, "pos_limit": config.pos_limit,
         "yaw_limit": config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts)})
     attempts = 0
-    bar = tqdm(total=target, desc=f"demos {env.task.name}", unit="ep", disable=not progress)
+    bar = progress_bar(total=target, desc=f"demos {env.task.name}", unit="ep", enabled=progress)
     try:
         while writer.count < target:
             if attempts >= max_attempts:

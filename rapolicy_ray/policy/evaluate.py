@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
 from ..envs import EnvConfig, make_env
 from ..envs.chunking import execute_chunk
+from ..progress import bar as progress_bar
 from ..stats import rate_text
 from .policy import Policy
 
@@ -55,7 +55,7 @@ def evaluate(policy: Policy, task: str, trials: int, *, seed: int = EVAL_SEED, s
         raise ValueError(f"policy makes chunks of {policy.chunk_len} steps, task {task!r} uses H = "
                          f"{env.task.chunk_len}; use a checkpoint trained on {task!r}")
     result = EvalResult(env.task.name)
-    bar = tqdm(total=trials * len(env.task.prompts), desc=f"eval {env.task.name}", unit="ep", disable=not progress)
+    bar = progress_bar(total=trials * len(env.task.prompts), desc=f"eval {env.task.name}", unit="ep", enabled=progress)
     try:
         for p, prompt in enumerate(env.task.prompts):
             wins = 0

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
 
 from ..envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
 from ..experts import make_expert
+from ..progress import bar as progress_bar
 from .config import EncoderConfig, PretrainConfig, PolicyConfig
 from .encoder import VisionLanguageEncoder
 from .language import PromptBank
@@ -83,7 +83,7 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
     from .language import token_embeddings
 
     encoder = VisionLanguageEncoder(enc_cfg, PromptBank(token_embeddings(prompts)))
-    bar = tqdm(total=cfg.episodes_per_task * len(TASKS), desc="encoder corpus", unit="ep", disable=not progress)
+    bar = progress_bar(total=cfg.episodes_per_task * len(TASKS), desc="encoder corpus", unit="ep", enabled=progress)
     corpora = [gather_corpus(t, cfg, enc_cfg.image_size, i, bar) for i, t in enumerate(TASKS)]
     bar.close()
     stats = {c.task: (c.targets.mean(0), c.targets.std(0) + 1e-3) for c in corpora}
@@ -92,7 +92,7 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
     opt = torch.optim.AdamW(list(encoder.parameters()) + list(heads.parameters()), lr=cfg.lr, weight_decay=1e-4)
     rng = np.random.default_rng(cfg.seed)
     history = []
-    bar = tqdm(range(cfg.steps), desc="encoder pretrain", unit="step", disable=not progress)
+    bar = progress_bar(range(cfg.steps), desc="encoder pretrain", unit="step", enabled=progress)
     for step in bar:
         loss_reg, loss_cls = 0.0, 0.0
         for c in corpora:

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 import torch
-from tqdm import tqdm
 
 from ..data.demos import column_numpy
+from ..progress import bar as progress_bar
 from .actor import flow_matching_loss
 from .config import SFTConfig
 from .policy import Policy
@@ -76,7 +76,7 @@ def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     policy.actor.train()
     losses = []
-    bar = tqdm(range(cfg.steps), desc="sft", unit="step", disable=not progress)
+    bar = progress_bar(range(cfg.steps), desc="sft", unit="step", enabled=progress)
     for step in bar:
         idx = torch.randint(0, len(data), (min(cfg.batch_size, len(data)),), generator=gen)
         loss = flow_matching_loss(policy.actor, feats[idx], prop[idx], acts[idx], generator=gen)
