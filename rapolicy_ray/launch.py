@@ -92,6 +92,7 @@ class Window:
     pace_wait_s: float = 0.0
     steps: int = 0
     operator_steps: int = 0
+    let_pass: int = 0
     latencies: list = field(default_factory=list)
     #: Take-overs by reason.
     reasons: dict = field(default_factory=dict)
@@ -105,6 +106,7 @@ class Window:
         self.pace_wait_s += s.get("pace_wait_s", 0.0)
         self.steps += s["steps"]
         self.operator_steps += s.get("operator_steps", 0)
+        self.let_pass += s.get("let_pass", 0)
         for why in s.get("takeovers", []):
             self.reasons[why] = self.reasons.get(why, 0) + 1
         if s.get("sync_latency_s") is not None:
@@ -332,7 +334,8 @@ class OnlineRun:
                     "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9),
                     "time/robot_pace_wait_s": win.pace_wait_s,
                     "operator/step_share": win.operator_steps / max(win.steps, 1),
-                    "operator/takeovers_per_episode": sum(win.reasons.values()) / win.episodes}
+                    "operator/takeovers_per_episode": sum(win.reasons.values()) / win.episodes,
+                    "operator/let_pass_per_episode": win.let_pass / win.episodes}
             for why, n in win.reasons.items():  # take-over reasons over time
                 vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
             if win.latencies:

@@ -76,3 +76,23 @@ def test_operator_steps_are_recorded_in_the_mask():
     ep, stats = worker.run_episode(seed=2)
     assert stats.intervened and ep.intervened.any() and stats.operator_steps == int(ep.intervened.sum())
     assert not stats.autonomous_success
+
+
+
+class WatchingOperator:
+    """Sees a passing risk at every decision and lets each one pass (as a late person does)."""
+
+    def reset(self, seed=None):
+        self.let_pass, self.reasons = 0, []
+
+    def begin_decision(self):
+        self.let_pass += 1
+
+    def act(self, proposed):
+        return proposed, False
+
+
+def test_an_episode_reports_the_risks_its_operator_let_pass():
+    env, policy, worker = make(operator=lambda e: WatchingOperator())
+    _, stats = worker.run_episode(seed=1)
+    assert stats.let_pass == stats.decisions > 0 and not stats.intervened

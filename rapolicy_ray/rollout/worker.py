@@ -68,6 +68,8 @@ class EpisodeStats:
     prompt: int = 0
     #: Why the operator took over, one entry per take-over (SimulatedOperator.reasons).
     takeovers: list[str] = field(default_factory=list)
+    #: Risks the operator saw and left alone because the danger was gone when it would have acted.
+    let_pass: int = 0
 
     @property
     def autonomous_success(self) -> bool:
@@ -158,7 +160,7 @@ class RolloutWorker:
                              len(arrays["step"]), steps * period, time.perf_counter() - t0,
                              sorted(set(int(v) for v in arrays["policy_version"])),
                              int(arrays["intervened"].sum()), int(r.info.get("prompt", 0)),
-                             takeover_reasons(self.operator))
+                             takeover_reasons(self.operator), int(getattr(self.operator, "let_pass", 0)))
         if self.sink is not None:
             self.sink(ep)
         return ep, stats
