@@ -21,9 +21,10 @@ from .plots import rollout_curves
 from .policy.config import preset as policy_preset
 from .policy.evaluate import EvalResult, evaluate
 from .policy.policy import Policy
-from .policy.workflow import run_sft
+from .policy.workflow import SFT_STAGES, run_sft
 from .replay.schema import Dims
 from .resume import RunRecord, resume_job, write_run_record
+from .stages import Stages
 from .stats import wilson
 from .tracking import Tracker, default_uri
 from .train_config import TrainConfig
@@ -47,6 +48,8 @@ class Start:
     log: Callable = print
     #: Go on with the run recorded in ``run`` (replay recovered, learner restored).
     resume: bool = False
+    #: The job's stages so far, timed (the job ends with their table).
+    stages: Stages = field(default_factory=Stages)
 
 
 @dataclass
@@ -92,20 +95,23 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         raise FileExistsError(f"{run} already holds a run's replay: go on with it (--resume {run}) or pick a new "
                               "--run-dir; nothing was changed")
     run.mkdir(parents=True, exist_ok=True)
+    # SFT made here (encoder, demos, SFT, its evaluation) or given (its evaluation), then online and final.
+    stages = Stages(log, total=(0 if record else SFT_STAGES if sft_checkpoint is None else 1) + 2)
     if record is not None:  # resumed: the recorded SFT start, not evaluated again
         checkpoint, policy, sft_eval = Path(sft_checkpoint), Policy.load(sft_checkpoint, task=task), record.sft_eval
     else:
-        checkpoint, policy, sft_eval = sft_start(cfg, task, run, sft_checkpoint, encoder_dir, progress, log)
+        checkpoint, policy, sft_eval = sft_start(cfg, task, run, sft_checkpoint, encoder_dir, progress, log, stages)
     tracker = Tracker(mlflow_uri or default_uri(run.parent), experiment,
                       run_name or f"{task}-{cfg.variant}-{int(time.time())}", run_id=run_id)
-    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume)
+    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume, stages=stages)
     try:
         if record is None:
             _record_start(start, tags)
             write_run_record(run, RunRecord(cfg, str(checkpoint), sft_eval, tracker.uri, experiment, tracker.run_id))
         else:
             tracker.reopen()  # params and tags are the run's already (MLflow refuses a changed param)
-        outcome = MODES[cfg.mode](start)
+        with stages.stage(f"online learning ({cfg.variant}, {cfg.mode}; {cfg.budget.text()})"):
+            outcome = MODES[cfg.mode](start)
         return _finish(start, outcome)
     except BaseException as e:
         # The run says why it failed (a sweep lists it; `mlflow ui` shows it), then the error goes on up.
@@ -119,14 +125,16 @@ def error_text(e: BaseException, limit: int = 4000) -> str:
     return f"{type(e).__name__}: {e}"[:limit]
 
 
-def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, progress: bool, log):
+def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, progress: bool, log,
+              stages: Stages | None = None):
     """(checkpoint, policy, evaluation) of the SFT start: the given checkpoint, or demos + SFT made here."""
+    stages = stages or Stages(log)
     sft_eval = None
     if checkpoint is None:
         log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
         checkpoint, sft_eval = run_sft(task, policy_preset(cfg.policy_preset), run / "sft", demos=cfg.sft_demos,
                                        encoder_dir=encoder_dir or run.parent / "encoder",
-                                       trials=cfg.eval_trials, progress=progress, log=log)
+                                       trials=cfg.eval_trials, progress=progress, log=log, stages=stages)
     checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
     policy = Policy.load(checkpoint, task=task)
     if cfg.rollout.flow_steps not in (None, policy.config.actor.flow_steps):
@@ -135,7 +143,8 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
         chunk_len = make_env(task, render=False).task.chunk_len
         if policy.chunk_len != chunk_len:
             raise ValueError(f"SFT checkpoint makes chunks of {policy.chunk_len}, task {task!r} uses H = {chunk_len}")
-        sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress)
+        with stages.stage(f"evaluation of the SFT start ({cfg.eval_trials} trials per prompt)"):
+            sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress)
     log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
     return checkpoint, policy, sft_eval
 
@@ -241,8 +250,9 @@ def _finish(s: Start, o: Outcome) -> dict:
     """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
     cfg, run, t = s.cfg, s.run, s.tracker
     final_dir = o.final_dir or o.policy.save(run / "final_policy")
-    result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,
-                                      progress=s.progress)
+    with s.stages.stage(f"final evaluation ({cfg.eval_trials} trials per prompt, no exploration noise)"):
+        result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,
+                                          progress=s.progress)
     # After the periodic evaluations' steps (online seconds), so the latest eval/ value is the final one.
     _log_eval(t, "eval/", result, int(o.totals.get("online_s", 0)) + 1)
     artefacts = [run / "eval.md", run / "summary.json"]
@@ -260,6 +270,7 @@ def _finish(s: Start, o: Outcome) -> dict:
                "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
                "final_version": o.version, **o.totals,
                "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
+               "stage_seconds": [[name, seconds] for name, seconds in s.stages.times],
                "episodes_history": o.history}
     write_json(run / "summary.json", summary)
     if cfg.mode == "concurrent":
@@ -271,4 +282,5 @@ def _finish(s: Start, o: Outcome) -> dict:
         t.artifact(path)
     t.finish()
     s.log(f"\n{run / 'eval.md'}:\n" + (run / "eval.md").read_text())
+    s.log(f"stage times:\n{s.stages.table()}")
     return summary

@@ -340,7 +340,8 @@ class RolloutService:
             pending = self.replay.add_episode.remote(ep)
             self._idle += time.perf_counter() - t0
             report = asdict(stats)
-            report.update(idle_s=self._idle, pace_wait_s=self._pace_wait, sync_latency_s=float(np.mean(self._latencies)) if self._latencies else None,
+            latency = float(np.mean(self._latencies)) if self._latencies else None
+            report.update(idle_s=self._idle, pace_wait_s=self._pace_wait, sync_latency_s=latency,
                           robot_id=self.robot_id, time=time.time(), autonomous=stats.autonomous_success, episode=k)
             self.coordinator.push_rollout.remote(report)
         if pending is not None:

@@ -34,6 +34,13 @@ class Budget:
         if self.online_minutes is None and self.robot_minutes is None and self.groups is None:
             raise ValueError("the budget needs at least one limit: online minutes, robot minutes or groups")
 
+    def text(self) -> str:
+        """``"30 robot min"`` / ``"10 wall min or 400 groups"``: the limits, first reached ends it."""
+        parts = [f"{self.robot_minutes:g} robot min" if self.robot_minutes else "",
+                 f"{self.online_minutes:g} wall min" if self.online_minutes else "",
+                 f"{self.groups} groups" if self.groups else ""]
+        return " or ".join(p for p in parts if p)
+
 
 #: Valid ``TrainConfig.mode`` values.
 MODES = ("concurrent", "sequential", "none")

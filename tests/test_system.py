@@ -49,8 +49,14 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     assert all(p["version"] > 0 for p in periodic)  # newest published weights, not the SFT start
     assert sum(line.startswith("eval at robot ") for line in lines) == len(periodic)
     evals = client.get_metric_history(rid, "eval/success_rate")
-    assert len(evals) == len(periodic) + 1 and len(client.get_metric_history(rid, "robot_time/eval/ci_high")) == len(periodic)
+    assert len(evals) == len(periodic) + 1
+    assert len(client.get_metric_history(rid, "robot_time/eval/ci_high")) == len(periodic)
     assert runs.iloc[0]["metrics.eval/trials"] == cfg.eval_trials  # the final evaluation, not a periodic one
+    # Each of the job's six stages (encoder, demos, SFT, its evaluation, online, final evaluation) announced
+    # itself, of how many, and the job ended with their times.
+    starts = [line for line in lines if line.startswith("[stage ") and ": " not in line]
+    assert [line.split("]")[0] for line in starts] == [f"[stage {k}/6" for k in range(1, 7)], starts
+    assert len(s["stage_seconds"]) == 6 and any(line.startswith("stage times:\n| stage | time |") for line in lines)
     assert runs.iloc[0]["params.learner_workers"] == "2"
     # Artefacts beside the sqlite file, not in ./mlruns of whatever the working directory is.
     assert runs.iloc[0]["artifact_uri"].startswith((tmp_path / "artifacts").resolve().as_uri())

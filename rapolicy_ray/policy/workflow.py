@@ -9,11 +9,15 @@ from pathlib import Path
 from ..data.demos import read_demos, read_meta
 from ..data.record import record_demos
 from ..envs import make_env, resolve_task
+from ..stages import Stages
 from .config import Preset
 from .evaluate import EvalResult, evaluate
 from .policy import Policy
 from .pretrain import load_pretrained_encoder, pretrain_encoder
 from .sft import demo_dataset, one_step_error, train_sft
+
+#: The stages of run_sft: encoder, demos, SFT, evaluation.
+SFT_STAGES = 4
 
 #: Demonstrations per prompt the paper fine-tunes on.
 DEFAULT_DEMOS = {"five-task": 30}
@@ -56,25 +60,32 @@ def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: flo
 
 
 def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, encoder_dir=None, demo_dir=None,
-            noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print) -> tuple[Path, EvalResult]:
+            noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print,
+            stages: Stages | None = None) -> tuple[Path, EvalResult]:
     """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate."""
+    stages = stages or Stages(log, total=SFT_STAGES)
     task = resolve_task(task)
     run = Path(run_dir)
     probe = make_env(task, render=False)
     chunk_len, state_dim = probe.task.chunk_len, probe.task.state_dim
-    encoder = ensure_encoder(preset, encoder_dir or run.parent / "encoder", progress, log)
+    with stages.stage("frozen encoder (pretrained once, then reused)"):
+        encoder = ensure_encoder(preset, encoder_dir or run.parent / "encoder", progress, log)
     image_size = None if encoder is None else preset.policy.encoder.image_size
     n = demos or default_demos(task)
-    demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log)
-    policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim, seed=preset.sft.seed)
-    data = demo_dataset(read_demos(demo_path), policy)
-    before = one_step_error(policy, data)
-    losses = train_sft(policy, data, preset.sft, progress)
-    after = one_step_error(policy, data)
-    ckpt = policy.save(run / "policy")
+    with stages.stage(f"demonstrations ({n} per prompt)"):
+        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log)
+    with stages.stage("SFT of the actor"):
+        policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim,
+                              seed=preset.sft.seed)
+        data = demo_dataset(read_demos(demo_path), policy)
+        before = one_step_error(policy, data)
+        losses = train_sft(policy, data, preset.sft, progress)
+        after = one_step_error(policy, data)
+        ckpt = policy.save(run / "policy")
     log(f"SFT on {len(data)} chunks: one-step chunk MSE {before:.4f} -> {after:.4f}; checkpoint {ckpt}")
     trials = trials or (10 if len(probe.task.prompts) > 1 else 20)
-    result = evaluate(policy, task, trials, progress=progress)
+    with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
+        result = evaluate(policy, task, trials, progress=progress)
     summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
                "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1],
                "eval": {"trials": result.trials, "successes": result.successes, "rows": result.rows}}
