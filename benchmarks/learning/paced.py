@@ -123,6 +123,34 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
     return path
 
 
+def eval_curves(runs: dict[str, dict], path: Path) -> Path | None:
+    """Noise-free success (periodic evaluation, 20 trials) against robot minutes, mean over each cell's seeds."""
+    from rapolicy_ray.plots import pyplot
+
+    cells: dict[str, list[list[dict]]] = {}
+    for r in runs.values():
+        if r.get("periodic_eval"):
+            cells.setdefault(r["row"], []).append(r["periodic_eval"])
+    if not cells:
+        return None
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for row, seeds in sorted(cells.items()):
+        n = min(len(s) for s in seeds)
+        x = np.mean([[p["robot_s"] / 60 for p in s[:n]] for s in seeds], axis=0)
+        y = np.mean([[p["successes"] / p["trials"] for p in s[:n]] for s in seeds], axis=0)
+        ax.plot(x, y, marker="o", ms=3, label=f"{row} ({len(seeds)})")
+    ax.set_xlabel("robot minutes (paced clock)")
+    ax.set_ylabel("success, no exploration noise (20 trials)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 #: The runs whose instrument figures RESULTS §6 shows (every run writes one: RUNS/<name>/run/instruments.png).
 INSTRUMENT_FIGURES = ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plug-rapolicy-sigma02-s0",
                       "banana-rapolicy-s0")
@@ -132,11 +160,16 @@ def render(runs: dict[str, dict]) -> None:
     IMAGES.mkdir(parents=True, exist_ok=True)
     figs = [curves(runs, IMAGES / "intervention_curves.png"),
             curves(runs, IMAGES / "autonomous_success_curves.png", "autonomous", "rollout success without take-over")]
+    figs += [p for p in [eval_curves(runs, IMAGES / "eval_curves.png")] if p is not None]
     for name in INSTRUMENT_FIGURES:
         src = RUNS / name / "run" / "instruments.png"
         if src.exists():
             figs.append(Path(shutil.copy(src, IMAGES / f"{name}-instruments.png")))
-    block = [BEGIN, "", table(runs), ""]
+    from instrument_table import instrument_table
+
+    block = [BEGIN, "", table(runs), "", "Instruments (mean over each cell's seeds of the last third of the run; "
+             "w: mean advantage weight on rows of that kind; spread z: std of F(s, z) over z):", "",
+             instrument_table(runs, RUNS), ""]
     block += [f"![{p.stem}](images/results/paced/{p.name})" for p in figs]
     block += ["", END]
     text = RESULTS.read_text()
