@@ -62,7 +62,7 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
                              "--num-cpus=2", "--disable-usage-stats"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        wait_for_port(dash, 90)
+        wait_for_port(dash, 240)  # a loaded 2-core machine (training beside the suite) took over 90 s
         uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
         cmd = [str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}", "--working-dir", str(ROOT),
                "--", sys.executable, "jobs/train.py", "--task", "pick-banana", "--preset", "debug",
