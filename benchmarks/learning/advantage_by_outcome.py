@@ -72,7 +72,9 @@ def by_outcome(learner: Learner, buf: ReplayBuffer) -> dict:
     summon = nxt_inter[rows]
     out = {"own rows": len(rows), "next chunk taken over": f"{summon.mean():.0%}"}
     for name, m in (("A | next taken over", summon), ("A | policy carries on", ~summon)):
-        out[name] = f"{adv[m].mean():+.3f} (w {w[m].mean():.2f}, n {m.sum()})"
+        # exp(A / beta) averages to exp(mean / beta + var / (2 beta^2)): the spread of A weighs as much as its mean.
+        out[name] = (f"{adv[m].mean():+.3f}, std {adv[m].std():.3f} (w mean {w[m].mean():.2f}, "
+                     f"median {np.median(w[m]):.2f}, n {m.sum()})")
     return out
 
 
