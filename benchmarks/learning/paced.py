@@ -91,9 +91,8 @@ def table(runs: dict[str, dict]) -> str:
 #: The panels of the intervention figure: a title and which rows (cell names) it draws.
 PANELS = (("three seeds each", lambda row, n: n >= 3 and "person" not in row),
           ("person-like operator", lambda row, n: "person" in row),
-          ("exploration noise (seed 0)", lambda row, n: "sigma" in row or row.endswith(("-rapolicy", "-hgdagger"))),
-          ("operator (seed 0)", lambda row, n: any(k in row for k in ("mt1", "slowop", "-rh"))
-           or row.endswith(("-rapolicy", "-w1"))))
+          ("exploration noise, one seed", lambda row, n: n == 1 and row.startswith("plug") and "sigma" in row),
+          ("operator rule, one seed", lambda row, n: n == 1 and any(k in row for k in ("mt1", "slowop", "-rh"))))
 
 
 def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate") -> Path:
