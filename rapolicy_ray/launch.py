@@ -123,6 +123,9 @@ def log_learner_group(tracker, m: dict) -> None:
         if k.startswith(LEARNER_PREFIXES):
             tracker.metric(k, v, int(m["learner/groups"]))
 
+#: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
+PERIODIC_POLL_S = 0.5
+
 #: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
 PROGRESS_FILE = "online_progress.json"
 
@@ -148,6 +151,8 @@ class OnlineRun:
         #: One entry per train worker start: rank, pid, device, restored_from (None: a fresh learner).
         self.learner_starts: list[dict] = []
         self.counts: dict[str, int] = {}
+        #: The periodic evaluation's driver side (made by start(); None when the config turns it off).
+        self.periodic = None
         self.before = {"online_s": 0.0, "robot_s": 0.0, "episodes": 0}
 
     def start(self, dims: Dims, initial: list | None = None) -> None:
@@ -229,11 +234,17 @@ class OnlineRun:
         thread.start()
         totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": 0, "version": 0}
         budget = self.cfg.budget
+        next_log = time.time() + self.cfg.log_every_s
         while thread.is_alive():
-            thread.join(timeout=self.cfg.log_every_s)
-            self._drain(t_start, totals)
+            # The periodic evaluation follows the robot clock (every decision), not the finished episodes.
+            thread.join(timeout=min(PERIODIC_POLL_S, self.cfg.log_every_s))
             if self.periodic is not None:
-                self.periodic.poll(totals["robot_s"], time.time() - t_start)
+                robot_s = ray.get(self.coordinator.clock_snapshot.remote())["robot_s"]
+                self.periodic.poll(robot_s, time.time() - t_start)
+            if time.time() < next_log and thread.is_alive():
+                continue
+            next_log = time.time() + self.cfg.log_every_s
+            self._drain(t_start, totals)
             online_min = (time.time() - t_start) / 60
             # Robot time is the clock's to end (rollout stops at it, the learner once its groups cover it).
             over = budget.online_minutes is not None and online_min >= budget.online_minutes
@@ -365,7 +376,7 @@ class OnlineRun:
     def shutdown(self) -> None:
         import ray
 
-        extra = [self.periodic.actor] if getattr(self, "periodic", None) is not None else []
+        extra = [self.periodic.actor] if self.periodic is not None else []
         for a in self.rollouts + [self.replay, self.store, self.coordinator] + extra:
             ray.kill(a)
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from ..envs import EnvConfig, make_env
 from ..experts import make_expert
 from ..progress import bar as progress_bar

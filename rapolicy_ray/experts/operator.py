@@ -67,8 +67,8 @@ class OperatorConfig:
     #: Std of a per-take-over gain on the correction's motion (1 + N(0, gain_std^2)): a person under- or
     #: overshoots; 0: the expert's motion exactly.
     gain_std: float = 0.0
-    #: Hand back as soon as the danger of a risk take-over is past (plug aligned and going down, object held
-    #: again, eraser back on the board) instead of after ``takeover_steps`` or the sub-goal.
+    #: Hand back as soon as the danger of a risk take-over is past (the prong back in the hole, the object held
+    #: and carried again, the eraser back on the board) instead of after ``takeover_steps`` or the sub-goal.
     handback_when_safe: bool = False
     #: Control steps after a hand-back during which the operator does not take over again (lets the robot try).
     cooldown_steps: int = 0
@@ -221,7 +221,7 @@ class SimulatedOperator:
         progress = self.expert.observed_progress()
         if self.config.handback_on_subgoal and math.floor(progress) > self.stage:
             self.active = 0
-        if self.config.handback_when_safe and self.why != "no progress" and self.expert.settled(self.why):
+        if self.config.handback_when_safe and self.expert.settled(self.why):  # never for "no progress"
             self.active = 0
         if not self.active:
             self.best, self.stale = progress, 0

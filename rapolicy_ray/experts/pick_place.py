@@ -15,6 +15,8 @@ HOVER = 0.07     # approach height above the grasp point (m)
 CARRY_Z = 0.14   # TCP height while carrying (m)
 CLOSE_STEPS = 4
 RELEASE_STEPS = 3
+#: The risks of a pick-and-place (``risk``'s reasons).
+DROPPED, KNOCKED = "dropped", "knocked away"
 #: A take-over with the object held within this xy distance (m) of its placement corrects in place.
 NEAR_PLACEMENT = 0.03
 #: Hover height (m) above the placement for such an in-place correction.
@@ -168,13 +170,13 @@ class PickPlaceExpert(Expert):
         return 0.99 * (1.0 - min(1.0, float(np.linalg.norm(g - self.sim.tcp)) / 0.4))
 
     def danger_persists(self, why: str) -> bool:
-        if why in ("dropped", "knocked away"):
+        if why in (DROPPED, KNOCKED):
             return not self.sim.grasped(self.obj) and not self._near_goal()
         return super().danger_persists(why)
 
     def settled(self, why: str) -> bool:
         """A dropped or knocked object: held again and carried (the expert is past its lift)."""
-        if why in ("dropped", "knocked away"):
+        if why in (DROPPED, KNOCKED):
             return self.sim.grasped(self.obj) and self.phase >= 4
         return super().settled(why)
 
@@ -191,7 +193,7 @@ class PickPlaceExpert(Expert):
         memory["held"], memory["pos"] = held, pos
         near_goal = self._near_goal()
         if was_held and not held and not near_goal:
-            return "dropped"
+            return DROPPED
         if not held and not was_held and float(np.linalg.norm(pos[:2] - last[:2])) > 0.015 and not near_goal:
-            return "knocked away"
+            return KNOCKED
         return ""
