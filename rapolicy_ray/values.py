@@ -187,6 +187,7 @@ def load_critic(state: dict, pt: Path, policy: Policy, policy_dir: Path) -> Crit
                          "pass --policy with the policy this run trained from")
     critic = Critic(policy.feature_dim, PROPRIO_DIM, policy.action_dim, critic_config(sd))
     check_and_load(critic, sd, pt)
+    critic.input_clip = policy.actor.config.input_clip  # the clip is config, not a tensor of the checkpoint
     return critic.eval()
 
 

@@ -144,3 +144,32 @@ def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
     result = evaluate(policy, "pick-banana", 2, progress=False)
     assert result.trials == 2 and len(result.episode_lengths) == 2
     assert "pick-banana" in result.table()
+
+
+def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
+    """A feature nearly constant in the demos (the charger's tilt) must not reach actor or critic as a
+    100-sigma input once online contact moves it (RESULTS §8): std floor at fit time, clip at run time."""
+    from rapolicy_ray.learner.critic import Critic
+    from rapolicy_ray.learner.learner import Learner
+    from rapolicy_ray.train_config import train_preset
+
+    policy = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10)
+    actor, cfg = policy.actor, policy.actor.config
+    g = torch.Generator().manual_seed(0)
+    feats, prop = torch.randn(64, 10, generator=g), torch.randn(64, 11, generator=g)
+    feats[:, 5] = 0.3 + 1e-5 * torch.randn(64, generator=g)  # nearly constant in the "demos"
+    actor.set_normalization(feats, prop)
+    assert actor.obs_std[5] == pytest.approx(cfg.input_std_floor)
+    z = torch.zeros(1, 5, 5)
+    far, farther = feats[:1].clone(), feats[:1].clone()
+    far[0, 5] = 0.3 + 2 * cfg.input_clip * cfg.input_std_floor  # past the clip
+    farther[0, 5] = 0.3 + 1000 * cfg.input_std_floor        # far beyond it: the same input to the network
+    assert torch.equal(actor.sample(far, prop[:1], z), actor.sample(farther, prop[:1], z))
+    near = feats[:1].clone()
+    near[0, 5] = 0.3 + 0.5 * cfg.input_std_floor              # inside the range: the input still matters
+    assert not torch.equal(actor.sample(near, prop[:1], z), actor.sample(far, prop[:1], z))
+
+    learner = Learner(actor, 10, 11, train_preset("debug").learner)
+    critic: Critic = learner.critic
+    assert critic.input_clip == cfg.input_clip and torch.equal(critic.obs_std, actor.obs_std)
+    assert torch.equal(critic.v(far, prop[:1]), critic.v(farther, prop[:1]))

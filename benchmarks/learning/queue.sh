@@ -5,6 +5,7 @@
 # writers of one sqlite file race on MLflow's schema migration. A finished run (summary.json) is skipped.
 set -u
 JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLEL=${PARALLEL:-2}
+SFT=${SFT:-runs/sft-state}  # the SFT starts: SFT/TASK/policy
 mkdir -p "$ROOT"
 skip() {  # finished (summary.json), or a live `rapolicy train` on its run directory (another queue runs it)
   [ -f "$ROOT/$1/run/summary.json" ] && { echo "skip $1 (finished)"; return 0; }
@@ -15,7 +16,7 @@ run() {
   name=$1 task=$2 seed=$3; shift 3
   rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
   MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
-    --budget-minutes 90 --sft-checkpoint "runs/sft-state/$task/policy" --run-dir "$ROOT/$name/run" \
+    --budget-minutes 90 --sft-checkpoint "$SFT/$task/policy" --run-dir "$ROOT/$name/run" \
     --mlflow-uri "sqlite:///$PWD/$ROOT/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
   echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
 }

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from ..policy.actor import standardise
+
 
 @dataclass(frozen=True)
 class CriticConfig:
@@ -34,6 +36,7 @@ class Critic(nn.Module):
         # Input standardisation (the actor's statistics, copied in by the Learner).
         self.register_buffer("obs_mean", torch.zeros(feature_dim + proprio_dim))
         self.register_buffer("obs_std", torch.ones(feature_dim + proprio_dim))
+        self.input_clip = float("inf")
         self.backbone = nn.Sequential(nn.Linear(feature_dim + proprio_dim, h),
                                       nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU())
         self.chunk = nn.GRU(action_dim, config.chunk_hidden, batch_first=True)
@@ -42,7 +45,14 @@ class Critic(nn.Module):
         self.q2 = mlp(h + config.chunk_hidden, h, 1)
 
     def state(self, features: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        return self.backbone((torch.cat([features, proprio], dim=1) - self.obs_mean) / self.obs_std)
+        return self.backbone(standardise(torch.cat([features, proprio], dim=1), self.obs_mean, self.obs_std,
+                                         self.input_clip))
+
+    def copy_normalization(self, actor) -> None:
+        """The actor's input standardisation (statistics of the SFT data, and its clip)."""
+        self.obs_mean.copy_(actor.obs_mean)
+        self.obs_std.copy_(actor.obs_std)
+        self.input_clip = actor.config.input_clip
 
     def v(self, features, proprio) -> torch.Tensor:
         """V(s): (B,)."""

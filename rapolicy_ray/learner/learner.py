@@ -161,8 +161,7 @@ class Learner:
         self.actor = actor.to(self.device)
         self.chunk_len, self.action_dim = actor.chunk_len, actor.action_dim
         self.critic = Critic(feature_dim, proprio_dim, actor.action_dim, config.critic).to(self.device)
-        self.critic.obs_mean.copy_(actor.obs_mean)
-        self.critic.obs_std.copy_(actor.obs_std)
+        self.critic.copy_normalization(actor)
         self.target = make_target(self.critic)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr or config.lr)

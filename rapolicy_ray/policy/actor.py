@@ -38,6 +38,17 @@ def time_embedding(tau: torch.Tensor, dim: int) -> torch.Tensor:
 MIN_REMAINING = 0.05
 
 
+def standardise(obs: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, clip: float) -> torch.Tensor:
+    """Per-dimension standardisation, clipped to [-clip, clip].
+
+    Why the clip and the std floor: the statistics come from 10 clean demos, where some inputs barely
+    move (the charger's tilt: std 0.002 rad), while online contact and exploration move them 10x more;
+    unclipped, such states reached actor and critic as 80-sigma inputs (p99; up to 1,600 on one dim),
+    exactly at the socket where the task is decided (docs/RESULTS.md §8).
+    """
+    return ((obs - mean) / std).clamp(-clip, clip)
+
+
 class ResidualBlock(nn.Module):
     def __init__(self, width: int):
         super().__init__()
@@ -68,7 +79,7 @@ class FlowActor(nn.Module):
 
     def predict_chunk(self, features, proprio, x, tau) -> torch.Tensor:
         """features (B, F), proprio (B, P), x (B, H, A), tau (B,) -> a_hat (B, H, A)."""
-        obs = (torch.cat([features, proprio], dim=1) - self.obs_mean) / self.obs_std
+        obs = standardise(torch.cat([features, proprio], dim=1), self.obs_mean, self.obs_std, self.config.input_clip)
         h = self.cond(obs) + self.x_in(x.flatten(1))
         h = h + self.t_in(time_embedding(tau, self.config.time_dim))
         return self.out(self.blocks(h)).view(-1, self.chunk_len, self.action_dim)
@@ -95,7 +106,7 @@ class FlowActor(nn.Module):
         """Standardise inputs by the statistics of these (training) observations."""
         obs = torch.cat([features, proprio], dim=1)
         self.obs_mean.copy_(obs.mean(0))
-        self.obs_std.copy_(obs.std(0).clamp(min=1e-3))
+        self.obs_std.copy_(obs.std(0).clamp(min=self.config.input_std_floor))
 
 
 def flow_path(actions: torch.Tensor, steps: int, generator: torch.Generator | None = None,

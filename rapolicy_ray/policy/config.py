@@ -42,6 +42,10 @@ class ActorConfig:
     time_dim: int = 32
     #: Euler steps used by rollout and learning (1: the paper's one-step actor; 2, 3: ablations).
     flow_steps: int = 1
+    #: Least std (raw units) of an input's standardisation: a feature nearly constant in the demos stays finite.
+    input_std_floor: float = 0.01
+    #: Standardised inputs are clipped to +-this: online states beyond the demos' range stay in range.
+    input_clip: float = 5.0
 
 
 @dataclass(frozen=True)
