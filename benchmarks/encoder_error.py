@@ -1,0 +1,102 @@
+"""What the frozen encoder's features carry, in millimetres, on frames of seeds it never saw.
+
+A linear probe (ridge regression, closed form) from the frozen features to each task's privileged state is
+fitted on frames of one set of seeds and scored on frames of another, both apart from the encoder's corpus,
+the demo and the evaluation seeds. Per task, the median and 90th-percentile error of each object's
+position relative to the gripper (the gripper's own position is proprio, exact, so this is the object's
+position error), of the object relative to its goal (xy), and of its heading.
+
+    python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from rapolicy_ray.policy.config import PretrainConfig
+from rapolicy_ray.policy.pretrain import gather_corpus, load_pretrained_encoder
+
+TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
+
+
+def plug(t):   # charger pose (0:6), socket xy (6:8), socket yaw
+    return {"charger position": t[:, 0:3], "charger to socket (xy)": t[:, 0:2] - t[:, 6:8],
+            "charger yaw (deg)": np.arctan2(t[:, 3], t[:, 4])}
+
+
+def banana(t):  # banana pose (0:6), basket position (6:9)
+    return {"banana position": t[:, 0:3], "banana to basket (xy)": t[:, 0:2] - t[:, 6:8],
+            "banana yaw (deg)": np.arctan2(t[:, 3], t[:, 4])}
+
+
+def stack(t):   # yellow pose (0:6), green pose (6:12)
+    return {"yellow block position": t[:, 0:3], "yellow to green block": t[:, 0:3] - t[:, 6:9],
+            "yellow yaw (deg, mod 90)": np.arctan2(t[:, 3], t[:, 4])}
+
+
+def wipe(t):    # eraser pose (0:6), board position (6:9), marks (x, y, present)...
+    return {"eraser position": t[:, 0:3], "eraser to first mark (xy)": t[:, 0:2] - t[:, 9:11],
+            "eraser yaw (deg, mod 180)": np.arctan2(t[:, 3], t[:, 4])}
+
+
+QUANTITIES = {"plug-charger": plug, "pick-banana": banana, "stack-blocks": stack, "wipe-whiteboard": wipe}
+
+
+def features(encoder, corpus) -> np.ndarray:
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(corpus.targets), 256):
+            p = encoder.prompts.index(corpus.instructions[i:i + 256])
+            out.append(encoder(torch.from_numpy(corpus.wrist[i:i + 256]), torch.from_numpy(corpus.scene[i:i + 256]),
+                               p).numpy())
+    return np.concatenate(out)
+
+
+def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
+    """Closed-form ridge on standardised inputs; returns predict(x)."""
+    mu, sd = x.mean(0), x.std(0) + 1e-6
+    xs = np.c_[(x - mu) / sd, np.ones(len(x))]
+    w = np.linalg.solve(xs.T @ xs + lam * len(x) * np.eye(xs.shape[1]), xs.T @ y)
+    return lambda q: np.c_[(q - mu) / sd, np.ones(len(q))] @ w
+
+
+def errors(task: str, pred: np.ndarray, true: np.ndarray) -> dict[str, tuple[float, float]]:
+    """Quantity -> (median, p90): mm for positions, degrees for headings (mod pi for the symmetric ones)."""
+    out = {}
+    for (name, p), t in zip(QUANTITIES[task](pred).items(), QUANTITIES[task](true).values()):
+        if "(deg" in name:  # a heading, modulo the object's symmetry (a cube looks the same every 90 degrees)
+            period = math.radians(float(name.split("mod ")[1].rstrip(")"))) if "mod" in name else 2 * math.pi
+            e = np.degrees(np.abs(np.angle(np.exp(1j * (p - t) * 2 * math.pi / period)))) * period / (2 * math.pi)
+        else:
+            e = 1000 * np.linalg.norm(p - t, axis=1)
+        out[name] = (float(np.median(e)), float(np.percentile(e, 90)))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("encoder")
+    ap.add_argument("--train-episodes", type=int, default=30)
+    ap.add_argument("--test-episodes", type=int, default=15)
+    args = ap.parse_args()
+    encoder = load_pretrained_encoder(args.encoder)
+    size = encoder.config.image_size
+    print(f"encoder {args.encoder}: linear probe fitted on {args.train_episodes} episodes per task, "
+          f"scored on {args.test_episodes} others (held-out seeds)")
+    print("| task | quantity | median | 90th percentile |\n| --- | --- | --- | --- |")
+    for i, task in enumerate(QUANTITIES):
+        base = PretrainConfig()
+        train = gather_corpus(task, replace(base, episodes_per_task=args.train_episodes, seed=TRAIN_SEED), size, i)
+        test = gather_corpus(task, replace(base, episodes_per_task=args.test_episodes, seed=TEST_SEED), size, i)
+        predict = ridge(features(encoder, train), train.targets)
+        for name, (med, p90) in errors(task, predict(features(encoder, test)), test.targets).items():
+            unit = "deg" if "(deg" in name else "mm"
+            print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
