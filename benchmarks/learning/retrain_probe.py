@@ -16,7 +16,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from rapolicy_ray.policy.actor import flow_matching_loss
 from rapolicy_ray.policy.config import SFTConfig
 from rapolicy_ray.policy.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
@@ -45,6 +47,36 @@ def dataset(buf: ReplayBuffer, rows: np.ndarray) -> ChunkDataset:
                         c["actions"].astype(np.float32))
 
 
+@torch.no_grad()
+def restandardise(actor, features: torch.Tensor, proprio: torch.Tensor) -> None:
+    """New input statistics from these rows, the first layer rescaled so that the function is unchanged
+    (inside the clip): W' = W s_new / s_old, b' = b + W (m_new - m_old) / s_old."""
+    old_m, old_s = actor.obs_mean.clone(), actor.obs_std.clone()
+    actor.set_normalization(features, proprio)
+    lin = actor.cond[0]
+    lin.bias += lin.weight @ ((actor.obs_mean - old_m) / old_s)
+    lin.weight *= (actor.obs_std / old_s)[None, :]
+
+
+def fine_tune(policy: Policy, data: ChunkDataset, steps: int, batch: int, lr: float, cosine: bool,
+              seed: int = 0) -> None:
+    """Flow matching with Adam on the start's input statistics; constant rate (the online learner's) or cosine."""
+    gen = torch.Generator().manual_seed(seed)
+    feats, prop, acts = (torch.from_numpy(x) for x in (data.features, data.proprio, data.actions))
+    opt = torch.optim.Adam(policy.actor.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps) if cosine else None
+    policy.actor.train()
+    for _ in range(steps):
+        idx = torch.randint(0, len(data), (batch,), generator=gen)
+        loss = flow_matching_loss(policy.actor, feats[idx], prop[idx], acts[idx], generator=gen)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if sched is not None:
+            sched.step()
+    policy.actor.eval()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir")
@@ -53,17 +85,35 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--from-sft", action="store_true", help="fine-tune the SFT start instead of a fresh actor")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--constant", action="store_true", help="with --from-sft: a constant rate (the online learner's)")
+    ap.add_argument("--restandardise", action="store_true",
+                    help="with --from-sft: refit the input statistics on these rows, the function unchanged")
+    ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and flow noise")
+    ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
+    ap.add_argument("--sft-stats", action="store_true",
+                    help="a fresh actor on the SFT start's input statistics (not refit on these rows)")
     args = ap.parse_args()
     sft = Policy.load(args.sft_policy)
-    policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1)
+    policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1 + args.seed)
     buf = ReplayBuffer.recover(Path(args.run_dir) / "replay")
     rows = select(buf, args.rows)
     data = dataset(buf, rows)
-    cfg = SFTConfig(steps=args.steps, batch_size=128, lr=1e-3, weight_decay=1e-4, seed=0)
-    train_sft(policy, data, cfg, progress=False)
+    if args.sft_stats:
+        policy.actor.obs_mean.copy_(sft.actor.obs_mean)
+        policy.actor.obs_std.copy_(sft.actor.obs_std.clamp(min=args.floor))
+    if args.restandardise:
+        restandardise(policy.actor, torch.from_numpy(data.features), torch.from_numpy(data.proprio))
+    if args.from_sft or args.sft_stats:  # the SFT start's input statistics, as online (never refit there)
+        fine_tune(policy, data, args.steps, args.batch, args.lr, cosine=not args.constant, seed=args.seed)
+    else:
+        cfg = SFTConfig(steps=args.steps, batch_size=args.batch, lr=args.lr, weight_decay=1e-4, seed=args.seed)
+        train_sft(policy, data, cfg, progress=False)
     res = evaluate(policy, sft.task, args.trials, progress=False)
     print(json.dumps({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
-                      "steps": args.steps, "success": [res.successes, res.trials]}), flush=True)
+                      "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor, "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
+                      "success": [res.successes, res.trials]}), flush=True)
 
 
 if __name__ == "__main__":
