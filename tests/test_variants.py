@@ -183,7 +183,7 @@ def test_predicted_action_critic_step_queries_the_actor_at_the_next_state_and_ra
     for variant, per_step in (("rapolicy", 0), ("predicted-action-target", 1)):
         learner = learner_for(variant)
         calls = []
-        for actor in filter(None, (learner.actor, learner.frozen_actor)):
+        for actor in filter(None, (learner.actor, getattr(learner.critic_target, "frozen_actor", None))):
             count_calls(actor, calls)
         learner.critic_step(one(batches))
         assert len(calls) == per_step, variant
@@ -201,12 +201,12 @@ def test_predicted_action_actor_copy_is_the_policy_of_the_last_update():
     learner.update_group(sample_like(rng, 6))
     learner.update_group(sample_like(rng, 6))  # past the warm-up: the actor moved
     assert learner.actor_steps == 2
-    live, frozen = learner.actor.state_dict(), learner.frozen_actor.state_dict()
+    live, frozen = learner.actor.state_dict(), learner.critic_target.frozen_actor.state_dict()
     assert all(torch.equal(live[k], frozen[k]) for k in live)
-    assert not any(q.requires_grad for q in learner.frozen_actor.parameters())
-    before = params(learner.frozen_actor)
+    assert not any(q.requires_grad for q in learner.critic_target.frozen_actor.parameters())
+    before = params(learner.critic_target.frozen_actor)
     learner.actor_step(one(sample_like(rng, 1)))  # an actor step alone is not a policy update
-    assert not changed(before, learner.frozen_actor) and changed(before, learner.actor)
+    assert not changed(before, learner.critic_target.frozen_actor) and changed(before, learner.actor)
 
 
 @pytest.mark.parametrize("variant,steps", [("rapolicy", 1), ("flow-steps-2", 2), ("flow-steps-3", 3)])
@@ -235,7 +235,7 @@ def test_flow_matching_actor_uses_fresh_noise_not_the_stored_latent():
     learner = learner_for("flow-matching-actor")
     b = one(sample_like(np.random.default_rng(4), 1))
     state = learner.generator.get_state()
-    loss, _ = learner.objective(b)
+    loss, _ = learner.objective.loss(learner.models, b)
     # The same weighted squared error at the stored latent (tau = 0, x = z_t) is another number.
     with torch.no_grad():
         w = advantage_weights(learner.target.q_min(b["features"], b["proprio"], b["actions"]),
@@ -246,9 +246,9 @@ def test_flow_matching_actor_uses_fresh_noise_not_the_stored_latent():
     # The stored latents do not enter: replacing them changes nothing, while rapolicy's loss moves.
     other = {**b, "latents": torch.randn_like(b["latents"])}
     learner.generator.set_state(state)
-    assert torch.equal(learner.objective(other)[0], loss)
+    assert torch.equal(learner.objective.loss(learner.models, other)[0], loss)
     rap = learner_for("rapolicy")
-    assert not torch.equal(rap.objective(b)[0], rap.objective(other)[0])
+    assert not torch.equal(rap.objective.loss(rap.models, b)[0], rap.objective.loss(rap.models, other)[0])
 
 
 def test_hg_dagger_ignores_non_demo_rows():
@@ -256,16 +256,16 @@ def test_hg_dagger_ignores_non_demo_rows():
     b = one(sample_like(np.random.default_rng(5), 1))
     demo = b["is_demo"].bool()
     state = learner.generator.get_state()
-    loss, _ = learner.objective(b)
+    loss, _ = learner.objective.loss(learner.models, b)
     other = dict(b)
     other["actions"] = torch.where(demo[:, None, None], b["actions"], -b["actions"])
     other["chunk_return"] = b["chunk_return"] + 10.0
     other["latents"] = torch.randn_like(b["latents"])
     learner.generator.set_state(state)
-    assert torch.equal(learner.objective(other)[0], loss)
+    assert torch.equal(learner.objective.loss(learner.models, other)[0], loss)
     moved = dict(b, actions=torch.where(demo[:, None, None], -b["actions"], b["actions"]))
     learner.generator.set_state(state)
-    assert not torch.equal(learner.objective(moved)[0], loss)
+    assert not torch.equal(learner.objective.loss(learner.models, moved)[0], loss)
 
 
 @pytest.mark.parametrize("critic_updates", [0, 4])  # the variant's group shape, and bc under rapolicy's shape
@@ -358,7 +358,7 @@ def test_unknown_names_are_rejected_with_the_closest_valid_one():
 
 
 def test_stored_latent_actor_loss_is_still_eq_7(batch):
-    """The method's path through ``Learner.objective`` is the eq. (7) loss of test_losses, unchanged."""
+    """The method's path through ``Learner.objective`` (objectives.StoredLatent) is the eq. (7) loss of test_losses, unchanged."""
     learner = learner_for("rapolicy")
     b = batch
     with torch.no_grad():
@@ -366,4 +366,29 @@ def test_stored_latent_actor_loss_is_still_eq_7(batch):
                               learner.critic.v(b["features"], b["proprio"]), CFG.beta, CFG.weight_clip)
     ref = actor_loss(w, gaussian_log_prob(b["actions"], learner.actor.sample(b["features"], b["proprio"],
                                                                              b["latents"], 1), CFG.sigma))
-    assert torch.equal(learner.objective(b)[0], ref)
+    assert torch.equal(learner.objective.loss(learner.models, b)[0], ref)
+
+
+def test_a_new_actor_objective_is_one_object_that_the_learner_runs_without_knowing_its_name(monkeypatch):
+    """A method is an objective object (rapolicy_ray.objectives): registering one is all a new method needs."""
+    from rapolicy_ray.objectives import ACTOR_OBJECTIVES
+
+    class ChunkTowardZero:  # a deliberately different toy method: every chunk toward 0, no weights
+        trains_critic = True
+        no_critic_reason = ""
+
+        def usable_rows(self, b):
+            return None
+
+        def loss(self, m, b):
+            pred = m.actor.sample(b["features"], b["proprio"], b["latents"], m.flow_steps)
+            return (pred ** 2).mean(), {"actor/toy_norm": float(pred.detach().abs().mean())}
+
+    monkeypatch.setitem(ACTOR_OBJECTIVES, "toward-zero", ChunkTowardZero)
+    learner = Learner(make_actor(), F, P, LearnerConfig(**SMALL, actor_objective="toward-zero"), seed=0)
+    rng = np.random.default_rng(9)
+    norms = [learner.update_group(sample_like(rng, 6)).get("actor/toy_norm") for _ in range(8)]
+    assert norms[0] is None and learner.critic_steps == 8 * SMALL["critic_updates"]  # the warm-up held it back
+    assert learner.actor_steps == 7 * SMALL["actor_updates"] and norms[-1] < 0.5 * norms[1]
+    with pytest.raises(ValueError, match="Did you mean 'toward-zero'"):
+        LearnerConfig(actor_objective="toward-zer")

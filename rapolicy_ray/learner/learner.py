@@ -6,12 +6,13 @@ learn only from recorded behaviour: the critic bootstraps from V'(s_{t+1}),
 the actor maximises the advantage-weighted likelihood of the recorded chunk
 under the stored latent z_t.
 
-The comparison variants of SPEC §5 are fields of ``LearnerConfig``, not other
-learners: ``q_target`` "predicted-action" bootstraps from min_i Q'(s_{t+1},
-a_hat_{t+1}) of a frozen actor copy refreshed after each group's actor
-updates; ``actor_objective`` "flow-matching" is ALOE's advantage-weighted flow
-matching with fresh noise, and "bc" is HG-DAgger's behaviour cloning on the
-demo rows (no critic, no warm-up); ``flow_steps`` 2, 3 are the multi-step ablations.
+The comparison variants of SPEC §5 are objects, not other learners
+(``rapolicy_ray.objectives``): ``LearnerConfig.actor_objective`` names the
+actor loss (the stored-latent likelihood, ALOE's weighted flow matching,
+HG-DAgger's behaviour cloning, which trains no critic) and ``q_target`` the
+critic's bootstrap (V'(s_{t+1}) or the predicted action's Q'); this loop calls
+them through one small interface each and knows none by name. ``flow_steps``
+2, 3 are the multi-step ablations.
 
 Across several workers, gradients are averaged explicitly (one flattened
 all-reduce per step) instead of wrapping in DDP: the critic and actor are
@@ -35,17 +36,14 @@ import numpy as np
 import torch
 
 from ..choices import unknown
-from ..losses import (LossConfig, actor_loss, advantage_weights, bc_loss, ema_update, gaussian_log_prob,
-                      predicted_action_q_target, q_loss, q_target, v_loss)
-from ..policy.actor import FlowActor, flow_matching_loss, flow_matching_prediction
+from ..losses import LossConfig, ema_update, q_loss, v_loss
+from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models
+from ..policy.actor import FlowActor
 from .critic import Critic, CriticConfig, make_target
-from .instruments import critic_instruments, latent_spread, monte_carlo_return, valid_steps, weight_instruments
+from .instruments import latent_spread, valid_steps
 
-
-#: Valid ``LearnerConfig.actor_objective`` values: the method, then the SPEC §5 comparisons.
-ACTOR_OBJECTIVES = ("stored-latent", "flow-matching", "bc")
 #: Valid ``LearnerConfig.q_target`` values.
-Q_TARGETS = ("recorded-next-value", "predicted-action")
+Q_TARGETS = tuple(CRITIC_TARGETS)
 
 
 @dataclass(frozen=True)
@@ -83,17 +81,18 @@ class LearnerConfig:
         if self.flow_steps < 1:
             raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
-            raise unknown("actor objective", self.actor_objective, ACTOR_OBJECTIVES)
+            raise unknown("actor objective", self.actor_objective, tuple(ACTOR_OBJECTIVES))
         if self.q_target not in Q_TARGETS:
             raise unknown("q target", self.q_target, Q_TARGETS)
-        if self.actor_objective == "bc" and self.q_target != "recorded-next-value":
-            raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective 'bc' "
-                             "(behaviour cloning trains no critic)")
+        objective = ACTOR_OBJECTIVES[self.actor_objective]
+        if not objective.trains_critic and self.q_target != Q_TARGETS[0]:
+            raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective "
+                             f"{self.actor_objective!r} ({objective.no_critic_reason})")
 
     @property
     def trains_critic(self) -> bool:
-        """False for behaviour cloning: no reward, no critic."""
-        return self.actor_objective != "bc"
+        """False for a method without a critic (behaviour cloning: no reward, no critic)."""
+        return ACTOR_OBJECTIVES[self.actor_objective].trains_critic
 
 
 def to_torch(batch: dict[str, np.ndarray], device: torch.device | str | None = None) -> dict[str, torch.Tensor]:
@@ -143,14 +142,6 @@ def process_rank() -> int:
     return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
 
 
-def frozen_copy(actor: FlowActor) -> FlowActor:
-    """A copy of the actor that never takes gradients (the predicted-action target's policy)."""
-    copy_ = copy.deepcopy(actor).eval()
-    for p in copy_.parameters():
-        p.requires_grad_(False)
-    return copy_
-
-
 class Learner:
     def __init__(self, actor: FlowActor, feature_dim: int, proprio_dim: int, config: LearnerConfig, seed: int = 0,
                  device: torch.device | str | None = None):
@@ -171,13 +162,14 @@ class Learner:
         self.discount = config.losses.chunk_discount(self.chunk_len)
         # Fresh noise of the variants (flow-matching z and tau, predicted-action z), apart from torch's global RNG.
         self.generator = torch.Generator().manual_seed(seed + 7919 * process_rank())
-        # The policy the predicted-action target queries at s_{t+1}: the actor as of the last policy update.
-        self.frozen_actor = frozen_copy(actor) if config.q_target == "predicted-action" else None
+        self.models = Models(self.actor, self.critic, self.target, self.generator, config.losses, config.flow_steps,
+                             self.device, self.discount)
+        self.objective = ACTOR_OBJECTIVES[config.actor_objective]()
+        self.critic_target = CRITIC_TARGETS[config.q_target](actor)
 
-    def refresh_frozen_actor(self) -> None:
-        """The policy update of the predicted-action target: its actor copy takes the current weights."""
-        if self.frozen_actor is not None:
-            self.frozen_actor.load_state_dict(self.actor.state_dict())
+    def policy_updated(self) -> None:
+        """After the actor moved (a group's actor steps, the start, a restore): targets that query it follow."""
+        self.critic_target.policy_updated(self.actor)
 
     def broadcast_parameters(self) -> None:
         """Start every worker from rank 0's parameters."""
@@ -187,7 +179,7 @@ class Learner:
             for module in (self.critic, self.target, self.actor):
                 for p in module.parameters():
                     dist.broadcast(p.data, 0)
-        self.refresh_frozen_actor()
+        self.policy_updated()
 
     def prepare(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Mark the chunk steps that ran (``valid``) and zero the rest: after an episode ended, a chunk's
@@ -198,21 +190,9 @@ class Learner:
         return b
 
     # -- one step each ----------------------------------------------------------
-    def bootstrap_target(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
-        """y_Q, detached: from V'(s_{t+1}) (eq. 1), or from min Q'(s_{t+1}, a_hat_{t+1}) ("predicted-action")."""
-        nf, np_ = b["next_features"], b["next_proprio"]
-        with torch.no_grad():
-            if self.frozen_actor is None:
-                return q_target(b["chunk_return"], b["done"], self.target.v(nf, np_), self.discount)
-            z = torch.randn(b["actions"].shape, generator=self.generator, dtype=b["actions"].dtype).to(self.device)
-            # The noise-free chunk the policy would execute at s_{t+1} (rollout clips to the action box).
-            a_next = self.frozen_actor.sample(nf, np_, z, self.config.flow_steps).clamp(-1.0, 1.0)
-            return predicted_action_q_target(b["chunk_return"], b["done"], self.target.q_min(nf, np_, a_next),
-                                             self.discount)
-
     def critic_step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
         cfg = self.config.losses
-        y = self.bootstrap_target(b)
+        y = self.critic_target(self.models, b)
         with torch.no_grad():
             q_min_t = self.target.q_min(b["features"], b["proprio"], b["actions"])
         q1, q2 = self.critic.q(b["features"], b["proprio"], b["actions"])
@@ -227,45 +207,12 @@ class Learner:
         return {"loss/q": float(lq.detach()), "loss/v": float(lv.detach()), "critic/v_mean": float(v.detach().mean()),
                 "critic/q_mean": float(q1.detach().mean())}
 
-    def objective(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
-        """The configured actor loss on one batch, with its metrics."""
-        cfg = self.config
-        f, p, a = b["features"], b["proprio"], b["actions"]
-        mask = b.get("valid")
-        if cfg.actor_objective == "bc":
-            a_hat = flow_matching_prediction(self.actor, f, p, a, self.generator, steps=cfg.flow_steps)
-            return bc_loss(a_hat, a, b["is_demo"], mask), {"actor/demo_fraction": float(b["is_demo"].mean())}
-        with torch.no_grad():
-            q_min, v = self.target.q_min(f, p, a), self.critic.v(f, p)
-            w = advantage_weights(q_min, v, cfg.losses.beta, cfg.losses.weight_clip)
-        metrics = {"actor/weight_mean": float(w.mean()), **self.instruments(b, q_min - v, w, v)}
-        if cfg.actor_objective == "flow-matching":
-            loss = flow_matching_loss(self.actor, f, p, a, self.generator, weights=w, steps=cfg.flow_steps, mask=mask)
-            return loss, metrics
-        pred = self.actor.sample(f, p, b["latents"], cfg.flow_steps)
-        loss = actor_loss(w, gaussian_log_prob(a, pred, cfg.losses.sigma, mask, cfg.losses.clip_aware))
-        return loss, {**metrics, "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}
-
-    def instruments(self, b: dict[str, torch.Tensor], adv: torch.Tensor, w: torch.Tensor,
-                    v: torch.Tensor) -> dict[str, float]:
-        """The critic's and the weights' instruments on this actor batch (learner.instruments)."""
-        if not all(k in b for k in ("is_demo", "intervened", "success", "step", "length")):
-            return {}  # a hand-made batch without the replay's bookkeeping columns
-        cfg = self.config.losses
-        is_demo, success = b["is_demo"].bool(), b["success"].bool()
-        out = weight_instruments(adv, w, cfg.beta, cfg.weight_clip, is_demo, b["intervened"].bool().any(1), success)
-        mc = monte_carlo_return(b["step"], b["length"], success, cfg.gamma_step)
-        out.update(critic_instruments(v, mc, ~is_demo))
-        return out
-
     def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float] | None:
-        """One actor update; None (no update) for behaviour cloning on a batch without demo rows on any rank."""
-        if self.config.actor_objective == "bc":
-            if "is_demo" not in b:
-                raise KeyError("actor objective 'bc' needs batches with 'is_demo' (ReplayBuffer.sample)")
-            if allreduce_sum(float(b["is_demo"].sum()), self.device) == 0:
-                return None
-        loss, metrics = self.objective(b)
+        """One actor update; None (no update) when no rank's batch has a row the objective learns from."""
+        rows = self.objective.usable_rows(b)
+        if rows is not None and allreduce_sum(rows, self.device) == 0:
+            return None  # no rank has a row this objective learns from (bc: no demo rows yet)
+        loss, metrics = self.objective.loss(self.models, b)
         self.opt_actor.zero_grad(set_to_none=True)
         loss.backward()
         allreduce_mean_(list(self.actor.parameters()))
@@ -310,7 +257,7 @@ class Learner:
                                                                 batch["proprio"][:32], cfg.flow_steps,
                                                                 generator=torch.Generator().manual_seed(self.groups))]
             acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows
-            self.refresh_frozen_actor()
+            self.policy_updated()
         self.groups += 1
         out = {k: float(np.mean(v)) for k, v in metrics.items()}
         out.update({"time/compute_s": time.perf_counter() - t0, "learner/groups": self.groups,
@@ -340,6 +287,6 @@ class Learner:
         self.opt_actor.load_state_dict(state["opt_actor"])
         if "generator" in state and process_rank() == 0:  # rank 0's stream; older checkpoints have none
             self.generator.set_state(state["generator"])
-        self.refresh_frozen_actor()  # checkpoints fall between groups: the copy equals the actor there
+        self.policy_updated()  # checkpoints fall between groups: the copy equals the actor there
         c = state["counters"]
         self.critic_steps, self.actor_steps, self.groups = int(c["critic_steps"]), int(c["actor_steps"]), int(c["groups"])

@@ -1,0 +1,21 @@
+"""The methods' objectives, one object each: what an actor step minimises, what the critic bootstraps from.
+
+Chosen by name (``LearnerConfig.actor_objective``, ``LearnerConfig.q_target``); the Learner calls them
+through ``base.ActorObjective`` and ``base.CriticTarget`` and knows none of them by name. A new method is
+a new file here and a line in one of the tables below. Imports: losses, the actor and the critic; never
+Ray, MLflow or the simulator.
+"""
+
+from .base import ActorObjective, CriticTarget, Models
+from .behaviour_cloning import BehaviourCloning
+from .flow_matching import FlowMatching
+from .stored_latent import StoredLatent
+from .targets import PredictedAction, RecordedNextValue
+
+#: Actor objectives by name: the method (eq. 7), then the SPEC §5 comparisons.
+ACTOR_OBJECTIVES: dict[str, type] = {"stored-latent": StoredLatent, "flow-matching": FlowMatching,
+                                     "bc": BehaviourCloning}
+#: Critic targets by name: eq. 1, then the predicted-action variant.
+CRITIC_TARGETS: dict[str, type] = {"recorded-next-value": RecordedNextValue, "predicted-action": PredictedAction}
+
+__all__ = ["ACTOR_OBJECTIVES", "CRITIC_TARGETS", "ActorObjective", "CriticTarget", "Models"]

@@ -1,0 +1,38 @@
+"""The advantage weights w_t = exp(clip(A_t / beta, -c, c)) of eq. 6, shared by the weighted actor objectives."""
+
+from __future__ import annotations
+
+import torch
+
+from ..learner.instruments import critic_instruments, monte_carlo_return, weight_instruments
+from ..losses import advantage_weights
+from .base import Batch, Models
+
+#: The replay's bookkeeping columns the instruments read; a hand-made batch without them logs none.
+BOOKKEEPING = ("is_demo", "intervened", "success", "step", "length")
+
+
+def weights_and_instruments(m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
+    """Detached w (B,) from min_i Q'_i(s, a^b) - V(s), with the critic's and the weights' instruments."""
+    f, p, a = b["features"], b["proprio"], b["actions"]
+    with torch.no_grad():
+        q_min, v = m.target.q_min(f, p, a), m.critic.v(f, p)
+        w = advantage_weights(q_min, v, m.losses.beta, m.losses.weight_clip)
+    metrics = {"actor/weight_mean": float(w.mean())}
+    if all(k in b for k in BOOKKEEPING):
+        is_demo, success = b["is_demo"].bool(), b["success"].bool()
+        metrics.update(weight_instruments(q_min - v, w, m.losses.beta, m.losses.weight_clip, is_demo,
+                                          b["intervened"].bool().any(1), success))
+        mc = monte_carlo_return(b["step"], b["length"], success, m.losses.gamma_step)
+        metrics.update(critic_instruments(v, mc, ~is_demo))
+    return w, metrics
+
+
+class Weighted:
+    """What the advantage-weighted actor objectives share: they need the critic, and every batch is usable."""
+
+    trains_critic = True
+    no_critic_reason = ""
+
+    def usable_rows(self, b: Batch) -> float | None:
+        return None
