@@ -77,3 +77,38 @@ def test_learner_state_round_trips():
     batch = bandit_batches(np.random.default_rng(3), 25, 64)
     ma, mb = a.update_group(batch), b.update_group(batch)
     assert ma["loss/q"] == mb["loss/q"] and ma["loss/actor"] == mb["loss/actor"]
+
+
+def varied_batches(rng, n, batch, scale=1.0):
+    b = bandit_batches(rng, n, batch)
+    b["features"] = (rng.normal(0, scale, (n, batch, F)) + 2.0).astype(np.float16)
+    b["proprio"] = rng.normal(0, 0.3 * scale, (n, batch, P)).astype(np.float32)
+    return b
+
+
+def test_restandardise_fits_the_batches_and_leaves_actor_and_critic_functions_unchanged():
+    learner = make_learner()
+    rng = np.random.default_rng(3)
+    probe = {k: torch.from_numpy(v[0, :16].astype(np.float32)) for k, v in varied_batches(rng, 1, 16, 0.2).items()}
+    f, p, a, z = probe["features"], probe["proprio"], probe["actions"], probe["latents"]
+    before = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_min(f, p, a))
+    batches = varied_batches(rng, 25, 64, scale=3.0)  # a much wider spread than the actor's statistics (0, 1)
+    m = learner.restandardise(batches)
+    rows = np.concatenate([batches["features"].reshape(-1, F), batches["proprio"].reshape(-1, P)], 1).astype(float)
+    assert np.allclose(learner.actor.obs_mean.numpy(), rows.mean(0), atol=1e-3)
+    assert np.allclose(learner.actor.obs_std.numpy(), rows.std(0, ddof=1), rtol=1e-3)
+    for c in (learner.critic, learner.target):
+        assert torch.equal(c.obs_mean, learner.actor.obs_mean) and torch.equal(c.obs_std, learner.actor.obs_std)
+    after = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_min(f, p, a))
+    for x, y in zip(before, after):
+        assert torch.allclose(x, y, atol=1e-4), float((x - y).abs().max())
+    assert m["learner/input_std_change"] > 2.0
+
+
+def test_input_refit_every_restandardises_at_its_groups_only():
+    learner = make_learner(input_refit_every=2)
+    rng = np.random.default_rng(4)
+    ms = [learner.update_group(varied_batches(rng, 25, 64, scale=1.0 + g)) for g in range(5)]
+    assert ["learner/input_std_change" in m for m in ms] == [False, False, True, False, True]
+    assert float(learner.actor.obs_std[0]) > 3.0  # the fifth group's spread (scale 5), not the start's 1
+    assert make_learner().config.input_refit_every == 0  # off by default: the SFT statistics stay

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from ..policy.actor import standardise
+from ..policy.actor import refit_input_layer, standardise
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,10 @@ class Critic(nn.Module):
     def state(self, features: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
         return self.backbone(standardise(torch.cat([features, proprio], dim=1), self.obs_mean, self.obs_std,
                                          self.input_clip))
+
+    def restandardise(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """New input statistics (already floored), V and Q unchanged inside the clip (``refit_input_layer``)."""
+        refit_input_layer(self.backbone[0], self.obs_mean, self.obs_std, mean, std)
 
     def copy_normalization(self, actor) -> None:
         """The actor's input standardisation (statistics of the SFT data, and its clip)."""

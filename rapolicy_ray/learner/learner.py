@@ -72,12 +72,17 @@ class LearnerConfig:
     actor_objective: str = "stored-latent"
     #: Bootstrap of y_Q: "recorded-next-value" (V'(s_{t+1}), eq. 1) or "predicted-action" (min Q'(s_{t+1}, a_hat)).
     q_target: str = "recorded-next-value"
+    #: Every this many groups, refit actor's and critic's input standardisation on the group's batches,
+    #: the functions unchanged (``FlowActor.restandardise``); 0: never, the SFT demos' statistics stay.
+    input_refit_every: int = 0
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
             raise ValueError("LearnerConfig sizes must be non-negative and batch_size positive")
         if not self.lr > 0 or not (self.actor_lr is None or self.actor_lr > 0):
             raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
+        if self.input_refit_every < 0:
+            raise ValueError(f"LearnerConfig.input_refit_every must be >= 0 (0: never), got {self.input_refit_every}")
         if self.flow_steps < 1:
             raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
@@ -127,13 +132,16 @@ def allreduce_sum(value: float, device: torch.device | str = "cpu") -> float:
 
     ``device`` is the learner's: NCCL reduces CUDA tensors only.
     """
+    return float(allreduce_sum_tensor(torch.tensor([float(value)], dtype=torch.float64, device=device)).item())
+
+
+def allreduce_sum_tensor(t: torch.Tensor) -> torch.Tensor:
+    """``t`` summed over the process group (itself without one)."""
     import torch.distributed as dist
 
-    if not dist.is_initialized() or dist.get_world_size() == 1:
-        return value
-    t = torch.tensor([float(value)], dtype=torch.float64, device=device)
-    dist.all_reduce(t)
-    return float(t.item())
+    if dist.is_initialized() and dist.get_world_size() > 1:
+        dist.all_reduce(t)
+    return t
 
 
 def process_rank() -> int:
@@ -220,6 +228,27 @@ class Learner:
         self.actor_steps += 1
         return {"loss/actor": float(loss.detach()), **metrics}
 
+    @torch.no_grad()
+    def restandardise(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
+        """Input statistics of every row of these batches (pooled over the learner workers), into the actor,
+        the critic and its target, each function unchanged inside the clip. Why: statistics of 10 clean demos
+        made a fresh actor learn 11-20 of 50 from a replay where the replay's own gave 40 (RESULTS §8)."""
+        obs = torch.from_numpy(np.concatenate([batches["features"].reshape(-1, batches["features"].shape[-1]),
+                                               batches["proprio"].reshape(-1, batches["proprio"].shape[-1])],
+                                              axis=1).astype(np.float64))
+        moments = torch.cat([obs.sum(0), (obs ** 2).sum(0), torch.tensor([float(len(obs))], dtype=torch.float64)])
+        moments = allreduce_sum_tensor(moments.to(self.device)).cpu()
+        d = obs.shape[1]
+        n = moments[-1]
+        mean = moments[:d] / n
+        std = ((moments[d:2 * d] / n - mean ** 2).clamp(min=0.0) * n / (n - 1).clamp(min=1.0)).sqrt()
+        before = self.actor.obs_std.clone()
+        self.actor.restandardise(mean.float().to(self.device), std.float().to(self.device))
+        for critic in (self.critic, self.target):
+            critic.restandardise(self.actor.obs_mean.clone(), self.actor.obs_std.clone())
+        self.policy_updated()
+        return {"learner/input_std_change": float((self.actor.obs_std / before).log().abs().max().exp())}
+
     # -- a group ------------------------------------------------------------------
     def update_group(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
         """One update group from pre-sampled batches shaped (n, batch, ...), n >= critic + actor updates.
@@ -236,6 +265,8 @@ class Learner:
         if n < need:
             raise ValueError(f"an update group needs {need} batches, got {n}")
         metrics: dict[str, list[float]] = {}
+        if cfg.input_refit_every and self.groups and self.groups % cfg.input_refit_every == 0:
+            metrics.update({k: [v] for k, v in self.restandardise(batches).items()})
         if cfg.trains_critic:
             self.critic.train()
             for i in range(cfg.critic_updates):

@@ -49,6 +49,18 @@ def standardise(obs: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, clip: 
     return ((obs - mean) / std).clamp(-clip, clip)
 
 
+@torch.no_grad()
+def refit_input_layer(layer: nn.Linear, mean: torch.Tensor, std: torch.Tensor, new_mean: torch.Tensor,
+                      new_std: torch.Tensor) -> None:
+    """New standardisation statistics (copied into ``mean``/``std``), ``layer`` (the first, reading the
+    standardised input) rescaled so that the function is unchanged inside the clip:
+    W' = W diag(s'/s), b' = b + W (m' - m) / s."""
+    layer.bias += layer.weight @ ((new_mean - mean) / std)
+    layer.weight *= (new_std / std)[None, :]
+    mean.copy_(new_mean)
+    std.copy_(new_std)
+
+
 class ResidualBlock(nn.Module):
     def __init__(self, width: int):
         super().__init__()
@@ -100,6 +112,10 @@ class FlowActor(nn.Module):
         return x
 
     forward = sample
+
+    def restandardise(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Standardise by new statistics (floored), the function unchanged inside the clip (``refit_input_layer``)."""
+        refit_input_layer(self.cond[0], self.obs_mean, self.obs_std, mean, std.clamp(min=self.config.input_std_floor))
 
     @torch.no_grad()
     def set_normalization(self, features: torch.Tensor, proprio: torch.Tensor) -> None:
