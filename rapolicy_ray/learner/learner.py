@@ -6,12 +6,13 @@ learn only from recorded behaviour: the critic bootstraps from V'(s_{t+1}),
 the actor maximises the advantage-weighted likelihood of the recorded chunk
 under the stored latent z_t.
 
-The comparison variants of SPEC §5 are fields of ``LearnerConfig``, not other
-learners: ``q_target`` "predicted-action" bootstraps from min_i Q'(s_{t+1},
-a_hat_{t+1}) of a frozen actor copy refreshed after each group's actor
-updates; ``actor_objective`` "flow-matching" is ALOE's advantage-weighted flow
-matching with fresh noise, and "bc" is HG-DAgger's behaviour cloning on the
-demo rows (no critic, no warm-up); ``flow_steps`` 2, 3 are the multi-step ablations.
+The comparison variants of SPEC §5 are objects, not other learners
+(``rapolicy_ray.objectives``): ``LearnerConfig.actor_objective`` names the
+actor loss (the stored-latent likelihood, ALOE's weighted flow matching,
+HG-DAgger's behaviour cloning, which trains no critic) and ``q_target`` the
+critic's bootstrap (V'(s_{t+1}) or the predicted action's Q'); this loop calls
+them through one small interface each and knows none by name. ``flow_steps``
+2, 3 are the multi-step ablations.
 
 Across several workers, gradients are averaged explicitly (one flattened
 all-reduce per step) instead of wrapping in DDP: the critic and actor are
@@ -35,17 +36,14 @@ import numpy as np
 import torch
 
 from ..choices import unknown
-from ..losses import (LossConfig, actor_loss, advantage_weights, bc_loss, ema_update, gaussian_log_prob,
-                      predicted_action_q_target, q_loss, q_target, v_loss)
-from ..policy.actor import FlowActor, flow_matching_loss, flow_matching_prediction
+from ..losses import LossConfig, ema_update, q_loss, v_loss
+from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models
+from ..policy.actor import FlowActor
 from .critic import Critic, CriticConfig, make_target
-from .instruments import critic_instruments, latent_spread, monte_carlo_return, valid_steps, weight_instruments
+from .instruments import latent_spread, valid_steps
 
-
-#: Valid ``LearnerConfig.actor_objective`` values: the method, then the SPEC §5 comparisons.
-ACTOR_OBJECTIVES = ("stored-latent", "flow-matching", "bc")
 #: Valid ``LearnerConfig.q_target`` values.
-Q_TARGETS = ("recorded-next-value", "predicted-action")
+Q_TARGETS = tuple(CRITIC_TARGETS)
 
 
 @dataclass(frozen=True)
@@ -74,26 +72,32 @@ class LearnerConfig:
     actor_objective: str = "stored-latent"
     #: Bootstrap of y_Q: "recorded-next-value" (V'(s_{t+1}), eq. 1) or "predicted-action" (min Q'(s_{t+1}, a_hat)).
     q_target: str = "recorded-next-value"
+    #: Every this many groups, refit actor's and critic's input standardisation on the group's batches,
+    #: the functions unchanged (``FlowActor.restandardise``); 0: never, the SFT demos' statistics stay.
+    input_refit_every: int = 0
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
             raise ValueError("LearnerConfig sizes must be non-negative and batch_size positive")
         if not self.lr > 0 or not (self.actor_lr is None or self.actor_lr > 0):
             raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
+        if self.input_refit_every < 0:
+            raise ValueError(f"LearnerConfig.input_refit_every must be >= 0 (0: never), got {self.input_refit_every}")
         if self.flow_steps < 1:
             raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
-            raise unknown("actor objective", self.actor_objective, ACTOR_OBJECTIVES)
+            raise unknown("actor objective", self.actor_objective, tuple(ACTOR_OBJECTIVES))
         if self.q_target not in Q_TARGETS:
             raise unknown("q target", self.q_target, Q_TARGETS)
-        if self.actor_objective == "bc" and self.q_target != "recorded-next-value":
-            raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective 'bc' "
-                             "(behaviour cloning trains no critic)")
+        objective = ACTOR_OBJECTIVES[self.actor_objective]
+        if not objective.trains_critic and self.q_target != Q_TARGETS[0]:
+            raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective "
+                             f"{self.actor_objective!r} ({objective.no_critic_reason})")
 
     @property
     def trains_critic(self) -> bool:
-        """False for behaviour cloning: no reward, no critic."""
-        return self.actor_objective != "bc"
+        """False for a method without a critic (behaviour cloning: no reward, no critic)."""
+        return ACTOR_OBJECTIVES[self.actor_objective].trains_critic
 
 
 def to_torch(batch: dict[str, np.ndarray], device: torch.device | str | None = None) -> dict[str, torch.Tensor]:
@@ -128,27 +132,22 @@ def allreduce_sum(value: float, device: torch.device | str = "cpu") -> float:
 
     ``device`` is the learner's: NCCL reduces CUDA tensors only.
     """
+    return float(allreduce_sum_tensor(torch.tensor([float(value)], dtype=torch.float64, device=device)).item())
+
+
+def allreduce_sum_tensor(t: torch.Tensor) -> torch.Tensor:
+    """``t`` summed over the process group (itself without one)."""
     import torch.distributed as dist
 
-    if not dist.is_initialized() or dist.get_world_size() == 1:
-        return value
-    t = torch.tensor([float(value)], dtype=torch.float64, device=device)
-    dist.all_reduce(t)
-    return float(t.item())
+    if dist.is_initialized() and dist.get_world_size() > 1:
+        dist.all_reduce(t)
+    return t
 
 
 def process_rank() -> int:
     import torch.distributed as dist
 
     return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
-
-
-def frozen_copy(actor: FlowActor) -> FlowActor:
-    """A copy of the actor that never takes gradients (the predicted-action target's policy)."""
-    copy_ = copy.deepcopy(actor).eval()
-    for p in copy_.parameters():
-        p.requires_grad_(False)
-    return copy_
 
 
 class Learner:
@@ -171,13 +170,14 @@ class Learner:
         self.discount = config.losses.chunk_discount(self.chunk_len)
         # Fresh noise of the variants (flow-matching z and tau, predicted-action z), apart from torch's global RNG.
         self.generator = torch.Generator().manual_seed(seed + 7919 * process_rank())
-        # The policy the predicted-action target queries at s_{t+1}: the actor as of the last policy update.
-        self.frozen_actor = frozen_copy(actor) if config.q_target == "predicted-action" else None
+        self.models = Models(self.actor, self.critic, self.target, self.generator, config.losses, config.flow_steps,
+                             self.device, self.discount)
+        self.objective = ACTOR_OBJECTIVES[config.actor_objective]()
+        self.critic_target = CRITIC_TARGETS[config.q_target](actor)
 
-    def refresh_frozen_actor(self) -> None:
-        """The policy update of the predicted-action target: its actor copy takes the current weights."""
-        if self.frozen_actor is not None:
-            self.frozen_actor.load_state_dict(self.actor.state_dict())
+    def policy_updated(self) -> None:
+        """After the actor moved (a group's actor steps, the start, a restore): targets that query it follow."""
+        self.critic_target.policy_updated(self.actor)
 
     def broadcast_parameters(self) -> None:
         """Start every worker from rank 0's parameters."""
@@ -187,7 +187,7 @@ class Learner:
             for module in (self.critic, self.target, self.actor):
                 for p in module.parameters():
                     dist.broadcast(p.data, 0)
-        self.refresh_frozen_actor()
+        self.policy_updated()
 
     def prepare(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """Mark the chunk steps that ran (``valid``) and zero the rest: after an episode ended, a chunk's
@@ -198,21 +198,9 @@ class Learner:
         return b
 
     # -- one step each ----------------------------------------------------------
-    def bootstrap_target(self, b: dict[str, torch.Tensor]) -> torch.Tensor:
-        """y_Q, detached: from V'(s_{t+1}) (eq. 1), or from min Q'(s_{t+1}, a_hat_{t+1}) ("predicted-action")."""
-        nf, np_ = b["next_features"], b["next_proprio"]
-        with torch.no_grad():
-            if self.frozen_actor is None:
-                return q_target(b["chunk_return"], b["done"], self.target.v(nf, np_), self.discount)
-            z = torch.randn(b["actions"].shape, generator=self.generator, dtype=b["actions"].dtype).to(self.device)
-            # The noise-free chunk the policy would execute at s_{t+1} (rollout clips to the action box).
-            a_next = self.frozen_actor.sample(nf, np_, z, self.config.flow_steps).clamp(-1.0, 1.0)
-            return predicted_action_q_target(b["chunk_return"], b["done"], self.target.q_min(nf, np_, a_next),
-                                             self.discount)
-
     def critic_step(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
         cfg = self.config.losses
-        y = self.bootstrap_target(b)
+        y = self.critic_target(self.models, b)
         with torch.no_grad():
             q_min_t = self.target.q_min(b["features"], b["proprio"], b["actions"])
         q1, q2 = self.critic.q(b["features"], b["proprio"], b["actions"])
@@ -227,51 +215,39 @@ class Learner:
         return {"loss/q": float(lq.detach()), "loss/v": float(lv.detach()), "critic/v_mean": float(v.detach().mean()),
                 "critic/q_mean": float(q1.detach().mean())}
 
-    def objective(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
-        """The configured actor loss on one batch, with its metrics."""
-        cfg = self.config
-        f, p, a = b["features"], b["proprio"], b["actions"]
-        mask = b.get("valid")
-        if cfg.actor_objective == "bc":
-            a_hat = flow_matching_prediction(self.actor, f, p, a, self.generator, steps=cfg.flow_steps)
-            return bc_loss(a_hat, a, b["is_demo"], mask), {"actor/demo_fraction": float(b["is_demo"].mean())}
-        with torch.no_grad():
-            q_min, v = self.target.q_min(f, p, a), self.critic.v(f, p)
-            w = advantage_weights(q_min, v, cfg.losses.beta, cfg.losses.weight_clip)
-        metrics = {"actor/weight_mean": float(w.mean()), **self.instruments(b, q_min - v, w, v)}
-        if cfg.actor_objective == "flow-matching":
-            loss = flow_matching_loss(self.actor, f, p, a, self.generator, weights=w, steps=cfg.flow_steps, mask=mask)
-            return loss, metrics
-        pred = self.actor.sample(f, p, b["latents"], cfg.flow_steps)
-        loss = actor_loss(w, gaussian_log_prob(a, pred, cfg.losses.sigma, mask, cfg.losses.clip_aware))
-        return loss, {**metrics, "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}
-
-    def instruments(self, b: dict[str, torch.Tensor], adv: torch.Tensor, w: torch.Tensor,
-                    v: torch.Tensor) -> dict[str, float]:
-        """The critic's and the weights' instruments on this actor batch (learner.instruments)."""
-        if not all(k in b for k in ("is_demo", "intervened", "success", "step", "length")):
-            return {}  # a hand-made batch without the replay's bookkeeping columns
-        cfg = self.config.losses
-        is_demo, success = b["is_demo"].bool(), b["success"].bool()
-        out = weight_instruments(adv, w, cfg.beta, cfg.weight_clip, is_demo, b["intervened"].bool().any(1), success)
-        mc = monte_carlo_return(b["step"], b["length"], success, cfg.gamma_step)
-        out.update(critic_instruments(v, mc, ~is_demo))
-        return out
-
     def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float] | None:
-        """One actor update; None (no update) for behaviour cloning on a batch without demo rows on any rank."""
-        if self.config.actor_objective == "bc":
-            if "is_demo" not in b:
-                raise KeyError("actor objective 'bc' needs batches with 'is_demo' (ReplayBuffer.sample)")
-            if allreduce_sum(float(b["is_demo"].sum()), self.device) == 0:
-                return None
-        loss, metrics = self.objective(b)
+        """One actor update; None (no update) when no rank's batch has a row the objective learns from."""
+        rows = self.objective.usable_rows(b)
+        if rows is not None and allreduce_sum(rows, self.device) == 0:
+            return None  # no rank has a row this objective learns from (bc: no demo rows yet)
+        loss, metrics = self.objective.loss(self.models, b)
         self.opt_actor.zero_grad(set_to_none=True)
         loss.backward()
         allreduce_mean_(list(self.actor.parameters()))
         self.opt_actor.step()
         self.actor_steps += 1
         return {"loss/actor": float(loss.detach()), **metrics}
+
+    @torch.no_grad()
+    def restandardise(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
+        """Input statistics of every row of these batches (pooled over the learner workers), into the actor,
+        the critic and its target, each function unchanged inside the clip. Why: statistics of 10 clean demos
+        made a fresh actor learn 11-20 of 50 from a replay where the replay's own gave 40 (RESULTS §8)."""
+        obs = torch.from_numpy(np.concatenate([batches["features"].reshape(-1, batches["features"].shape[-1]),
+                                               batches["proprio"].reshape(-1, batches["proprio"].shape[-1])],
+                                              axis=1).astype(np.float64))
+        moments = torch.cat([obs.sum(0), (obs ** 2).sum(0), torch.tensor([float(len(obs))], dtype=torch.float64)])
+        moments = allreduce_sum_tensor(moments.to(self.device)).cpu()
+        d = obs.shape[1]
+        n = moments[-1]
+        mean = moments[:d] / n
+        std = ((moments[d:2 * d] / n - mean ** 2).clamp(min=0.0) * n / (n - 1).clamp(min=1.0)).sqrt()
+        before = self.actor.obs_std.clone()
+        self.actor.restandardise(mean.float().to(self.device), std.float().to(self.device))
+        for critic in (self.critic, self.target):
+            critic.restandardise(self.actor.obs_mean.clone(), self.actor.obs_std.clone())
+        self.policy_updated()
+        return {"learner/input_std_change": float((self.actor.obs_std / before).log().abs().max().exp())}
 
     # -- a group ------------------------------------------------------------------
     def update_group(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
@@ -289,6 +265,8 @@ class Learner:
         if n < need:
             raise ValueError(f"an update group needs {need} batches, got {n}")
         metrics: dict[str, list[float]] = {}
+        if cfg.input_refit_every and self.groups and self.groups % cfg.input_refit_every == 0:
+            metrics.update({k: [v] for k, v in self.restandardise(batches).items()})
         if cfg.trains_critic:
             self.critic.train()
             for i in range(cfg.critic_updates):
@@ -310,7 +288,7 @@ class Learner:
                                                                 batch["proprio"][:32], cfg.flow_steps,
                                                                 generator=torch.Generator().manual_seed(self.groups))]
             acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows
-            self.refresh_frozen_actor()
+            self.policy_updated()
         self.groups += 1
         out = {k: float(np.mean(v)) for k, v in metrics.items()}
         out.update({"time/compute_s": time.perf_counter() - t0, "learner/groups": self.groups,
@@ -340,6 +318,6 @@ class Learner:
         self.opt_actor.load_state_dict(state["opt_actor"])
         if "generator" in state and process_rank() == 0:  # rank 0's stream; older checkpoints have none
             self.generator.set_state(state["generator"])
-        self.refresh_frozen_actor()  # checkpoints fall between groups: the copy equals the actor there
+        self.policy_updated()  # checkpoints fall between groups: the copy equals the actor there
         c = state["counters"]
         self.critic_steps, self.actor_steps, self.groups = int(c["critic_steps"]), int(c["actor_steps"]), int(c["groups"])
