@@ -74,7 +74,10 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
             # The dashboard answers before its job agent is up on a slow machine: the CLI says to try again,
             # or (on a loaded one) the submit request's connection is dropped before any job was created.
             dropped = "Connection aborted" in out and "submitted successfully" not in out
-            if "No available agent" not in out and not dropped:
+            # Beside training runs (their Ray processes take ports too) the dashboard's HTTP server can refuse
+            # for a while after its port first answered.
+            refused = "Failed to connect to Ray at address" in out and "submitted successfully" not in out
+            if "No available agent" not in out and not dropped and not refused:
                 break
             assert time.time() < deadline, f"the job agent never came up; its log:\n{agent_log_tail(temp_dir)}"
             time.sleep(3)
