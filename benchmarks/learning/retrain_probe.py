@@ -47,17 +47,6 @@ def dataset(buf: ReplayBuffer, rows: np.ndarray) -> ChunkDataset:
                         c["actions"].astype(np.float32))
 
 
-@torch.no_grad()
-def restandardise(actor, features: torch.Tensor, proprio: torch.Tensor) -> None:
-    """New input statistics from these rows, the first layer rescaled so that the function is unchanged
-    (inside the clip): W' = W s_new / s_old, b' = b + W (m_new - m_old) / s_old."""
-    old_m, old_s = actor.obs_mean.clone(), actor.obs_std.clone()
-    actor.set_normalization(features, proprio)
-    lin = actor.cond[0]
-    lin.bias += lin.weight @ ((actor.obs_mean - old_m) / old_s)
-    lin.weight *= (actor.obs_std / old_s)[None, :]
-
-
 def fine_tune(policy: Policy, data: ChunkDataset, steps: int, batch: int, lr: float, cosine: bool,
               seed: int = 0) -> None:
     """Flow matching with Adam on the start's input statistics; constant rate (the online learner's) or cosine."""
@@ -103,8 +92,9 @@ def main() -> None:
     if args.sft_stats:
         policy.actor.obs_mean.copy_(sft.actor.obs_mean)
         policy.actor.obs_std.copy_(sft.actor.obs_std.clamp(min=args.floor))
-    if args.restandardise:
-        restandardise(policy.actor, torch.from_numpy(data.features), torch.from_numpy(data.proprio))
+    if args.restandardise:  # statistics of these rows, the SFT policy's function unchanged
+        obs = torch.from_numpy(np.concatenate([data.features, data.proprio], axis=1))
+        policy.actor.restandardise(obs.mean(0), obs.std(0))
     if args.from_sft or args.sft_stats:  # the SFT start's input statistics, as online (never refit there)
         fine_tune(policy, data, args.steps, args.batch, args.lr, cosine=not args.constant, seed=args.seed)
     else:
@@ -112,7 +102,8 @@ def main() -> None:
         train_sft(policy, data, cfg, progress=False)
     res = evaluate(policy, sft.task, args.trials, progress=False)
     print(json.dumps({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
-                      "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor, "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
+                      "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
+                      "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
                       "success": [res.successes, res.trials]}), flush=True)
 
 

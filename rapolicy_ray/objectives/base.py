@@ -32,7 +32,7 @@ class Models:
     #: Euler steps of the actor in the loss and at s_{t+1} (1: the method).
     flow_steps: int
     device: torch.device
-    #: Per-step discount to the chunk discount: gamma = gamma_step^H.
+    #: The discount between chunks, gamma = gamma_step^H (SPEC §4).
     discount: float
 
 
