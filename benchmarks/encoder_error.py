@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from rapolicy_ray.policy.config import PretrainConfig
-from rapolicy_ray.policy.pretrain import gather_corpus, load_pretrained_encoder
+from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
 

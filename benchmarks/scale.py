@@ -28,8 +28,8 @@ SHAPES = ((1, 1), (2, 1), (1, 2), (2, 2))
 
 
 def one_run(task: str, seconds: float, robots: int, workers: int, root: Path) -> dict:
-    from rapolicy_ray.job import train
-    from rapolicy_ray.train_config import Budget, train_preset
+    from rapolicy_ray.experiment.job import train
+    from rapolicy_ray.config.train_config import Budget, train_preset
 
     cfg = train_preset("debug").replace(task=task, rollout_actors=robots, learner_workers=workers,
                                         budget=Budget(online_minutes=seconds / 60), eval_trials=1, log_every_s=5.0,

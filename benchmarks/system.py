@@ -62,9 +62,9 @@ def main() -> None:
     p.add_argument("--replay-rows", type=int, default=1_000_000)
     args = p.parse_args()
 
-    from rapolicy_ray.job import train
+    from rapolicy_ray.experiment.job import train
     from rapolicy_ray.learner.learner import LearnerConfig
-    from rapolicy_ray.train_config import Budget, train_preset
+    from rapolicy_ray.config.train_config import Budget, train_preset
 
     cfg = train_preset("debug").replace(
         task=args.task, learner_workers=args.learner_workers, budget=Budget(online_minutes=15, groups=args.groups),

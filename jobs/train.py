@@ -15,9 +15,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rapolicy_ray.cli import USER_ERRORS, add_train_arguments, run_dir_name, train_config_from_args  # noqa: E402
-from rapolicy_ray.job import train  # noqa: E402
-from rapolicy_ray.resume import config_for_resume  # noqa: E402
-from rapolicy_ray.tracking import default_uri  # noqa: E402
+from rapolicy_ray.experiment.job import train  # noqa: E402
+from rapolicy_ray.experiment.resume import config_for_resume  # noqa: E402
+from rapolicy_ray.experiment.tracking import default_uri  # noqa: E402
 
 
 def main(argv=None) -> int:

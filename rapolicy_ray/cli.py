@@ -17,7 +17,7 @@ def _demos(args) -> None:
 
 
 def _render(args) -> None:
-    from .render import render_tasks
+    from .analysis.render import render_tasks
 
     for path in render_tasks(args.task, args.out, size=args.size, seed=args.seed, gif=not args.no_gif):
         print(path)
@@ -25,7 +25,7 @@ def _render(args) -> None:
 
 def _pretrain(args) -> None:
     from .policy.config import preset
-    from .policy.pretrain import pretrain_encoder
+    from .workflows.pretrain import pretrain_encoder
 
     p = preset(args.preset)
     if p.policy.encoder.kind == "state":
@@ -35,7 +35,7 @@ def _pretrain(args) -> None:
 
 def _sft(args) -> None:
     from .policy.config import preset
-    from .policy.workflow import run_sft
+    from .workflows.workflow import run_sft
 
     run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
     ckpt, result = run_sft(args.task, preset(args.preset), run_dir, demos=args.demos, encoder_dir=args.encoder,
@@ -46,8 +46,8 @@ def _sft(args) -> None:
 
 def _eval(args) -> None:
     from .envs import resolve_task
-    from .policy.evaluate import EVAL_SEED, evaluate
     from .policy.policy import Policy
+    from .workflows.evaluate import EVAL_SEED, evaluate
 
     task = resolve_task(args.task)
     policy = Policy.load(args.checkpoint, task=task)
@@ -58,22 +58,23 @@ def _eval(args) -> None:
 def train_config_from_args(args, base=None):
     """The TrainConfig a ``train`` command line asks for (shared with jobs/train.py); ``base``: instead of the preset
     (a resumed run's own config)."""
-    from .train_config import Budget, train_preset
-    from .variants import apply_variant
+    from .config.train_config import Budget, train_preset
+    from .config.variants import apply_variant
 
     if args.task is None:
         raise ValueError("--task is required (unless --resume RUN_DIR)")
     # The variant edits the preset first, so --set and the flags below refine the variant, not the reverse.
     cfg = apply_variant((base or train_preset(args.preset)).replace(task=args.task),
                         getattr(args, "variant", "rapolicy"))
-    if getattr(args, "operator", None):
-        from .choices import pick
+    cfg = _with_factories(cfg, args)
+    if getattr(args, "operator", None) and ":" not in args.operator:
+        from .core.choices import pick
         from .experts.operator import OPERATOR_PRESETS
 
         # Before --set, so `--operator person --set operator.attention=0.5` refines the person.
         cfg = cfg.replace(operator=pick(OPERATOR_PRESETS, args.operator, "operator"))
     if getattr(args, "set", None):
-        from .overrides import apply_overrides
+        from .config.overrides import apply_overrides
 
         # Before the flags: `--learner-workers 3 --set learner.batch_size=111` is valid once both apply.
         cfg = apply_overrides(cfg, args.set)
@@ -91,11 +92,21 @@ def train_config_from_args(args, base=None):
     if getattr(args, "use_gpu", False):
         changes["use_gpu"] = True
     if getattr(args, "rollout_resources", None):
-        from .placement import Placement, parse_resources
+        from .config.placement import Placement, parse_resources
 
         p = cfg.rollout_placement
         changes["rollout_placement"] = Placement(p.num_cpus, p.num_gpus, parse_resources(args.rollout_resources))
     return cfg.replace(**changes)
+
+
+def _with_factories(cfg, args):
+    """``--env``, ``--policy-class`` and an ``--operator MODULE:FACTORY``: a user's robot, VLA and teleop device."""
+    import dataclasses
+
+    changes = {"env": getattr(args, "env", None), "policy": getattr(args, "policy_class", None),
+               "operator": args.operator if ":" in (getattr(args, "operator", None) or "") else None}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return cfg.replace(factories=dataclasses.replace(cfg.factories, **changes)) if changes else cfg
 
 
 def run_dir_name(cfg) -> str:
@@ -109,7 +120,12 @@ def add_train_arguments(t) -> None:
     t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
                    "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
     t.add_argument("--operator", default=None, help="simulated operator: perfect (the preset's), person or poor "
-                   "(docs/OPERATOR.md); --set operator.FIELD=... refines it")
+                   "(docs/OPERATOR.md; --set operator.FIELD=... refines it), or MODULE:FACTORY, a callable "
+                   "(env, seed) -> Operator: a person's teleop device")
+    t.add_argument("--env", default=None, metavar="MODULE:FACTORY",
+                   help="the robot: a callable (task, EnvConfig) -> RobotEnv (default: the MuJoCo simulation)")
+    t.add_argument("--policy-class", default=None, metavar="MODULE:CLASS",
+                   help="the VLA: a class whose load(directory, task=None) returns a VLAPolicy (docs/POLICY.md)")
     t.add_argument("--budget-minutes", type=float, default=None, help="online wall-clock minutes")
     t.add_argument("--robot-minutes", type=float, default=None, help="robot minutes (all robots)")
     t.add_argument("--groups", type=int, default=None, help="update groups")
@@ -132,11 +148,11 @@ def add_train_arguments(t) -> None:
 
 
 def _train(args) -> None:
-    from .job import train
-    from .stats import rate_text
+    from .core.stats import rate_text
+    from .experiment.job import train
 
     if args.resume:
-        from .resume import config_for_resume
+        from .experiment.resume import config_for_resume
 
         cfg, run_dir = config_for_resume(args, train_config_from_args), args.resume
     else:
@@ -149,13 +165,13 @@ def _train(args) -> None:
 
 
 def _add_sweep_arguments(w) -> None:
-    from .sweep_args import add_sweep_arguments
+    from .experiment.sweep_args import add_sweep_arguments
 
     add_sweep_arguments(w)
 
 
 def _sweep(args) -> None:
-    from .sweep import run_sweep, sweep_config_from_args
+    from .experiment.sweep import run_sweep, sweep_config_from_args
 
     out = run_sweep(sweep_config_from_args(args))
     for name, error in out["failed"].items():
@@ -168,11 +184,11 @@ def _sweep(args) -> None:
 
 
 def _compare(args) -> None:
-    from .compare import compare
-    from .tracking import sqlite_uri
+    from .experiment.compare import compare
+    from .experiment.tracking import sqlite_uri
 
     uri = args.mlflow_uri or sqlite_uri(f"runs/sweep-{args.experiment}")
-    from .sweep import split
+    from .experiment.sweep import split
 
     out = compare(args.experiment, uri, args.out or f"runs/compare-{args.experiment}", sweep_id=args.sweep_id,
                   window=args.window, tasks=split(args.tasks or ""), variants=split(args.variants or ""))
@@ -181,7 +197,7 @@ def _compare(args) -> None:
 
 
 def _values(args) -> None:
-    from .values import Disturbance, run_values
+    from .analysis.values import Disturbance, run_values
 
     disturbance = Disturbance(at=args.disturb_at, shift=tuple(args.disturb_shift)) if args.disturb else None
     out = run_values(args.checkpoint, args.task, policy_dir=args.policy, rollouts=args.rollouts,
@@ -293,7 +309,7 @@ def _add_online_commands(sub) -> None:
 
 
 def _diagnose(args) -> None:
-    from .diagnose import instrument_figure
+    from .analysis.diagnose import instrument_figure
 
     print(instrument_figure(args.run_dir, args.out))
 

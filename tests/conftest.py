@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 # Headless rendering must be chosen before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -49,9 +50,9 @@ def run_expert(env, seed, operator=None, noise=0.0, policy=None):
 @pytest.fixture(autouse=True)
 def _no_tracking_server(monkeypatch):
     """A tracking server named in the developer's MLFLOW_TRACKING_URI never receives the tests' runs."""
-    import rapolicy_ray.tracking
+    import rapolicy_ray.experiment.tracking
 
-    monkeypatch.setattr(rapolicy_ray.tracking, "ENV_TRACKING_URI", None)
+    monkeypatch.setattr(rapolicy_ray.experiment.tracking, "ENV_TRACKING_URI", None)
 
 
 @pytest.fixture
@@ -66,6 +67,10 @@ def ray_local():
 
     os.environ.setdefault("RAY_TRAIN_ENABLE_PRINT_PATCH", "0")
     os.environ.setdefault("RAY_TRAIN_HEALTH_CHECK_INTERVAL_S", "0.5")
+    # The workers import the tests' own user parts (tests/user_parts.py, `--env tests.user_parts:...`) as a
+    # job's workers import its --working-dir: the repository root on their path.
+    root = str(Path(__file__).resolve().parents[1])
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
     ray.init(address="local", num_cpus=4, include_dashboard=False, log_to_driver=False, namespace="test")
     yield ray
     ray.shutdown()

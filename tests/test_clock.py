@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from rapolicy_ray.clock import DONE, GO, WAIT, RobotClock
-from rapolicy_ray.job import train
-from rapolicy_ray.train_config import Budget, train_preset
+from rapolicy_ray.core.clock import DONE, GO, WAIT, RobotClock
+from rapolicy_ray.experiment.job import train
+from rapolicy_ray.config.train_config import Budget, train_preset
 
 
 def test_robot_runs_free_until_the_replay_holds_a_batch_then_leads_by_one_group_at_most():

@@ -267,7 +267,7 @@ def advertised(group: dict) -> dict:
 
 def check_rollout_resources(spec: dict, path: str) -> list[str]:
     """Each custom resource the job's rollout actors ask for is advertised by a CPU (no GPU) worker group."""
-    from rapolicy_ray.placement import parse_resources
+    from rapolicy_ray.config.placement import parse_resources
 
     tokens = shlex.split(spec.get("entrypoint", ""))
     if "--rollout-resources" not in tokens[:-1]:

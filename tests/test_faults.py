@@ -14,17 +14,18 @@ import time
 
 import mlflow
 
+from rapolicy_ray.config.builder import Builder
 from rapolicy_ray.envs import PROPRIO_DIM, make_env
 from rapolicy_ray.experts.operator import NoOperator
-from rapolicy_ray.launch import OnlineRun, _actors
+from rapolicy_ray.distributed.launch import OnlineRun, _actors
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims
 from rapolicy_ray.rollout.worker import RolloutConfig
-from rapolicy_ray.services import ServiceNames
-from rapolicy_ray.tracking import Tracker, sqlite_uri
-from rapolicy_ray.train_config import Budget, train_preset
+from rapolicy_ray.distributed.services import ServiceNames
+from rapolicy_ray.experiment.tracking import Tracker, sqlite_uri
+from rapolicy_ray.config.train_config import Budget, train_preset
 
 TASK = "pick-banana"
 
@@ -153,7 +154,7 @@ def test_learner_worker_killed_restarts_from_the_checkpoint_in_the_same_mlflow_r
 
 
 def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(ray_local, tmp_path):
-    from rapolicy_ray.job import train
+    from rapolicy_ray.experiment.job import train
 
     policy_dir, _ = sft_start(tmp_path)
     cfg = train_preset("debug").replace(task=TASK, budget=Budget(online_minutes=3.0, groups=4), eval_trials=1)
@@ -214,7 +215,8 @@ def test_operator_raising_inside_an_episode_drops_it_and_rollout_goes_on(ray_loc
     names = ServiceNames.for_new_run()
     coordinator, store = coord_cls.options(name=names.coordinator).remote(), store_cls.options(name=names.store).remote()
     replay = replay_cls.options(name=names.replay).remote(dims, str(tmp_path / "replay"), 256, None, 0, False)
-    actor = rollout_cls.remote(TASK, str(policy_dir), RaisingOperatorFactory({1, 3}), RolloutConfig(), names, 0)
+    builder = Builder(train_preset("debug").replace(task=TASK), operator_factory=RaisingOperatorFactory({1, 3}))
+    actor = rollout_cls.remote(builder, TASK, str(policy_dir), RolloutConfig(), names, 0)
     try:
         started = ray.get(actor.run.remote(max_episodes=5))
         events, counts = ray.get(coordinator.drain_events.remote())

@@ -14,8 +14,8 @@ plug-charger claim and these runs use.)
 
 import pytest
 
-from rapolicy_ray.job import train
-from rapolicy_ray.train_config import Budget, train_preset
+from rapolicy_ray.experiment.job import train
+from rapolicy_ray.config.train_config import Budget, train_preset
 
 
 @pytest.mark.learning

@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from rapolicy_ray.learner.critic import Critic, CriticConfig, make_target
-from rapolicy_ray.losses import (LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss,
+from rapolicy_ray.method.critic import Critic, CriticConfig, make_target
+from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss,
                                  q_target, v_loss)
 from rapolicy_ray.policy.actor import FlowActor
 from rapolicy_ray.policy.config import ActorConfig
@@ -122,7 +122,7 @@ def test_actor_loss_pulls_the_stored_latent_prediction_harder_for_higher_advanta
 
 
 def test_likelihood_ignores_the_steps_after_the_episode_ended():
-    from rapolicy_ray.learner.instruments import valid_steps
+    from rapolicy_ray.method.instruments import valid_steps
 
     a_b, pred = torch.zeros(2, 5, 3), torch.zeros(2, 5, 3, requires_grad=True)
     step, length = torch.tensor([0, 10]), torch.tensor([100, 12])  # the second chunk: 2 of 5 steps ran
@@ -149,7 +149,7 @@ def test_clip_aware_likelihood_does_not_pull_a_saturated_action_back_inside():
 
 
 def test_instruments_monte_carlo_return_and_effective_sample_size():
-    from rapolicy_ray.learner.instruments import monte_carlo_return, weight_instruments
+    from rapolicy_ray.method.instruments import monte_carlo_return, weight_instruments
 
     g = monte_carlo_return(torch.tensor([95, 0, 40]), torch.tensor([100, 100, 60]), torch.tensor([1.0, 1.0, 0.0]), 0.99)
     assert torch.allclose(g, torch.tensor([10 * 0.99 ** 4, 10 * 0.99 ** 99, 0.0]))

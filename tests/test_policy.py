@@ -9,13 +9,13 @@ import torch
 from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.data.record import record_demos
 from rapolicy_ray.envs import TASKS, EnvConfig, make_env
-from rapolicy_ray.policy.actor import flow_matching_loss
+from rapolicy_ray.method.flow_matching import flow_matching_loss
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.encoder import VisionLanguageEncoder
-from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.language import PromptBank, token_embeddings
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.policy.sft import demo_dataset, one_step_error, train_sft
+from rapolicy_ray.workflows.sft import demo_dataset, one_step_error, train_sft
 
 DEBUG = preset("debug").policy
 FIVE = list(TASKS["five-task"].prompts)
@@ -149,9 +149,9 @@ def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
 def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
     """A feature nearly constant in the demos (the charger's tilt) must not reach actor or critic as a
     100-sigma input once online contact moves it (RESULTS §8): std floor at fit time, clip at run time."""
-    from rapolicy_ray.learner.critic import Critic
+    from rapolicy_ray.method.critic import Critic
     from rapolicy_ray.learner.learner import Learner
-    from rapolicy_ray.train_config import train_preset
+    from rapolicy_ray.config.train_config import train_preset
 
     policy = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10)
     actor, cfg = policy.actor, policy.actor.config

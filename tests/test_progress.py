@@ -2,7 +2,7 @@
 
 import io
 
-from rapolicy_ray.progress import bar
+from rapolicy_ray.core.progress import bar
 
 
 class Terminal(io.StringIO):

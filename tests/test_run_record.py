@@ -8,12 +8,12 @@ import pytest
 import torch
 
 from rapolicy_ray.cli import build_parser, main, train_config_from_args
-from rapolicy_ray.placement import Placement
-from rapolicy_ray.policy.evaluate import EvalResult
-from rapolicy_ray.resume import RunRecord, check_resume, config_for_resume, read_run_record, write_run_record
-from rapolicy_ray.services import Coordinator
-from rapolicy_ray.tracking import default_uri, sqlite_uri
-from rapolicy_ray.train_config import Budget, TrainConfig, train_preset
+from rapolicy_ray.config.placement import Placement
+from rapolicy_ray.workflows.evaluate import EvalResult
+from rapolicy_ray.experiment.resume import RunRecord, check_resume, config_for_resume, read_run_record, write_run_record
+from rapolicy_ray.distributed.services import Coordinator
+from rapolicy_ray.experiment.tracking import default_uri, sqlite_uri
+from rapolicy_ray.config.train_config import Budget, TrainConfig, train_preset
 
 
 def test_placement_options_and_bad_input():
@@ -81,7 +81,7 @@ def test_use_gpu_and_rollout_resources_flags_set_the_config(capsys):
 
 
 def test_rollout_resources_also_take_quote_free_pairs_for_rayjob_entrypoints(capsys):
-    from rapolicy_ray.placement import parse_resources
+    from rapolicy_ray.config.placement import parse_resources
 
     assert parse_resources("sim=1") == {"sim": 1.0} == parse_resources('{"sim": 1}')
     assert parse_resources(" sim=0.5, robot_arm=1 ") == {"sim": 0.5, "robot_arm": 1.0}
@@ -99,7 +99,7 @@ def test_tracking_uri_from_the_environment_before_sqlite(tmp_path, monkeypatch):
     assert default_uri(tmp_path, env_uri="http://mlflow.example:5000") == "http://mlflow.example:5000"
     # A process started with the variable uses it.
     env = {**os.environ, "MLFLOW_TRACKING_URI": "http://mlflow.example:5000"}
-    out = subprocess.run([sys.executable, "-c", "from rapolicy_ray.tracking import default_uri; print(default_uri('.'))"],
+    out = subprocess.run([sys.executable, "-c", "from rapolicy_ray.experiment.tracking import default_uri; print(default_uri('.'))"],
                          check=True, capture_output=True, text=True, env=env, timeout=60).stdout
     assert out.strip() == "http://mlflow.example:5000"
 

@@ -5,8 +5,8 @@ from rapolicy_ray.envs import TASKS
 from rapolicy_ray.learner.learner import LearnerConfig
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.sequential import SequentialConfig, run_sequential
-from rapolicy_ray.train_config import Budget, train_preset
+from rapolicy_ray.distributed.sequential import SequentialConfig, run_sequential
+from rapolicy_ray.config.train_config import Budget, train_preset
 
 
 def test_rounds_alternate_collection_and_training(tmp_path):

@@ -2,7 +2,7 @@
 
 import pytest
 
-from rapolicy_ray.stages import Stages, duration
+from rapolicy_ray.core.stages import Stages, duration
 
 
 def test_stages_are_numbered_of_their_total_timed_and_tabled():

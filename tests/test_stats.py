@@ -2,7 +2,7 @@
 
 import pytest
 
-from rapolicy_ray.stats import ci_text, rate_text, wilson
+from rapolicy_ray.core.stats import ci_text, rate_text, wilson
 
 
 @pytest.mark.parametrize("s, n, lo, hi", [(0, 20, 0.0, 0.1611), (10, 20, 0.2993, 0.7007), (20, 20, 0.8389, 1.0),

@@ -11,9 +11,9 @@ from mlflow.entities import Metric
 from mlflow.tracking import MlflowClient
 
 from rapolicy_ray.cli import build_parser, main
-from rapolicy_ray.compare import compare, mean_over_seeds, smoothed_rate, success_cell
-from rapolicy_ray.sweep import run_sweep, sweep_config_from_args, sweep_id_for
-from rapolicy_ray.tracking import sqlite_uri
+from rapolicy_ray.experiment.compare import compare, mean_over_seeds, smoothed_rate, success_cell
+from rapolicy_ray.experiment.sweep import run_sweep, sweep_config_from_args, sweep_id_for
+from rapolicy_ray.experiment.tracking import sqlite_uri
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,7 +35,7 @@ def runs_of(uri, experiment):
 def sft_ckpt(tmp_path_factory):
     """A debug-state SFT start of pick-banana, made once for the tests that take it as given."""
     from rapolicy_ray.policy.config import preset
-    from rapolicy_ray.policy.workflow import run_sft
+    from rapolicy_ray.workflows.workflow import run_sft
 
     ckpt, _ = run_sft("pick-banana", preset("debug-state"), tmp_path_factory.mktemp("sft") / "pick-banana",
                       demos=2, trials=3, progress=False, log=quiet)
@@ -150,7 +150,7 @@ def test_bad_sweep_arguments_fail_before_any_run(tmp_path):
 
 def test_sweep_set_edits_the_base_of_every_cell_and_the_variant_still_applies(tmp_path):
     """The five-task setting's sweep: 30 demos, offline demos, 10 trials per prompt, for every variant."""
-    from rapolicy_ray.sweep import Cell
+    from rapolicy_ray.experiment.sweep import Cell
 
     cfg = sweep_args("--tasks", "five-task", "--variants", "sft,rapolicy,hg-dagger", "--preset", "state",
                      "--set", "sft_demos=30", "--set", "offline_demos=true", "--set", "eval_trials=10",

@@ -6,10 +6,10 @@ import mlflow
 import numpy as np
 import pytest
 
-from rapolicy_ray.job import train
+from rapolicy_ray.experiment.job import train
 from rapolicy_ray.replay.buffer import ReplayBuffer
-from rapolicy_ray.tracking import sqlite_uri
-from rapolicy_ray.train_config import train_preset
+from rapolicy_ray.experiment.tracking import sqlite_uri
+from rapolicy_ray.config.train_config import train_preset
 
 
 def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
@@ -74,7 +74,7 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
 def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
     import ray
 
-    from rapolicy_ray.launch import _actors
+    from rapolicy_ray.distributed.launch import _actors
     from tests.test_replay import DIMS, episode
 
     _, replay_cls, _, _ = _actors()

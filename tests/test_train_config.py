@@ -8,7 +8,7 @@ import pytest
 from rapolicy_ray.learner.learner import LearnerConfig
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.train_config import Budget, TrainConfig, train_preset
+from rapolicy_ray.config.train_config import Budget, TrainConfig, train_preset
 
 
 def test_unknown_preset_names_the_closest():
@@ -53,7 +53,7 @@ def test_set_overrides_reach_the_config_and_round_trip_through_json():
     import json
 
     from rapolicy_ray.cli import build_parser, train_config_from_args
-    from rapolicy_ray.overrides import config_from_dict
+    from rapolicy_ray.config.overrides import config_from_dict
 
     args = build_parser().parse_args(["train", "--task", "plug-charger", "--preset", "debug", "--learner-workers", "3",
                                       "--set", "learner.batch_size=111", "--set", "learner.losses.beta=0.1",

@@ -23,12 +23,14 @@ import torch
 
 from rapolicy_ray.cli import main
 from rapolicy_ray.envs import PROPRIO_DIM, make_env
-from rapolicy_ray.learner.critic import CriticConfig
+from rapolicy_ray.method.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
 from rapolicy_ray.policy.config import preset
-from rapolicy_ray.policy.evaluate import EVAL_SEED, evaluate
+from rapolicy_ray.workflows.evaluate import EVAL_SEED, evaluate
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.values import Disturbance, critic_config, disturb, load, run_values
+from rapolicy_ray.analysis.checkpoints import critic_config, load
+from rapolicy_ray.analysis.disturbance import Disturbance, disturb
+from rapolicy_ray.analysis.values import run_values
 
 #: task -> (chunk length, privileged state size)
 TASKS = {"plug-charger": (5, 10), "pick-banana": (10, 9)}
@@ -131,7 +133,7 @@ def test_the_disturbance_moves_the_object_and_is_marked(banana, monkeypatch):
     # The figure marks each disturbance on the right-hand panel.
     import matplotlib.axes
 
-    from rapolicy_ray.values import plot_values
+    from rapolicy_ray.analysis.value_figure import plot_values
 
     marks = []
     original = matplotlib.axes.Axes.axvline

@@ -10,17 +10,18 @@ import numpy as np
 import pytest
 import torch
 
-from rapolicy_ray.learner.critic import Critic, CriticConfig, make_target
+from rapolicy_ray.method.critic import Critic, CriticConfig, make_target
 from rapolicy_ray.learner.learner import Learner, LearnerConfig, to_torch
-from rapolicy_ray.losses import (LossConfig, actor_loss, advantage_weights, bc_loss, flow_matching_actor_loss,
+from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weights, bc_loss, flow_matching_actor_loss,
                                  gaussian_log_prob, predicted_action_q_target, q_loss, q_target)
-from rapolicy_ray.policy.actor import FlowActor, flow_matching_loss, flow_matching_prediction
+from rapolicy_ray.method.flow_matching import flow_matching_loss
+from rapolicy_ray.policy.actor import FlowActor, flow_matching_prediction
 from rapolicy_ray.policy.config import ActorConfig
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims, Episode
 from rapolicy_ray.rollout.worker import RolloutWorker
-from rapolicy_ray.train_config import TrainConfig
-from rapolicy_ray.variants import VARIANTS, apply_variant
+from rapolicy_ray.config.train_config import TrainConfig
+from rapolicy_ray.config.variants import VARIANTS, apply_variant
 
 F, P, H, A, B = 6, 4, 3, 2, 16
 CFG = LossConfig()

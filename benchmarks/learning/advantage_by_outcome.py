@@ -25,12 +25,12 @@ import numpy as np
 import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM
-from rapolicy_ray.learner.critic import CriticConfig
+from rapolicy_ray.method.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, to_torch
-from rapolicy_ray.losses import advantage_weights
+from rapolicy_ray.method.losses import advantage_weights
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
-from rapolicy_ray.resume import read_run_record
+from rapolicy_ray.experiment.resume import read_run_record
 
 
 def run_learner(run: Path, retrain: int = 0, hidden: int | None = None) -> tuple[Learner, ReplayBuffer]:

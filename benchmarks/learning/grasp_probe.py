@@ -13,7 +13,7 @@ import numpy as np
 from rapolicy_ray.envs import EnvConfig, make_env
 from rapolicy_ray.envs.chunking import execute_chunk
 from rapolicy_ray.experts import make_expert
-from rapolicy_ray.policy.evaluate import EVAL_SEED
+from rapolicy_ray.workflows.evaluate import EVAL_SEED
 from rapolicy_ray.policy.policy import Policy
 
 TASK = "pick-banana"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
 
 

@@ -4,20 +4,20 @@
 
 e.g. `300 sft,default intervened:step,clean:all`; writes the replay under runs/diag.
 """
-import sys, time, json, copy, dataclasses
+import sys, time, dataclasses
 from pathlib import Path
 import numpy as np, torch
 torch.set_num_threads(1)
 from rapolicy_ray.envs import make_env, EnvConfig, PROPRIO_DIM
 from rapolicy_ray.experts.operator import SimulatedOperator, OperatorConfig
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.rollout.worker import RolloutWorker, RolloutConfig
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
-from rapolicy_ray.learner.critic import CriticConfig
-from rapolicy_ray.losses import LossConfig
+from rapolicy_ray.method.critic import CriticConfig
+from rapolicy_ray.method.losses import LossConfig
 
 TASK = "plug-charger"
 CK = "runs/sft-state/plug-charger-10/policy"

@@ -16,16 +16,15 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.learner.learner import Learner
-from rapolicy_ray.overrides import apply_overrides, config_from_dict
-from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.config.overrides import apply_overrides, config_from_dict
+from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
-from rapolicy_ray.train_config import TrainConfig
+from rapolicy_ray.config.train_config import TrainConfig
 
 
 def main() -> None:

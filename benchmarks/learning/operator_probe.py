@@ -15,7 +15,7 @@ from rapolicy_ray.envs import EnvConfig, make_env
 from rapolicy_ray.experts.operator import OPERATOR_PRESETS, SimulatedOperator
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.rollout.worker import RolloutConfig, RolloutWorker
-from rapolicy_ray.stats import rate_text
+from rapolicy_ray.core.stats import rate_text
 
 
 def main() -> None:

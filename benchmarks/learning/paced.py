@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rapolicy_ray.stats import ci_text
+from rapolicy_ray.core.stats import ci_text
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -129,7 +129,7 @@ PANELS = (("three seeds each", lambda row, n: n >= 3 and "person" not in row),
 def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate") -> Path:
     """``key``'s rate (intervention; success without take-over) against robot minutes, one line per cell (mean
     over its seeds, 2-minute bins)."""
-    from rapolicy_ray.plots import pyplot
+    from rapolicy_ray.analysis.plots import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(PANELS), figsize=(5.2 * len(PANELS), 4.0), squeeze=False)
@@ -155,7 +155,7 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
 
 def eval_curves(runs: dict[str, dict], path: Path) -> Path | None:
     """Noise-free success (periodic evaluation, 20 trials) against robot minutes, mean over each cell's seeds."""
-    from rapolicy_ray.plots import pyplot
+    from rapolicy_ray.analysis.plots import pyplot
 
     cells: dict[str, list[list[dict]]] = {}
     for r in runs.values():

@@ -5,11 +5,11 @@
 The `state` preset on plug-charger for GROUPS update groups from
 runs/sft-state/plug-charger-10/policy, KEY=VALUE overrides as `--set`; writes runs/lc/NAME.
 """
-import sys, json
+import sys
 import ray
-from rapolicy_ray.job import train
-from rapolicy_ray.overrides import apply_overrides
-from rapolicy_ray.train_config import Budget, train_preset
+from rapolicy_ray.experiment.job import train
+from rapolicy_ray.config.overrides import apply_overrides
+from rapolicy_ray.config.train_config import Budget, train_preset
 name, groups = sys.argv[1], int(sys.argv[2])
 cfg = apply_overrides(train_preset("state").replace(task="plug-charger", seed=0, budget=Budget(online_minutes=15.0, groups=groups)), sys.argv[3:])
 ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -54,14 +54,14 @@ SWEEPS = (
 
 
 def uri_of(experiment: str) -> str:
-    from rapolicy_ray.tracking import sqlite_uri
+    from rapolicy_ray.experiment.tracking import sqlite_uri
 
     return sqlite_uri(ROOT / "runs" / f"sweep-{experiment}")
 
 
 def run_sweeps() -> None:
     from rapolicy_ray.cli import build_parser
-    from rapolicy_ray.sweep import run_sweep, sweep_config_from_args
+    from rapolicy_ray.experiment.sweep import run_sweep, sweep_config_from_args
 
     for experiment, argv in SWEEPS:
         args = build_parser().parse_args(["sweep", *shlex.split(argv), *shlex.split(COMMON),
@@ -93,8 +93,8 @@ def cost_ratios(group_seconds: dict, slow: str = "predicted-action-target", base
 
 def summaries(experiment: str):
     """(variant order, [(run row, summary.json dict)]) of the experiment's latest FINISHED runs."""
-    from rapolicy_ray.compare import load_runs, ordered
-    from rapolicy_ray.variants import VARIANTS
+    from rapolicy_ray.experiment.compare import load_runs, ordered
+    from rapolicy_ray.config.variants import VARIANTS
 
     runs, _ = load_runs(uri_of(experiment), experiment)
     got = []
@@ -137,8 +137,8 @@ def totals_table(experiment: str) -> str:
 
 def final_success_bars(experiment: str, task: str, variants: tuple[str, ...]) -> str:
     """A bar per variant: final evaluation success on ``task``, mean ± std over seeds; path relative to docs/."""
-    from rapolicy_ray.compare import load_runs, mean_std
-    from rapolicy_ray.plots import bars
+    from rapolicy_ray.experiment.compare import load_runs, mean_std
+    from rapolicy_ray.analysis.plots import bars
 
     runs, _ = load_runs(uri_of(experiment), experiment)
     values = {}
@@ -161,7 +161,7 @@ def left_out_section(out_dir: Path) -> list[str]:
 
 
 def render() -> str:
-    from rapolicy_ray.compare import compare
+    from rapolicy_ray.experiment.compare import compare
 
     quiet = lambda *_: None  # noqa: E731
     runs_dir = ROOT / "runs"

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from rapolicy_ray.policy.actor import flow_matching_loss
+from rapolicy_ray.method.flow_matching import flow_matching_loss
 from rapolicy_ray.policy.config import SFTConfig
-from rapolicy_ray.policy.evaluate import evaluate
+from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.policy.sft import ChunkDataset, train_sft
+from rapolicy_ray.workflows.sft import ChunkDataset, train_sft
 from rapolicy_ray.replay.buffer import ReplayBuffer
 
 

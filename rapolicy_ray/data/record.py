@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..core.progress import bar as progress_bar
 from ..envs import EnvConfig, make_env
 from ..experts import make_expert
-from ..progress import bar as progress_bar
 from .demos import DemoWriter, EpisodeBuffer
 
 

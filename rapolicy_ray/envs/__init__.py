@@ -3,15 +3,15 @@
     import gymnasium as gym, rapolicy_ray
     env = gym.make("rapolicy/PlugCharger-v0", config=EnvConfig(image_size=96))
 
-or, without gymnasium's wrappers, ``make_env("plug-charger")``.
+or, without gymnasium's wrappers, ``make_env("plug-charger")``. ``robot.RobotEnv`` is the interface a
+real robot implements. Imports core, MuJoCo and gymnasium only.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-from ..choices import unknown
-
+from ..core.choices import unknown
 from .config import EnvConfig
 from .env import ACTION_DIM, PROPRIO_DIM, ManipulationEnv
 from .tasks.banana import PickBanana

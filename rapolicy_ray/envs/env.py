@@ -20,13 +20,12 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from ..core.spaces import ACTION_DIM, PROPRIO_DIM
 from .config import EnvConfig
 from .scene import FINGER_RANGE, FINGERTIP_BELOW_TCP, build_mjcf
 from .sim import Sim
 from .tasks.base import Task
 
-ACTION_DIM = 5
-PROPRIO_DIM = 11
 #: TCP workspace (m); targets outside are clamped, so the hand never leaves the table.
 WORKSPACE = np.array([[-0.32, 0.32], [-0.27, 0.27], [FINGERTIP_BELOW_TCP + 0.004, 0.32]])
 #: The mocap target never runs further than this ahead of the hand (m): no wind-up

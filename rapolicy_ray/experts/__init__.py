@@ -1,4 +1,6 @@
-"""Scripted experts (one per task) and the simulated operator built on them."""
+"""Scripted experts (one per task) and the simulated operator built on them.
+
+Imports envs (and the privileged state they expose); nothing above."""
 
 from __future__ import annotations
 

@@ -35,12 +35,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..choices import unknown
-from ..losses import LossConfig, ema_update, q_loss, v_loss
+from ..core.choices import unknown
+from ..method.critic import Critic, CriticConfig, make_target
+from ..method.instruments import latent_spread, valid_steps
+from ..method.losses import LossConfig, ema_update, q_loss, v_loss
 from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models
 from ..policy.actor import FlowActor
-from .critic import Critic, CriticConfig, make_target
-from .instruments import latent_spread, valid_steps
+from .collective import allreduce_mean_, allreduce_sum, allreduce_sum_tensor, process_rank, to_torch
 
 #: Valid ``LearnerConfig.q_target`` values.
 Q_TARGETS = tuple(CRITIC_TARGETS)
@@ -98,56 +99,6 @@ class LearnerConfig:
     def trains_critic(self) -> bool:
         """False for a method without a critic (behaviour cloning: no reward, no critic)."""
         return ACTOR_OBJECTIVES[self.actor_objective].trains_critic
-
-
-def to_torch(batch: dict[str, np.ndarray], device: torch.device | str | None = None) -> dict[str, torch.Tensor]:
-    """A numpy batch as float32 tensors (on ``device``; None or "cpu": no copy beyond the float cast)."""
-    out = {}
-    for k, v in batch.items():
-        t = torch.from_numpy(np.ascontiguousarray(v))
-        if device is not None:
-            t = t.to(device, non_blocking=True)
-        out[k] = t.float() if t.dtype in (torch.float16, torch.float64, torch.bool) else t
-    return out
-
-
-def allreduce_mean_(params: list[torch.nn.Parameter]) -> None:
-    """Average gradients over the process group with one flattened all-reduce."""
-    import torch.distributed as dist
-
-    grads = [p.grad for p in params if p.grad is not None]
-    if not grads or not dist.is_initialized() or dist.get_world_size() == 1:
-        return
-    flat = torch.cat([g.reshape(-1) for g in grads])
-    dist.all_reduce(flat)
-    flat /= dist.get_world_size()
-    offset = 0
-    for g in grads:
-        g.copy_(flat[offset:offset + g.numel()].view_as(g))
-        offset += g.numel()
-
-
-def allreduce_sum(value: float, device: torch.device | str = "cpu") -> float:
-    """``value`` summed over the process group (itself without one): for decisions every rank must share.
-
-    ``device`` is the learner's: NCCL reduces CUDA tensors only.
-    """
-    return float(allreduce_sum_tensor(torch.tensor([float(value)], dtype=torch.float64, device=device)).item())
-
-
-def allreduce_sum_tensor(t: torch.Tensor) -> torch.Tensor:
-    """``t`` summed over the process group (itself without one)."""
-    import torch.distributed as dist
-
-    if dist.is_initialized() and dist.get_world_size() > 1:
-        dist.all_reduce(t)
-    return t
-
-
-def process_rank() -> int:
-    import torch.distributed as dist
-
-    return dist.get_rank() if dist.is_available() and dist.is_initialized() else 0
 
 
 class Learner:

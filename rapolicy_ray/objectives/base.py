@@ -12,9 +12,9 @@ from typing import Protocol
 
 import torch
 
-from ..losses import LossConfig
+from ..method.critic import Critic
+from ..method.losses import LossConfig
 from ..policy.actor import FlowActor
-from ..learner.critic import Critic
 
 Batch = dict[str, torch.Tensor]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from ..losses import bc_loss
+from ..method.losses import bc_loss
 from ..policy.actor import flow_matching_prediction
 from .base import Batch, Models
 

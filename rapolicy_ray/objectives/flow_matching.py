@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from ..policy.actor import flow_matching_loss
+from ..method.flow_matching import flow_matching_loss
 from .base import Batch, Models
 from .weighted import Weighted, weights_and_instruments
 

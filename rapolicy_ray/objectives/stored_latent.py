@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from ..losses import actor_loss, gaussian_log_prob
+from ..method.losses import actor_loss, gaussian_log_prob
 from .base import Batch, Models
 from .weighted import Weighted, weights_and_instruments
 

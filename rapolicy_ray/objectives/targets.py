@@ -7,7 +7,7 @@ import copy
 
 import torch
 
-from ..losses import predicted_action_q_target, q_target
+from ..method.losses import predicted_action_q_target, q_target
 from ..policy.actor import FlowActor
 from .base import Batch, Models
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from ..learner.instruments import critic_instruments, monte_carlo_return, weight_instruments
-from ..losses import advantage_weights
+from ..method.instruments import critic_instruments, monte_carlo_return, weight_instruments
+from ..method.losses import advantage_weights
 from .base import Batch, Models
 
 #: The replay's bookkeeping columns the instruments read; a hand-made batch without them logs none.

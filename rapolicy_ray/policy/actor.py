@@ -21,7 +21,6 @@ import math
 import torch
 from torch import nn
 
-from ..losses import flow_matching_actor_loss
 from .config import ActorConfig
 
 
@@ -149,22 +148,3 @@ def flow_matching_prediction(actor: FlowActor, features, proprio, actions, gener
     """a_hat(x_tau, tau) at a fresh ``flow_path`` point of ``actions``: (B, H, A), with gradient."""
     x, tau = flow_path(actions, steps or actor.config.flow_steps, generator, grid_fraction)
     return actor.predict_chunk(features, proprio, x, tau)
-
-
-def flow_matching_loss(actor: FlowActor, features, proprio, actions, generator: torch.Generator | None = None,
-                       grid_fraction: float = 0.5, weights: torch.Tensor | None = None,
-                       steps: int | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
-    """Conditional flow matching (Lipman et al. 2023) for SFT; with ``weights``, advantage-weighted (ALOE).
-
-    With v = (a_hat - x_tau) / (1 - tau) the flow-matching residual
-    v - (a - z) equals (a_hat - a) / (1 - tau); this is that loss weighted by
-    (1 - tau)^2, i.e. E || a_hat(x_tau, tau) - a ||^2, which stays bounded as
-    tau -> 1 (``flow_path`` draws z and tau). ``steps`` is the K of the tau
-    grid (None: the actor's own). ``weights`` (B,), detached, weigh each
-    chunk's error: ``losses.flow_matching_actor_loss``; None is the plain SFT loss. ``mask`` (B, H):
-    the steps that ran (weighted loss only).
-    """
-    a_hat = flow_matching_prediction(actor, features, proprio, actions, generator, grid_fraction, steps)
-    if weights is None:
-        return ((a_hat - actions) ** 2).mean()
-    return flow_matching_actor_loss(weights, a_hat, actions, mask)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..choices import pick, unknown
+from ..core.choices import pick, unknown
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from ..envs import ACTION_DIM, PROPRIO_DIM
+from ..core.spaces import ACTION_DIM, PROPRIO_DIM
 from .actor import FlowActor
 from .config import PolicyConfig
 from .encoder import StateEncoder, VisionLanguageEncoder, freeze
@@ -27,11 +27,22 @@ FORMAT_VERSION = 1
 
 
 class VLAPolicy(Protocol):
-    """What rollout and the learner need from a policy, whatever its size."""
+    """What rollout, evaluation and the learner call on a policy, whatever its size: all of it.
+
+    ``actor`` is the ``torch.nn.Module`` online learning updates; the learner
+    calls it as the objectives of ``objectives/`` need (``FlowActor``'s
+    interface: ``forward(features, proprio, z, steps)``, ``predict_chunk``,
+    ``sample``, ``obs_mean`` / ``obs_std`` and ``config.input_clip`` for the
+    critic's input standardisation). ``load(directory, task=None)``, a
+    classmethod, makes one from its checkpoint (``--policy-class MODULE:CLASS``).
+    """
 
     feature_dim: int
     chunk_len: int
     action_dim: int
+    #: Side of the square camera images ``encode`` reads; None: it reads the state only (nothing is rendered).
+    camera_size: int | None
+    actor: torch.nn.Module
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         """Frozen prefix: observations -> (B, feature_dim) features (cached in replay)."""
@@ -39,14 +50,20 @@ class VLAPolicy(Protocol):
     def sample(self, features: np.ndarray, proprio: np.ndarray, z: np.ndarray, steps: int | None = None) -> np.ndarray:
         """Action expert: K Euler steps from the given latent z (B, H, A) -> (B, H, A)."""
 
+    def act(self, obs: dict, z: np.ndarray, steps: int | None = None) -> np.ndarray:
+        """One observation, one latent (H, A) -> the noise-free chunk (H, A) (evaluation)."""
+
     def trainable_parameters(self) -> Iterable[torch.nn.Parameter]:
-        """The parameters online learning updates (the actor's, never the encoder's)."""
+        """The parameters SFT and online learning update (the actor's, never the encoder's)."""
 
     def actor_state_dict(self) -> dict[str, torch.Tensor]:
-        ...
+        """The actor's weights, as the learner publishes them."""
 
     def load_actor_state_dict(self, state: dict) -> None:
-        ...
+        """Weights from the object store (numpy arrays, read-only views)."""
+
+    def save(self, directory) -> Path:
+        """A checkpoint that ``load`` reads back."""
 
 
 class Policy:
@@ -83,6 +100,10 @@ class Policy:
         """One observation, one latent (H, A) -> the noise-free chunk (H, A)."""
         f = self.encode([obs])
         return self.sample(f, obs["proprio"][None], z[None], steps)[0]
+
+    @property
+    def camera_size(self) -> int | None:
+        return None if self.config.encoder.kind == "state" else self.config.encoder.image_size
 
     def trainable_parameters(self):
         return self.actor.parameters()

@@ -1,0 +1,88 @@
+"""One builder: a run's config -> its env, policy, operator, replay and learner (as Acme's builder).
+
+Every place that needs one of these asks the builder: the concurrent run's
+actors and learner workers, the sequential run, the final and periodic
+evaluations. A user's robot, teleop device and VLA come in through
+``Factories`` (``rapolicy train --env MODULE:FACTORY --operator MODULE:FACTORY
+--policy-class MODULE:CLASS``), never by editing the framework.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+from ..core.factories import check_reference, resolve
+from ..core.spaces import PROPRIO_DIM
+
+if TYPE_CHECKING:
+    from .train_config import TrainConfig
+
+
+@dataclass(frozen=True)
+class Factories:
+    """Where a run gets its robot, its operator and its policy class: ``MODULE:NAME``, importable on every node."""
+
+    #: ``(task, EnvConfig) -> RobotEnv`` (envs/robot.py). The default is the MuJoCo simulation.
+    env: str = "rapolicy_ray.envs:make_env"
+    #: ``(env, seed) -> Operator`` (experts/operator.py); None: the simulated operator of ``TrainConfig.operator``.
+    operator: str | None = None
+    #: A class with ``load(directory, task=None)`` returning a ``VLAPolicy`` (policy/policy.py, docs/POLICY.md).
+    policy: str = "rapolicy_ray.policy.policy:Policy"
+
+    def __post_init__(self) -> None:
+        check_reference(self.env, "factories.env")
+        check_reference(self.policy, "factories.policy")
+        if self.operator is not None:
+            check_reference(self.operator, "factories.operator")
+
+    def check(self) -> "Factories":
+        """Import every reference now: a typo fails before anything is recorded, with the fix."""
+        resolve(self.env, "factories.env")
+        resolve(self.policy, "factories.policy")
+        if self.operator is not None:
+            resolve(self.operator, "factories.operator")
+        return self
+
+
+@dataclass(frozen=True)
+class Builder:
+    """Builds the parts of one run from its ``TrainConfig`` (picklable: Ray actors get it whole)."""
+
+    cfg: "TrainConfig"
+    #: An operator factory object instead of ``cfg.factories.operator`` (a device handed in from Python).
+    operator_factory: Callable | None = None
+
+    def policy(self, directory, task: str | None = None):
+        """The policy saved in ``directory`` (a checkpoint of the configured policy class); ``task`` is checked."""
+        return resolve(self.cfg.factories.policy, "factories.policy").load(directory, task=task)
+
+    def env(self, task: str, policy=None):
+        """The robot for ``task``, rendering the cameras only when ``policy`` reads images (``camera_size``)."""
+        from ..workflows.evaluate import env_config
+
+        return resolve(self.cfg.factories.env, "factories.env")(task, env_config(policy))
+
+    def operator(self, env, seed: int = 0):
+        """Who may take over ``env``: the factory given, else the simulated operator of ``cfg.operator``."""
+        if self.operator_factory is not None:
+            return self.operator_factory(env, seed)
+        if self.cfg.factories.operator is not None:
+            return resolve(self.cfg.factories.operator, "factories.operator")(env, seed)
+        from ..experts.operator import SimulatedOperator
+
+        return SimulatedOperator(env, self.cfg.operator, seed=seed)
+
+    def replay(self, dims, directory):
+        """The online and demo buffers of this run, sharded under ``directory``."""
+        from ..replay.buffer import ReplayBuffer
+
+        c = self.cfg
+        return ReplayBuffer(dims, directory, shard_rows=c.shard_rows, capacity=c.replay_capacity, seed=c.seed)
+
+    def learner(self, policy, device=None):
+        """A Learner of ``policy``'s actor (what the VLAPolicy exposes to online learning)."""
+        from ..learner.learner import Learner
+
+        return Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, self.cfg.learner, seed=self.cfg.seed,
+                       device=device)

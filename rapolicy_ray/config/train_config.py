@@ -1,0 +1,181 @@
+"""The online training job's configuration: frozen dataclasses and named presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from ..core.choices import pick, unknown
+from ..experts.operator import OperatorConfig
+from ..learner.learner import LearnerConfig
+from ..method.critic import CriticConfig
+from ..method.losses import LossConfig
+from ..rollout.worker import RolloutConfig
+from ..workflows.evaluate import PeriodicEval
+from .builder import Factories
+from .placement import Placement
+
+
+@dataclass(frozen=True)
+class Budget:
+    """When the online phase stops: the first limit reached (None: no limit)."""
+
+    #: Wall-clock minutes of online training.
+    online_minutes: float | None = 10.0
+    #: Robot minutes (control steps x control period, all robots together).
+    robot_minutes: float | None = None
+    #: Update groups.
+    groups: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("online_minutes", "robot_minutes", "groups"):
+            v = getattr(self, name)
+            if v is not None and v <= 0:
+                raise ValueError(f"budget {name} must be > 0 (or None for no limit), got {v}")
+        if self.online_minutes is None and self.robot_minutes is None and self.groups is None:
+            raise ValueError("the budget needs at least one limit: online minutes, robot minutes or groups")
+
+    def text(self) -> str:
+        """``"30 robot min"`` / ``"10 wall min or 400 groups"``: the limits, first reached ends it."""
+        parts = [f"{self.robot_minutes:g} robot min" if self.robot_minutes else "",
+                 f"{self.online_minutes:g} wall min" if self.online_minutes else "",
+                 f"{self.groups} groups" if self.groups else ""]
+        return " or ".join(p for p in parts if p)
+
+
+#: Valid ``TrainConfig.mode`` values.
+MODES = ("concurrent", "sequential", "none")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One online RAPolicy run (SPEC §1-§6)."""
+
+    #: Task name.
+    task: str = "plug-charger"
+    #: Policy preset (rapolicy_ray.policy.config): debug, debug-state or default.
+    policy_preset: str = "default"
+    #: When to stop.
+    budget: Budget = field(default_factory=Budget)
+    #: Learner workers in the TorchTrainer group.
+    learner_workers: int = 1
+    #: Rollout actors (one per robot or sim process).
+    rollout_actors: int = 1
+    #: Use GPUs for the learner when the cluster has them.
+    use_gpu: bool = False
+    #: Ray resources of each rollout actor (default: none, so it runs on any node; a cluster: e.g. {"sim": 1}).
+    rollout_placement: Placement = field(default_factory=Placement)
+    #: Ray resources of each learner worker (ScalingConfig.resources_per_worker; use_gpu adds 1 GPU).
+    learner_placement: Placement = field(default_factory=lambda: Placement(num_cpus=1))
+    #: Times Ray restarts a crashed rollout actor (its unfinished episode is dropped and counted).
+    rollout_max_restarts: int = 3
+    #: Times Ray restarts a crashed ReplayActor (it rebuilds its buffers from the shards on disk).
+    replay_max_restarts: int = 3
+    #: Learner worker-group failures survived (each restarts from the last checkpoint; Train FailureConfig).
+    learner_max_failures: int = 1
+    #: Update-group shape, losses and optimiser.
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    #: Rollout noise, pacing.
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    #: The simulated operator's take-over rule (logged; held fixed across variants).
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+    #: Rows per sealed replay shard.
+    shard_rows: int = 8192
+    #: Replay capacity in transitions (None: keep everything).
+    replay_capacity: int | None = None
+    #: Checkpoint the learner every N update groups.
+    checkpoint_every: int = 50
+    #: Final evaluation trials per prompt (no exploration noise).
+    eval_trials: int = 20
+    #: Noise-free evaluation of the newest weights during training, in simulation (concurrent mode).
+    periodic_eval: PeriodicEval = field(default_factory=PeriodicEval)
+    #: Demos per prompt for the SFT start when no checkpoint is given (None: the paper's 10 / 30).
+    sft_demos: int | None = None
+    #: Initialise the replay with the SFT start's demonstrations (the five-task setting does; SPEC §2).
+    offline_demos: bool = False
+    #: Seed of rollout episodes (episode k of robot r uses seed + 1000 r + k).
+    seed: int = 0
+    #: Seconds between progress lines and MLflow flushes.
+    log_every_s: float = 10.0
+    #: "concurrent" (the method), "sequential" (collect-then-train rounds) or "none" (SFT start only).
+    mode: str = "concurrent"
+    #: Name of the SPEC §5 variant this config is (rapolicy_ray.config.variants); tags the MLflow run.
+    variant: str = "rapolicy"
+    #: The paced robot clock (SPEC §8): robot seconds per update group, enforced both ways (None: free running).
+    robot_seconds_per_group: float | None = 2.0
+    #: Extra wall seconds the learner sleeps after each group: a slower machine on purpose (tests, benchmarks).
+    learner_slowdown_s: float = 0.0
+    #: The robot, operator and policy class as MODULE:NAME references (config/builder.py; default: the sim).
+    factories: Factories = field(default_factory=Factories)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise unknown("mode", self.mode, MODES)
+        if self.learner_workers < 1 or self.rollout_actors < 1:
+            raise ValueError("learner_workers and rollout_actors must be >= 1")
+        if min(self.rollout_max_restarts, self.learner_max_failures, self.replay_max_restarts) < 0:
+            raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
+                             f"{self.rollout_max_restarts} and {self.learner_max_failures}")
+        positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]
+        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group")
+                     if (v := getattr(self, n)) is not None]
+
+        bad = [f"{n}={v}" for n, v in positive if not v > 0]
+        if bad:
+            raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")
+        if self.learner_slowdown_s < 0:
+            raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
+        if self.learner.batch_size % self.learner_workers:
+            raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
+                             "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")
+
+    def check(self) -> "TrainConfig":
+        """Checks across sections, once every override is applied (each ``--set`` alone re-validates its field)."""
+        self.factories.check()
+        if self.learner.losses.sigma != self.rollout.sigma and self.learner.actor_objective == "stored-latent":
+            raise ValueError(f"the likelihood's sigma (learner.losses.sigma={self.learner.losses.sigma}) and the rollout "
+                             f"noise (rollout.sigma={self.rollout.sigma}) are one value (SPEC §4): set both, e.g. "
+                             f"--set rollout.sigma={self.rollout.sigma} --set learner.losses.sigma={self.rollout.sigma}")
+        return self
+
+    def replace(self, **changes) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def flat(self) -> dict[str, str]:
+        """Every field as a flat ``a.b.c -> str`` dict (MLflow params)."""
+        out = {}
+
+        def walk(prefix, value):
+            if dataclasses.is_dataclass(value):
+                for f in dataclasses.fields(value):
+                    walk(f"{prefix}{f.name}.", getattr(value, f.name))
+            else:
+                out[prefix[:-1]] = str(value)
+
+        walk("", self)
+        return out
+
+
+TRAIN_PRESETS: dict[str, TrainConfig] = {
+    # Seconds to a minute: state-only policy, tiny critic, short warm-up, few groups.
+    "debug": TrainConfig(
+        policy_preset="debug-state",
+        budget=Budget(online_minutes=3.0, groups=12),
+        learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=32, critic_warmup=40,
+                              losses=LossConfig()),
+        shard_rows=256, checkpoint_every=4, eval_trials=3, sft_demos=2, log_every_s=3.0,
+        periodic_eval=PeriodicEval(every_robot_minutes=0.1, trials=2)),
+    # Minutes: the privileged state instead of the cameras (no rendering, no encoder to pretrain),
+    # a real-sized actor and the debug critic; what the learning check and the simulated comparisons run.
+    "state": TrainConfig(
+        policy_preset="state",
+        budget=Budget(online_minutes=None, robot_minutes=30.0),  # paced (SPEC §8): robot time is the budget
+        learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200,
+                              actor_lr=1e-4),  # 3e-4: same mean, far wider spread between runs (RESULTS.md §4)
+        shard_rows=2048, eval_trials=50, sft_demos=10, periodic_eval=PeriodicEval(every_robot_minutes=3.0)),
+    "default": TrainConfig(),
+}
+
+
+def train_preset(name: str) -> TrainConfig:
+    return pick(TRAIN_PRESETS, name, "preset")

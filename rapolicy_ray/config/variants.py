@@ -1,0 +1,86 @@
+"""The comparisons of SPEC §5 as named edits of a TrainConfig: same budget, seeds and operator, one change each.
+
+Each variant is a small function ``TrainConfig -> TrainConfig`` that changes
+config fields only (``LearnerConfig.actor_objective`` / ``q_target`` /
+``flow_steps``, ``RolloutConfig.flow_steps``, ``TrainConfig.mode``); the
+learner, rollout and losses read those fields, so no variant has code of its
+own. ``apply_variant`` also records the name in ``TrainConfig.variant`` (the
+MLflow tag). The published baselines (hil-serl, expo-ft, aloe) are not here:
+they are other algorithms, not edits of this one (docs/BASELINES.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+
+from ..core.choices import pick
+from .train_config import TrainConfig
+
+Variant = Callable[[TrainConfig], TrainConfig]
+
+
+def rapolicy(cfg: TrainConfig) -> TrainConfig:
+    """The method: stored-latent actor loss, V'(s_{t+1}) target, one Euler step, concurrent."""
+    return cfg
+
+
+def flow_steps(k: int) -> Variant:
+    """The actor unrolls k Euler steps from z_t, at rollout and in the loss alike."""
+    def variant(cfg: TrainConfig) -> TrainConfig:
+        return cfg.replace(learner=replace(cfg.learner, flow_steps=k), rollout=replace(cfg.rollout, flow_steps=k))
+    variant.__doc__ = f"The actor unrolls {k} Euler steps from z_t, at rollout and in the loss alike."
+    return variant
+
+
+def predicted_action_target(cfg: TrainConfig) -> TrainConfig:
+    """y_Q bootstraps from min_i Q'_i(s_{t+1}, a_hat_{t+1}) of the actor as of the last policy update."""
+    return cfg.replace(learner=replace(cfg.learner, q_target="predicted-action"))
+
+
+def flow_matching_actor(cfg: TrainConfig) -> TrainConfig:
+    """ALOE-style: advantage-weighted flow matching with fresh noise instead of the stored-latent likelihood."""
+    return cfg.replace(learner=replace(cfg.learner, actor_objective="flow-matching"))
+
+
+def hg_dagger(cfg: TrainConfig) -> TrainConfig:
+    """No reward: behaviour cloning on the demo buffer's rows (interventions and demos), from the first group.
+
+    No critic is trained, so a group is its ``actor_updates`` BC steps alone
+    (``critic_updates`` = 0: no batches sampled for a critic that does not exist).
+    """
+    return cfg.replace(learner=replace(cfg.learner, actor_objective="bc", critic_updates=0))
+
+
+def sequential(cfg: TrainConfig) -> TrainConfig:
+    """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
+    return cfg.replace(mode="sequential")
+
+
+def sft(cfg: TrainConfig) -> TrainConfig:
+    """No online learning: the starting policy, evaluated."""
+    return cfg.replace(mode="none")
+
+
+VARIANTS: dict[str, Variant] = {
+    "rapolicy": rapolicy,
+    "flow-steps-2": flow_steps(2),
+    "flow-steps-3": flow_steps(3),
+    "predicted-action-target": predicted_action_target,
+    "flow-matching-actor": flow_matching_actor,
+    "hg-dagger": hg_dagger,
+    "sequential": sequential,
+    "sft": sft,
+}
+
+
+def apply_variant(cfg: TrainConfig, name: str) -> TrainConfig:
+    """``cfg`` changed into the named variant, tagged with its name (a ValueError names the closest variant).
+
+    Variants are edits of the method, so ``cfg`` must be a rapolicy config
+    (or already this variant): stacking two would mislabel the run.
+    """
+    edit = pick(VARIANTS, name, "variant")
+    if cfg.variant not in ("rapolicy", name):
+        raise ValueError(f"variant {name!r} applies to a rapolicy config; this one is already {cfg.variant!r}")
+    return edit(cfg.replace(variant="rapolicy")).replace(variant=name)

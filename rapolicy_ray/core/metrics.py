@@ -1,0 +1,72 @@
+"""SPEC §6 metric names, and the window of episodes the rollout rates are computed over, defined once.
+
+The paper's SR_i and IR_i (section IV, eq. 12): of the N_i episodes recorded
+in interval i, the share that succeeded without any intervention, and the
+share with at least one. Every mode (concurrent, sequential) and every reader
+(live logging, history replay, the comparison tables) uses these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+SUCCESS_RATE = "rollout/success_rate"
+INTERVENTION_RATE = "rollout/intervention_rate"
+EPISODES = "rollout/episodes"
+#: Prefix of every metric logged a second time against cumulative robot seconds (SPEC §8).
+ROBOT_TIME = "robot_time/"
+#: Learner metrics logged per update group (step = group), by prefix.
+LEARNER_PREFIXES = ("loss/", "critic/", "actor/", "time/", "replay/")
+
+
+@dataclass
+class Window:
+    """Rollout statistics of the episodes between two log lines."""
+
+    episodes: int = 0
+    autonomous: int = 0
+    intervened: int = 0
+    robot_s: float = 0.0
+    idle_s: float = 0.0
+    pace_wait_s: float = 0.0
+    steps: int = 0
+    operator_steps: int = 0
+    let_pass: int = 0
+    latencies: list = field(default_factory=list)
+    #: Take-overs by reason.
+    reasons: dict = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, episodes: list[dict]) -> "Window":
+        w = cls()
+        for e in episodes:
+            w.add(e)
+        return w
+
+    def add(self, s: dict) -> None:
+        """One episode's report (``EpisodeStats`` as a dict; a sequential run's history has the rates' keys only)."""
+        self.episodes += 1
+        self.autonomous += bool(s["autonomous"])
+        self.intervened += bool(s["intervened"])
+        self.robot_s += s.get("robot_seconds", 0.0)
+        self.idle_s += s.get("idle_s", 0.0)
+        self.pace_wait_s += s.get("pace_wait_s", 0.0)
+        self.steps += s.get("steps", 0)
+        self.operator_steps += s.get("operator_steps", 0)
+        self.let_pass += s.get("let_pass", 0)
+        for why in s.get("takeovers", []):
+            self.reasons[why] = self.reasons.get(why, 0) + 1
+        if s.get("sync_latency_s") is not None:
+            self.latencies.append(s["sync_latency_s"])
+
+    def rates(self) -> dict[str, float]:
+        """SR_i and IR_i of this window (needs at least one episode)."""
+        return {SUCCESS_RATE: self.autonomous / self.episodes, INTERVENTION_RATE: self.intervened / self.episodes}
+
+
+def windows(history: list[dict], every_s: float, key: str = "online_s") -> list[tuple[dict, Window]]:
+    """An episode history cut into windows of ``every_s`` seconds of ``key``: (last episode, window) each."""
+    buckets: dict[int, list[dict]] = {}
+    for h in sorted(history, key=lambda e: e[key]):
+        buckets.setdefault(int(h[key] // every_s), []).append(h)
+    return [(eps[-1], Window.of(eps)) for eps in buckets.values()]

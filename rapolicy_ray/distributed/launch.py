@@ -1,0 +1,344 @@
+"""Orchestration of an online RAPolicy run on Ray (``cluster.py`` starts or joins Ray).
+
+The driver creates the WeightStore, ReplayActor, Coordinator and
+RolloutActor(s) (long-lived: actors made inside train workers would die with
+the worker group), starts rollout, runs ``TorchTrainer.fit()`` in a thread,
+logs to MLflow from here every few seconds, stops everything at the budget,
+and evaluates the final policy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ..config.builder import Builder
+from ..config.train_config import TrainConfig
+from ..core.clock import RobotClock
+from ..core.metrics import EPISODES, INTERVENTION_RATE, LEARNER_PREFIXES, ROBOT_TIME, SUCCESS_RATE, Window
+from ..envs import PROPRIO_DIM
+from ..replay.schema import Dims
+from . import services
+from .rollout_service import RolloutService
+from .periodic_eval import Evaluator, PeriodicEvaluation
+
+WeightStoreActor = None
+ReplayActor = None
+CoordinatorActor = None
+RolloutActor = None
+
+
+def _actors():
+    """The Ray wrappers of the plain services (made on first use, after ``ray`` is imported)."""
+    global WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
+    import ray
+
+    if WeightStoreActor is None:
+        WeightStoreActor = ray.remote(num_cpus=0)(services.WeightStore)
+        ReplayActor = ray.remote(num_cpus=0)(services.ReplayService)
+        CoordinatorActor = ray.remote(num_cpus=0)(services.Coordinator)
+        # Two threads: one runs the episode loop, the other answers stop/version calls.
+        RolloutActor = ray.remote(num_cpus=0, max_concurrency=2)(RolloutService)
+    return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
+
+
+def _start_periodic_eval(builder: Builder, policy_dir, store, tracker, log, robot_s0: float):
+    """The evaluation actor and its driver-side poller, or None when the config turns it off."""
+    import ray
+
+    cfg = builder.cfg
+    pe = cfg.periodic_eval
+    if pe.every_robot_minutes is None or cfg.mode != "concurrent":
+        return None
+    actor = ray.remote(num_cpus=0)(Evaluator).remote(builder, str(policy_dir), cfg.task, pe.trials,
+                                                     cfg.rollout.flow_steps)
+    return PeriodicEvaluation(pe, actor, store, tracker, log, robot_s0)
+
+
+def log_learner_group(tracker, m: dict) -> None:
+    """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
+    for k, v in m.items():
+        if k.startswith(LEARNER_PREFIXES):  # SPEC §6
+            tracker.metric(k, v, int(m["learner/groups"]))
+
+#: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
+PERIODIC_POLL_S = 0.5
+
+#: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
+PROGRESS_FILE = "online_progress.json"
+
+
+class OnlineRun:
+    """One online phase: actors up, learning and rollout concurrent, budget, final evaluation.
+
+    ``resume``: rebuild the replay from ``run_dir/replay``, restore the learner
+    from its last checkpoint (Ray Train: same run name and storage path), start
+    rollout after the last recorded seeds and the clocks where they stopped.
+    ``operator``: a callable ``(env, seed) -> Operator`` instead of the simulated
+    operator of ``cfg.operator`` (a person's device on a robot).
+    """
+
+    def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print,
+                 operator=None):
+        # Absolute: Ray Train workers and actors do not share the driver's working directory.
+        self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir).resolve(), Path(policy_dir).resolve()
+        self.tracker, self.resume, self.log = tracker, resume, log
+        self.builder = Builder(cfg, operator_factory=operator)
+        self.history: list[dict] = []
+        self.learner_history: list[dict] = []
+        #: One entry per train worker start: rank, pid, device, restored_from (None: a fresh learner).
+        self.learner_starts: list[dict] = []
+        self.counts: dict[str, int] = {}
+        #: The periodic evaluation's driver side (made by start(); None when the config turns it off).
+        self.periodic = None
+        self.before = {"online_s": 0.0, "robot_s": 0.0, "episodes": 0}
+
+    def start(self, dims: Dims, initial: list | None = None) -> None:
+        """Actors up and rollout going; ``initial`` episodes (offline demos) are in replay before rollout starts."""
+        import ray
+
+        from ..rollout.worker import RolloutConfig
+
+        store_cls, replay_cls, coord_cls, rollout_cls = _actors()
+        cfg = self.cfg
+        names = services.ServiceNames.for_new_run()
+        self.store = store_cls.options(name=names.store).remote()
+        # A crashed replay actor comes back from its shards; calls in flight are retried on the new one.
+        self.replay = replay_cls.options(
+            name=names.replay, max_restarts=cfg.replay_max_restarts,
+            max_task_retries=-1 if cfg.replay_max_restarts else 0,
+        ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume)
+        first = {}
+        if self.resume:
+            self.before.update(_read_progress(self.run_dir))
+            self.before["episodes"] = ray.get(self.replay.sizes.remote())["episodes"]
+            # Episode k of robot r resets with seed + 1000 r + k: carry on after the last recorded k.
+            first = {r: s - cfg.seed - 1000 * r + 1 for r, s in ray.get(self.replay.last_seeds.remote()).items()}
+            self.log(f"resuming: {self.before['episodes']} episodes in replay, "
+                     f"{self.before['online_s'] / 60:.1f} online minutes so far")
+        if initial and not self.resume:  # on resume they are in the recovered replay already
+            ray.get([self.replay.add_episode.remote(ep) for ep in initial])
+            self.log(f"replay initialised with {len(initial)} offline demonstrations")
+        rows = ray.get(self.replay.online_size.remote())  # offline demos, or a resumed run's replay
+        limit = cfg.budget.robot_minutes * 60 if cfg.budget.robot_minutes is not None else None
+        clock = RobotClock(cfg.robot_seconds_per_group, cfg.learner.batch_size, limit, self.before["robot_s"], rows)
+        self.coordinator = coord_cls.options(name=names.coordinator).remote(first, clock)
+        # A crashed rollout actor is restarted by Ray, and its pending run() call retried there.
+        opts = {**cfg.rollout_placement.actor_options(), "max_restarts": cfg.rollout_max_restarts,
+                "max_task_retries": -1 if cfg.rollout_max_restarts else 0}
+        self.rollouts = []
+        for r in range(cfg.rollout_actors):
+            rcfg = RolloutConfig(**{**asdict(cfg.rollout), "robot_id": r})
+            self.rollouts.append(rollout_cls.options(**opts).remote(
+                self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed))
+        self.rollout_runs = [a.run.remote() for a in self.rollouts]
+        self.periodic = _start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
+                                             self.before["robot_s"])
+
+    def trainer(self):
+        from ray.train import FailureConfig, RunConfig, ScalingConfig
+        from ray.train.torch import TorchTrainer
+
+        from .train_loop import train_loop_per_worker
+
+        cfg = self.cfg
+        loop_config = {"policy_dir": str(self.policy_dir), "builder": self.builder,
+                       "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
+                       "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
+                       "slowdown_s": cfg.learner_slowdown_s,
+                       "mlflow_run_id": self.tracker.run_id if self.tracker else None}
+        # The same name and storage path on every job of a run: fit() then restores the last checkpoint
+        # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig).
+        return TorchTrainer(
+            train_loop_per_worker, train_loop_config=loop_config,
+            scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
+                                         resources_per_worker=cfg.learner_placement.per_worker()),
+            run_config=RunConfig(name="learner", storage_path=str((self.run_dir / "ray_results").resolve()),
+                                 failure_config=FailureConfig(max_failures=cfg.learner_max_failures)))
+
+    def run(self) -> dict:
+        import ray
+
+        t_start = time.time() - self.before["online_s"]  # a resumed run's clock goes on
+        fit_result: dict = {}
+
+        def fit():
+            try:
+                fit_result["result"] = self.trainer().fit()
+            except Exception as e:  # surfaced below, after everything is stopped
+                fit_result["error"] = e
+
+        thread = threading.Thread(target=fit, name="torchtrainer-fit", daemon=True)
+        thread.start()
+        totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": 0, "version": 0}
+        budget = self.cfg.budget
+        next_log = time.time() + self.cfg.log_every_s
+        while thread.is_alive():
+            # The periodic evaluation follows the robot clock (every decision), not the finished episodes.
+            thread.join(timeout=min(PERIODIC_POLL_S, self.cfg.log_every_s))
+            if self.periodic is not None:
+                robot_s = ray.get(self.coordinator.clock_snapshot.remote())["robot_s"]
+                self.periodic.poll(robot_s, time.time() - t_start)
+            if time.time() < next_log and thread.is_alive():
+                continue
+            next_log = time.time() + self.cfg.log_every_s
+            self._drain(t_start, totals)
+            online_min = (time.time() - t_start) / 60
+            # Robot time is the clock's to end (rollout stops at it, the learner once its groups cover it).
+            over = budget.online_minutes is not None and online_min >= budget.online_minutes
+            if over:
+                ray.get(self.coordinator.stop.remote())
+        ray.get(self.coordinator.stop.remote())
+        self._join_rollout()
+        self._drain(t_start, totals)
+        if "error" in fit_result:
+            raise fit_result["error"]
+        totals["online_s"] = time.time() - t_start
+        clock = ray.get(self.coordinator.clock_snapshot.remote())
+        # Every executed decision, the budget's last (unrecorded) partial episode included.
+        totals["robot_s"] = max(totals["robot_s"], clock["robot_s"])
+        totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
+        if self.periodic is not None:
+            totals["periodic_eval"] = self.periodic.finish()
+        totals.update(self._totals_extra())
+        return totals
+
+    def _join_rollout(self) -> None:
+        """Wait for every rollout loop; one whose actor is gone for good is logged, not fatal."""
+        import ray
+
+        for r, ref in enumerate(self.rollout_runs):
+            try:
+                ray.get(ref)
+            except ray.exceptions.RayActorError as e:
+                self.log(f"rollout actor {r} died and was not restarted: {type(e).__name__}")
+                self.counts["rollout_lost"] = self.counts.get("rollout_lost", 0) + 1
+
+    def _totals_extra(self) -> dict:
+        """Counters for the summary: dropped episodes, restarts, what replay holds, where the learner began."""
+        import ray
+
+        rank0 = [s for s in self.learner_starts if s["rank"] == 0]
+        return {**self.counts, "learner_restarts": max(0, len(rank0) - 1),
+                "learner_restored_from": [s["restored_from"] for s in rank0],
+                "replay_episodes": ray.get(self.replay.sizes.remote())["episodes"],
+                "episodes_before": self.before["episodes"]}
+
+    def _drain(self, t_start: float, totals: dict) -> None:
+        import ray
+
+        (learner, rollout), (events, counts) = ray.get([self.coordinator.drain.remote(),
+                                                        self.coordinator.drain_events.remote()])
+        self.counts.update(counts)
+        for e in events:
+            self.log(e)
+        now = time.time() - t_start
+        win = Window()
+        for s in rollout:
+            win.add(s)
+            totals["episodes"] += 1
+            totals["robot_s"] += s["robot_seconds"]
+            totals["version"] = max(totals["version"], max(s["policy_versions"] or [0]))
+            self.history.append({**s, "online_s": s["time"] - t_start, "robot_total_s": totals["robot_s"]})
+        learner = [m for m in learner if not self._learner_event(m)]
+        for m in learner:
+            totals["groups"] = int(m["learner/groups"])
+            self.learner_history.append({**m, "online_s": m["time"] - t_start})
+        self._log_window(now, totals, win, learner)
+        _write_progress(self.run_dir, now, totals["robot_s"])
+        recent = Window.of(self.history[-20:])
+        sr, ir = (recent.rates()[SUCCESS_RATE], recent.rates()[INTERVENTION_RATE]) if recent.episodes else (np.nan, np.nan)
+        last = self.periodic.last if self.periodic is not None else None
+        ev = f" | eval {last['successes']}/{last['trials']} at v{last['version']}" if last else ""
+        self.log(f"online {int(now // 60):02d}:{int(now % 60):02d} | episodes {totals['episodes']} | "
+                 f"SR {sr:.0%} IR {ir:.0%} (last {recent.episodes}) | groups {totals['groups']} | "
+                 f"policy v{totals['version']} | robot {totals['robot_s'] / 60:.1f} min{ev}")
+
+    def _learner_event(self, m: dict) -> bool:
+        """Log a learner's error or (re)start message; True when ``m`` was one (not a group's metrics)."""
+        if "learner/error" in m:
+            self.log(f"learner stopped: {m['learner/error']}")
+            if self.tracker:
+                self.tracker.tag("learner_error", m["learner/error"])
+            return True
+        if "learner/started" in m:
+            start = {"rank": int(m["learner/started"]), "pid": m["learner/pid"], "device": m["learner/device"],
+                     "restored_from": m["learner/restored_from"]}
+            self.learner_starts.append(start)
+            if start["rank"] == 0:
+                where = "fresh" if start["restored_from"] is None else f"restored at group {start['restored_from']}"
+                self.log(f"learner started on {start['device']} ({where}, {self.cfg.learner_workers} workers)")
+            return True
+        return False
+
+    def _log_window(self, now: float, totals: dict, win: Window, learner: list[dict]) -> None:
+        t = self.tracker
+        if t is None:
+            return
+        if win.episodes:
+            vals = {**win.rates(), EPISODES: self.before["episodes"] + totals["episodes"], "time/robot_idle_s": win.idle_s,
+                    "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9),
+                    "time/robot_pace_wait_s": win.pace_wait_s,
+                    "operator/step_share": win.operator_steps / max(win.steps, 1),
+                    "operator/takeovers_per_episode": sum(win.reasons.values()) / win.episodes,
+                    "operator/let_pass_per_episode": win.let_pass / win.episodes}
+            for why, n in win.reasons.items():  # take-over reasons over time
+                vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
+            if win.latencies:
+                vals["sync/latency_s"] = float(np.mean(win.latencies))
+            for k, v in vals.items():
+                t.metric(k, v, int(now))
+                t.metric(ROBOT_TIME + k, v, int(totals["robot_s"]))
+        # Faults, as running counts: episodes dropped (actor crash or operator/env error) and restarts.
+        rank0 = sum(s["rank"] == 0 for s in self.learner_starts)
+        for k, v in (("rollout/dropped_episodes", self.counts.get("dropped_episodes", 0)),
+                     ("rollout/restarts", self.counts.get("rollout_restarts", 0)),
+                     ("learner/restarts", max(0, rank0 - 1))):
+            t.metric(k, v, int(now))
+        for m in learner:
+            log_learner_group(t, m)
+        t.flush()
+
+    def final_weights(self):
+        import ray
+
+        got = ray.get(self.store.latest.remote(0))
+        if got is None:
+            return 0, None
+        version, refs, _ = got
+        return version, ray.get(refs[0])
+
+    def shutdown(self) -> None:
+        import ray
+
+        extra = [self.periodic.actor] if self.periodic is not None else []
+        for a in self.rollouts + [self.replay, self.store, self.coordinator] + extra:
+            ray.kill(a)
+
+
+def write_json(path, data) -> None:
+    Path(path).write_text(json.dumps(data, indent=2, default=str))
+
+
+def _write_progress(run_dir: Path, online_s: float, robot_s: float) -> None:
+    # Replaced atomically: a job killed while writing leaves the previous clocks readable.
+    tmp = run_dir / (PROGRESS_FILE + ".tmp")
+    tmp.write_text(json.dumps({"online_s": online_s, "robot_s": robot_s}))
+    os.replace(tmp, run_dir / PROGRESS_FILE)
+
+
+def _read_progress(run_dir: Path) -> dict:
+    path = run_dir / PROGRESS_FILE
+    if not path.exists():
+        return {}
+    data = json.loads(path.read_text())
+    return {"online_s": float(data["online_s"]), "robot_s": float(data["robot_s"])}
+
+
+__all__ = ["PROPRIO_DIM", "OnlineRun", "log_learner_group", "write_json"]

@@ -1,0 +1,101 @@
+"""Noise-free evaluation while the policy learns (as RLlib's evaluation interval, SB3's EvalCallback).
+
+Every ``PeriodicEval.every_robot_minutes`` of robot time, an evaluation actor
+takes the newest published weights and runs the project's unseen evaluation
+seeds with exploration noise off, in simulation. It uses no robot time: the
+robot clock (SPEC §8) does not wait for it, and it never holds the rollout
+or the learner. The result goes to MLflow (``eval/success_rate`` with its
+Wilson interval, against online seconds and, as ``robot_time/eval/...``,
+robot seconds) and to the console.
+
+``Evaluator`` is the plain class (it runs without Ray); ``PeriodicEvaluation``
+is the driver's side, polled from the online loop.
+"""
+
+from __future__ import annotations
+
+import time
+from ..core.stats import rate_text, wilson
+from ..workflows.evaluate import PeriodicEval  # noqa: F401 - the config lives with evaluation
+
+
+class Evaluator:
+    """Loads the run's policy once; evaluates any published actor state on the fixed seeds."""
+
+    def __init__(self, builder, policy_dir: str, task: str, trials: int, flow_steps: int | None = None):
+        self.builder = builder
+        self.policy = builder.policy(policy_dir, task=task)
+        self.task, self.trials, self.flow_steps = task, trials, flow_steps
+
+    def evaluate(self, version: int, state: dict | None) -> dict:
+        """``state`` (an actor state dict, None: the loaded policy) on ``trials`` seeds; successes and time."""
+        from ..workflows.evaluate import evaluate
+
+        t0 = time.perf_counter()
+        if state is not None:
+            self.policy.load_actor_state_dict(state)
+        result = evaluate(self.policy, self.task, self.trials, steps=self.flow_steps, progress=False,
+                          make_env=self.builder.env)
+        return {"version": version, "successes": result.successes, "trials": result.trials,
+                "wall_s": time.perf_counter() - t0}
+
+
+class PeriodicEvaluation:
+    """The driver's side: start an evaluation when robot time crosses the next mark, log it when it is back."""
+
+    def __init__(self, config: PeriodicEval, actor, store, tracker=None, log=print, robot_s0: float = 0.0):
+        self.every_s = config.every_robot_minutes * 60
+        self.actor, self.store, self.tracker, self.log = actor, store, tracker, log
+        self.next_s = robot_s0 + self.every_s
+        self.pending = None          # (ref, robot_s, online_s) of the evaluation in flight
+        self.results: list[dict] = []
+
+    @property
+    def last(self) -> dict | None:
+        return self.results[-1] if self.results else None
+
+    def poll(self, robot_s: float, online_s: float) -> None:
+        """Collect a finished evaluation; start the next one once robot time has reached its mark."""
+        import ray
+
+        if self.pending is not None:
+            ready, _ = ray.wait([self.pending[0]], timeout=0)
+            if not ready:
+                return
+            self._record(ray.get(ready[0]), *self.pending[1:])
+            self.pending = None
+        if robot_s < self.next_s:
+            return
+        got = ray.get(self.store.latest.remote(0))
+        if got is None:
+            return  # nothing published yet: the learner has not finished a group
+        version, refs, _ = got
+        self.pending = (self.actor.evaluate.remote(version, refs[0]), robot_s, online_s)
+        while self.next_s <= robot_s:  # one evaluation per crossing, however far robot time jumped
+            self.next_s += self.every_s
+
+    def finish(self, timeout_s: float = 600.0) -> list[dict]:
+        """Wait for the evaluation in flight (it measures weights the run published) and return every result."""
+        import ray
+
+        if self.pending is not None:
+            ready, _ = ray.wait([self.pending[0]], timeout=timeout_s)
+            if ready:
+                self._record(ray.get(ready[0]), *self.pending[1:])
+            self.pending = None
+        return self.results
+
+    def _record(self, r: dict, robot_s: float, online_s: float) -> None:
+        lo, hi = wilson(r["successes"], r["trials"])
+        r = {**r, "robot_s": robot_s, "online_s": online_s, "ci_low": lo, "ci_high": hi}
+        self.results.append(r)
+        self.log(f"eval at robot {robot_s / 60:.1f} min (policy v{r['version']}, no exploration noise): "
+                 f"{rate_text(r['successes'], r['trials'])}")
+        if self.tracker is None:
+            return
+        vals = {"eval/success_rate": r["successes"] / r["trials"], "eval/successes": r["successes"],
+                "eval/trials": r["trials"], "eval/ci_low": lo, "eval/ci_high": hi, "eval/policy_version": r["version"]}
+        for k, v in vals.items():
+            self.tracker.metric(k, v, int(online_s))
+            self.tracker.metric(f"robot_time/{k}", v, int(robot_s))
+        self.tracker.flush()

@@ -1,0 +1,283 @@
+"""The training job behind ``rapolicy train`` and ``jobs/train.py``: SFT start, an online phase, evaluation.
+
+The online phase depends on ``TrainConfig.mode`` (the SPEC §5 variant):
+"concurrent" is RAPolicy on Ray (launch.OnlineRun), "sequential" the
+collect-then-train rounds of rapolicy_ray.distributed.sequential, "none" (variant sft) no
+online phase at all. Every mode ends in the same place (``_finish``): the
+final evaluation, the SPEC §6 metrics, the artefacts and the summary, so the
+MLflow runs of all variants read alike.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from ..analysis.plots import rollout_curves
+from ..config.builder import Builder
+from ..config.train_config import TrainConfig
+from ..core.metrics import EPISODES, ROBOT_TIME, windows
+from ..core.stages import Stages
+from ..core.stats import wilson
+from ..distributed.cluster import init_ray
+from ..distributed.launch import OnlineRun, log_learner_group, write_json
+from ..envs import PROPRIO_DIM, resolve_task
+from ..policy.config import preset as policy_preset
+from ..policy.policy import Policy
+from ..replay.schema import Dims
+from ..workflows.evaluate import EvalResult, evaluate
+from ..workflows.workflow import SFT_STAGES, run_sft
+from .resume import RunRecord, resume_job, write_run_record
+from .tracking import Tracker, default_uri
+
+#: Titles of the rollout-curve figure per mode.
+MODE_TITLES = {"concurrent": "online", "sequential": "sequential rounds"}
+
+
+@dataclass
+class Start:
+    """What every mode starts from: the task, run directory, the SFT policy and its evaluation, the MLflow run."""
+
+    cfg: TrainConfig
+    task: str
+    run: Path
+    checkpoint: Path
+    policy: Policy
+    sft_eval: EvalResult
+    tracker: Tracker
+    progress: bool = True
+    log: Callable = print
+    #: Go on with the run recorded in ``run`` (replay recovered, learner restored).
+    resume: bool = False
+    #: The job's stages so far, timed (the job ends with their table).
+    stages: Stages = field(default_factory=Stages)
+
+
+@dataclass
+class Outcome:
+    """What an online phase leaves for the final evaluation and the summary."""
+
+    #: The policy to evaluate (the SFT policy object, its actor updated in place).
+    policy: Policy
+    #: Episodes: online_s, robot_total_s, autonomous, intervened, policy_versions.
+    history: list[dict] = field(default_factory=list)
+    totals: dict = field(default_factory=dict)
+    version: int = 0
+    #: Already known final evaluation (mode "none": the SFT evaluation is the final one).
+    final_eval: EvalResult | None = None
+    #: The final policy's directory when nothing new is saved.
+    final_dir: Path | None = None
+
+
+def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, mlflow_uri: str | None = None,
+          experiment: str = "rapolicy", run_name: str | None = None, run_id: str | None = None,
+          tags: dict | None = None, resume: bool = False, progress: bool = True, log=print) -> dict:
+    """Run the whole job; returns the summary also written to ``run_dir/summary.json``.
+
+    ``run_id``: log into this existing MLflow run (a sweep creates its cells' runs); ``tags`` are added to it.
+    ``resume``: go on with the stopped run in ``run_dir`` (its recorded config, SFT start, MLflow run, replay
+    and last learner checkpoint); ``cfg`` may extend the budget, any other change is refused (rapolicy_ray.experiment.resume).
+    """
+    cfg.check()
+    record = None
+    if resume:
+        cfg, record = resume_job(run_dir, cfg, mlflow_uri, sft_checkpoint)
+        sft_checkpoint, mlflow_uri, experiment, run_id = (record.sft_checkpoint, record.mlflow_uri, record.experiment,
+                                                          record.mlflow_run_id)
+    task = resolve_task(cfg.task)
+    run = Path(run_dir).resolve()
+    if cfg.mode == "concurrent":
+        from ..distributed.ray_address import probe_environment
+
+        probe_environment()  # a dead RAY_ADDRESS fails now, not after the SFT start's evaluation
+    build = Builder(cfg)
+    if sft_checkpoint is not None:
+        build.policy(sft_checkpoint, task=task)  # a bad checkpoint fails before anything is written
+    if not resume and any((run / "replay").glob("**/*.arrow")):
+        raise FileExistsError(f"{run} already holds a run's replay: go on with it (--resume {run}) or pick a new "
+                              "--run-dir; nothing was changed")
+    run.mkdir(parents=True, exist_ok=True)
+    # SFT made here (encoder, demos, SFT, its evaluation) or given (its evaluation), then online and final.
+    stages = Stages(log, total=(0 if record else SFT_STAGES if sft_checkpoint is None else 1) + 2)
+    if record is not None:  # resumed: the recorded SFT start, not evaluated again
+        checkpoint, policy, sft_eval = Path(sft_checkpoint), build.policy(sft_checkpoint, task=task), record.sft_eval
+    else:
+        checkpoint, policy, sft_eval = sft_start(cfg, task, run, sft_checkpoint, encoder_dir, progress, log, stages)
+    tracker = Tracker(mlflow_uri or default_uri(run.parent), experiment,
+                      run_name or f"{task}-{cfg.variant}-{int(time.time())}", run_id=run_id)
+    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume, stages=stages)
+    try:
+        if record is None:
+            _record_start(start, tags)
+            write_run_record(run, RunRecord(cfg, str(checkpoint), sft_eval, tracker.uri, experiment, tracker.run_id))
+        else:
+            tracker.reopen()  # params and tags are the run's already (MLflow refuses a changed param)
+        with stages.stage(f"online learning ({cfg.variant}, {cfg.mode}; {cfg.budget.text()})"):
+            outcome = MODES[cfg.mode](start)
+        return _finish(start, outcome)
+    except BaseException as e:
+        # The run says why it failed (a sweep lists it; `mlflow ui` shows it), then the error goes on up.
+        tracker.tag("error", error_text(e))
+        tracker.finish("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
+        raise
+
+
+def error_text(e: BaseException, limit: int = 4000) -> str:
+    """``Type: message``, cut to fit an MLflow tag."""
+    return f"{type(e).__name__}: {e}"[:limit]
+
+
+def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, progress: bool, log,
+              stages: Stages | None = None):
+    """(checkpoint, policy, evaluation) of the SFT start: the given checkpoint, or demos + SFT made here."""
+    stages = stages or Stages(log)
+    sft_eval = None
+    if checkpoint is None:
+        log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
+        checkpoint, sft_eval = run_sft(task, policy_preset(cfg.policy_preset), run / "sft", demos=cfg.sft_demos,
+                                       encoder_dir=encoder_dir or run.parent / "encoder",
+                                       trials=cfg.eval_trials, progress=progress, log=log, stages=stages)
+    checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
+    build = Builder(cfg)
+    policy = build.policy(checkpoint, task=task)
+    if cfg.rollout.flow_steps not in (None, policy.actor.config.flow_steps):
+        sft_eval = None  # flow-steps-2/3: the start is measured with the Euler steps the variant acts with
+    if sft_eval is None:  # evaluate() refuses a checkpoint whose chunk length is not the task's
+        with stages.stage(f"evaluation of the SFT start ({cfg.eval_trials} trials per prompt)"):
+            sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress,
+                                make_env=build.env)
+    log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
+    return checkpoint, policy, sft_eval
+
+
+def _record_start(s: Start, tags: dict | None) -> None:
+    """Tags, params and the SFT evaluation: the same on every variant's run."""
+    cfg = s.cfg
+    for k, v in {"task": s.task, "variant": cfg.variant, "seed": cfg.seed, "mode": cfg.mode, **(tags or {})}.items():
+        s.tracker.tag(k, v)
+    s.tracker.params(cfg.flat())
+    s.tracker.params({"sft_checkpoint": str(s.checkpoint), "run_dir": str(s.run)})
+    _log_eval(s.tracker, "eval/sft_", s.sft_eval, 0)
+    s.tracker.flush()
+
+
+def _log_eval(tracker: Tracker, prefix: str, result: EvalResult, step: int) -> None:
+    """``<prefix>success_rate``, ``<prefix>successes`` and ``<prefix>trials`` (the n/N of a results table)."""
+    tracker.metric(f"{prefix}success_rate", result.success_rate, step)
+    tracker.metric(f"{prefix}successes", result.successes, step)
+    tracker.metric(f"{prefix}trials", result.trials, step)
+
+
+def _run_concurrent(s: Start) -> Outcome:
+    """RAPolicy: rollout and learning at once on Ray (launch.OnlineRun logs its metrics live)."""
+    init_ray()
+    p = s.policy
+    online = OnlineRun(s.cfg, s.run, s.checkpoint, tracker=s.tracker, resume=s.resume, log=s.log)
+    initial = offline_start(s)
+    try:
+        online.start(Dims(p.feature_dim, PROPRIO_DIM, p.chunk_len, p.action_dim), initial)
+        totals = online.run()
+        version, state = online.final_weights()
+    finally:
+        online.shutdown()
+    if state is not None:
+        p.load_actor_state_dict(state)
+    return Outcome(p, online.history, totals, version)
+
+
+def offline_start(s: Start) -> list:
+    """The replay's offline initialisation when the config asks for it (SPEC §2), else nothing."""
+    if not s.cfg.offline_demos or s.resume:
+        return []
+    from ..workflows.offline import initial_episodes
+
+    return initial_episodes(s.checkpoint, s.policy, s.cfg.rollout.gamma_step, s.cfg.seed)
+
+
+def _run_sequential(s: Start) -> Outcome:
+    """Collect-then-train rounds in this process, same budget; its history is logged as the concurrent run's is."""
+    from ..distributed.sequential import SequentialConfig, run_sequential
+
+    seq = SequentialConfig()
+    s.tracker.params({f"sequential.{k}": v for k, v in asdict(seq).items()})
+    out = run_sequential(s.cfg, seq, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
+    log_rollout_history(s.tracker, out["history"], s.cfg.log_every_s)
+    log_learner_history(s.tracker, out["learner_history"])
+    totals = {k: out[k] for k in ("episodes", "groups", "robot_s", "online_s")}
+    versions = [v for h in out["history"] for v in h["policy_versions"]]
+    return Outcome(out["policy"], out["history"], {**totals, "version": max(versions, default=0)},
+                   max(versions, default=0))
+
+
+def _run_none(s: Start) -> Outcome:
+    """Variant sft: no online phase; the SFT start is the final policy and its evaluation the final one."""
+    totals = {"episodes": 0, "groups": 0, "robot_s": 0.0, "online_s": 0.0, "version": 0}
+    return Outcome(s.policy, [], totals, 0, final_eval=s.sft_eval, final_dir=s.checkpoint)
+
+
+MODES = {"concurrent": _run_concurrent, "sequential": _run_sequential, "none": _run_none}
+
+
+def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -> None:
+    """SPEC §6 rollout metrics from an episode history, per ``every_s`` of online time, against both clocks.
+
+    The same names and steps as launch.OnlineRun's live logging (step = online
+    seconds; ``robot_time/...`` step = cumulative robot seconds), so runs of any
+    mode plot on the same axes.
+    """
+    episodes = 0
+    for last, win in windows(history, every_s):
+        episodes += win.episodes
+        for k, v in {**win.rates(), EPISODES: episodes}.items():
+            tracker.metric(k, v, int(last["online_s"]))
+            tracker.metric(ROBOT_TIME + k, v, int(last["robot_total_s"]))
+    tracker.flush()
+
+
+def log_learner_history(tracker: Tracker, learner_history: list[dict]) -> None:
+    """Per-group learner metrics (step = group), the names launch.OnlineRun uses."""
+    for m in learner_history:
+        log_learner_group(tracker, m)
+    tracker.flush()
+
+
+def _finish(s: Start, o: Outcome) -> dict:
+    """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
+    cfg, run, t = s.cfg, s.run, s.tracker
+    final_dir = o.final_dir or o.policy.save(run / "final_policy")
+    with s.stages.stage(f"final evaluation ({cfg.eval_trials} trials per prompt, no exploration noise)"):
+        result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,
+                                          progress=s.progress, make_env=Builder(cfg).env)
+    # After the periodic evaluations' steps (online seconds), so the latest eval/ value is the final one.
+    _log_eval(t, "eval/", result, int(o.totals.get("online_s", 0)) + 1)
+    artefacts = [run / "eval.md", run / "summary.json"]
+    if o.history:
+        title = f"{s.task}: {cfg.variant} ({MODE_TITLES.get(cfg.mode, cfg.mode)})"
+        artefacts.insert(0, rollout_curves(o.history, run / "rollout_curves.png", title))
+    (run / "eval.md").write_text(f"SFT start\n\n{s.sft_eval.table()}\n\nAfter {cfg.variant}\n\n{result.table()}\n")
+    summary = {"task": s.task, "variant": cfg.variant, "mode": cfg.mode, "seed": cfg.seed, "run_dir": str(run),
+               "mlflow_run_id": t.run_id, "mlflow_uri": t.uri,
+               "sft_success": [s.sft_eval.successes, s.sft_eval.trials],
+               "final_success": [result.successes, result.trials], "final_policy": str(final_dir),
+               "sft_success_ci95": list(wilson(s.sft_eval.successes, s.sft_eval.trials)),
+               "final_success_ci95": list(wilson(result.successes, result.trials)),
+               # (prompt, successes, trials): the five-task table is per prompt (the paper's Table II).
+               "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
+               "final_version": o.version, **o.totals,
+               "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
+               "stage_seconds": [[name, seconds] for name, seconds in s.stages.times],
+               "episodes_history": o.history}
+    write_json(run / "summary.json", summary)
+    if cfg.mode == "concurrent":
+        from ..analysis.diagnose import instrument_figure
+
+        t.flush()
+        artefacts.append(instrument_figure(run))
+    for path in artefacts:
+        t.artifact(path)
+    t.finish()
+    s.log(f"\n{run / 'eval.md'}:\n" + (run / "eval.md").read_text())
+    s.log(f"stage times:\n{s.stages.table()}")
+    return summary

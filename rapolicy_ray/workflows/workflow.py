@@ -1,0 +1,93 @@
+"""The SFT pipeline behind ``rapolicy sft``: demos -> frozen encoder -> actor -> evaluation."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+from ..core.stages import Stages
+from ..data.demos import read_demos, read_meta
+from ..data.record import record_demos
+from ..envs import make_env, resolve_task
+from ..policy.config import Preset
+from ..policy.policy import Policy
+from .evaluate import EvalResult, evaluate
+from .pretrain import load_pretrained_encoder, pretrain_encoder
+from .sft import demo_dataset, one_step_error, train_sft
+
+#: The stages of run_sft: encoder, demos, SFT, evaluation.
+SFT_STAGES = 4
+
+#: Demonstrations per prompt the paper fine-tunes on.
+DEFAULT_DEMOS = {"five-task": 30}
+
+
+def default_demos(task: str) -> int:
+    return DEFAULT_DEMOS.get(resolve_task(task), 10)
+
+
+def ensure_encoder(preset: Preset, encoder_dir, progress: bool = True, log=print):
+    """The pretrained frozen encoder: loaded from ``encoder_dir``, or pretrained there first."""
+    if preset.policy.encoder.kind == "state":
+        return None
+    d = Path(encoder_dir)
+    if (d / "encoder.json").exists():
+        encoder = load_pretrained_encoder(d)
+        if encoder.config != preset.policy.encoder:
+            raise ValueError(f"encoder in {d} was pretrained with {encoder.config}, the preset wants "
+                             f"{preset.policy.encoder}; pass another --encoder directory")
+        log(f"reusing the pretrained encoder in {d}")
+        return encoder
+    log(f"pretraining the encoder into {d} (once; every task reuses it)")
+    pretrain_encoder(d, preset.policy.encoder, preset.pretrain, progress=progress, log=log)
+    return load_pretrained_encoder(d)
+
+
+def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: float, progress: bool, log=print):
+    d = Path(demo_dir)
+    if (d / "meta.json").exists():
+        meta = read_meta(d)
+        if meta["task"] != resolve_task(task):
+            raise ValueError(f"demos in {d} are of task {meta['task']!r}, not {task!r}")
+        if image_size and meta.get("image_size") != image_size:
+            raise ValueError(f"demos in {d} have {meta.get('image_size')} px frames, the encoder reads "
+                             f"{image_size} px; record new ones with --image-size {image_size}")
+        log(f"using the {meta['episodes']} recorded demos in {d}")
+        return d
+    record_demos(task, n, seed=0, out=d, noise=noise, image_size=image_size, progress=progress)
+    return d
+
+
+def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, encoder_dir=None, demo_dir=None,
+            noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print,
+            stages: Stages | None = None) -> tuple[Path, EvalResult]:
+    """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate."""
+    stages = stages or Stages(log, total=SFT_STAGES)
+    task = resolve_task(task)
+    run = Path(run_dir)
+    probe = make_env(task, render=False)
+    chunk_len, state_dim = probe.task.chunk_len, probe.task.state_dim
+    with stages.stage("frozen encoder (pretrained once, then reused)"):
+        encoder = ensure_encoder(preset, encoder_dir or run.parent / "encoder", progress, log)
+    image_size = None if encoder is None else preset.policy.encoder.image_size
+    n = demos or default_demos(task)
+    with stages.stage(f"demonstrations ({n} per prompt)"):
+        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log)
+    with stages.stage("SFT of the actor"):
+        policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim,
+                              seed=preset.sft.seed)
+        data = demo_dataset(read_demos(demo_path), policy)
+        before = one_step_error(policy, data)
+        losses = train_sft(policy, data, preset.sft, progress)
+        after = one_step_error(policy, data)
+        ckpt = policy.save(run / "policy")
+    log(f"SFT on {len(data)} chunks: one-step chunk MSE {before:.4f} -> {after:.4f}; checkpoint {ckpt}")
+    trials = trials or (10 if len(probe.task.prompts) > 1 else 20)
+    with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
+        result = evaluate(policy, task, trials, progress=progress)
+    summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
+               "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1],
+               "eval": {"trials": result.trials, "successes": result.successes, "rows": result.rows}}
+    (run / "sft.json").write_text(json.dumps(summary, indent=2))
+    return ckpt, result
