@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rapolicy_ray.envs.chunking import execute_chunk
+from rapolicy_ray.experts import make_expert
 from rapolicy_ray.experts.operator import OperatorConfig, SimulatedOperator
 
 from .conftest import ALL_TASKS, run_expert
@@ -204,3 +205,37 @@ def test_a_slower_operator_moves_at_a_fraction_of_the_expert_and_keeps_its_gripp
     assert np.abs(moves[1.0][:3]).max() > 0.1  # the expert was moving, so the scale shows
     with pytest.raises(ValueError, match="speed must be in"):
         OperatorConfig(speed=0.0)
+
+
+def _banana_lifted(env, seed):
+    """The expert has grasped the banana and lifted it 2 cm (still far from the basket)."""
+    from rapolicy_ray.envs.tasks.banana import RADIUS
+
+    env.reset(seed=seed)
+    expert = make_expert(env)
+    expert.reset(seed=seed)
+    for _ in range(200):
+        env.step(expert.act())
+        if env.sim.grasped("banana") and env.sim.pos("banana")[2] > RADIUS + 0.02:
+            return
+    raise AssertionError("the expert never lifted the banana")
+
+
+@pytest.mark.parametrize("catch", [False, True])
+def test_catch_release_takes_over_the_step_a_held_object_would_be_let_go(state_env, catch):
+    env = state_env("pick-banana")
+    _banana_lifted(env, seed=3)
+    op = SimulatedOperator(env, OperatorConfig(catch_release=catch), seed=3)
+    op.begin_decision()
+    let_go = np.array([0.0, 0.0, 0.0, 0.0, -1.0], np.float32)  # the policy opens the gripper mid-air
+    action, by_operator = op.act(let_go)
+    assert by_operator == catch  # caught on the very step it would open, or not at all
+    for _ in range(3):
+        env.step(action)
+        action, _ = op.act(let_go)
+    if catch:
+        assert op.reasons == ["letting go away from the placement"]
+        assert env.sim.grasped("banana")  # the operator kept it closed
+    else:
+        assert op.reasons == ["dropped"]  # seen only after the fact
+        assert not env.sim.grasped("banana")

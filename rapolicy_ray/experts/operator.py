@@ -72,6 +72,9 @@ class OperatorConfig:
     handback_when_safe: bool = False
     #: Control steps after a hand-back during which the operator does not take over again (lets the robot try).
     cooldown_steps: int = 0
+    #: Take over when the policy commands a held object open away from its placement (a person keeping the
+    #: teleop's grasp button down), so the correction lands on the decision that drops it (RESULTS §9.2).
+    catch_release: bool = False
 
     def __post_init__(self) -> None:
         if self.max_takeovers is not None and self.max_takeovers < 0:
@@ -135,6 +138,7 @@ class SimulatedOperator:
         self.config = config or OperatorConfig()
         self.expert = make_expert(env, noise=self.config.noise, seed=seed)
         self.expert.risk_height = self.config.risk_height
+        self.expert.catch_release = self.config.catch_release
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -183,6 +187,7 @@ class SimulatedOperator:
         if not self.config.enabled:
             return proposed, False
         if not self.active:
+            self.memory["proposed_gripper"] = float(proposed[-1])  # what the robot is about to do (catch_release)
             self._watch()
         if not self.active:
             return proposed, False

@@ -16,7 +16,7 @@ CARRY_Z = 0.14   # TCP height while carrying (m)
 CLOSE_STEPS = 4
 RELEASE_STEPS = 3
 #: The risks of a pick-and-place (``risk``'s reasons).
-DROPPED, KNOCKED = "dropped", "knocked away"
+DROPPED, KNOCKED, RELEASING = "dropped", "knocked away", "letting go away from the placement"
 #: A take-over with the object held within this xy distance (m) of its placement corrects in place.
 NEAR_PLACEMENT = 0.03
 #: Hover height (m) above the placement for such an in-place correction.
@@ -172,11 +172,13 @@ class PickPlaceExpert(Expert):
     def danger_persists(self, why: str) -> bool:
         if why in (DROPPED, KNOCKED):
             return not self.sim.grasped(self.obj) and not self._near_goal()
+        if why == RELEASING:  # still held (a reaction too slow finds it dropped: DROPPED fires instead)
+            return self.sim.grasped(self.obj) and not self._near_goal()
         return super().danger_persists(why)
 
     def settled(self, why: str) -> bool:
         """A dropped or knocked object: held again and carried (the expert is past its lift)."""
-        if why in (DROPPED, KNOCKED):
+        if why in (DROPPED, KNOCKED, RELEASING):
             return self.sim.grasped(self.obj) and self.phase >= 4
         return super().settled(why)
 
@@ -184,14 +186,20 @@ class PickPlaceExpert(Expert):
         target = self.place(self.sim).pos
         return float(np.linalg.norm(self.sim.pos(self.obj)[:2] - target[:2])) < 0.03
 
+    #: Watch the gripper command the robot is about to execute (``OperatorConfig.catch_release``).
+    catch_release = False
+
     def risk(self, memory: dict) -> str:
         """Why the robot is about to fail, or "": the object dropped away from its
-        placement, or knocked away while nobody held it."""
+        placement, or knocked away while nobody held it; with ``catch_release``, a held
+        object about to be let go away from its placement (``memory["proposed_gripper"] <= 0``)."""
         held = self.sim.grasped(self.obj)
         pos = self.sim.pos(self.obj)
         was_held, last = memory.get("held", False), memory.get("pos", pos)
         memory["held"], memory["pos"] = held, pos
         near_goal = self._near_goal()
+        if self.catch_release and held and not near_goal and memory.get("proposed_gripper", 1.0) <= 0:
+            return RELEASING
         if was_held and not held and not near_goal:
             return DROPPED
         if not held and not was_held and float(np.linalg.norm(pos[:2] - last[:2])) > 0.015 and not near_goal:
