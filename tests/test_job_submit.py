@@ -67,7 +67,7 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
         cmd = [str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}", "--working-dir", str(ROOT),
                "--", sys.executable, "jobs/train.py", "--task", "pick-banana", "--preset", "debug",
                "--run-dir", str(tmp_path / "run"), "--mlflow-uri", uri, "--experiment", "job-submit", "--quiet"]
-        deadline = time.time() + 120
+        deadline = time.time() + 300  # beside two training runs the agent took over 120 s to come up
         while True:
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, check=False)
             out = r.stdout + r.stderr
@@ -79,7 +79,8 @@ def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
             refused = "Failed to connect to Ray at address" in out and "submitted successfully" not in out
             if "No available agent" not in out and not dropped and not refused:
                 break
-            assert time.time() < deadline, f"the job agent never came up; its log:\n{agent_log_tail(temp_dir)}"
+            assert time.time() < deadline, (f"the job agent never came up; the last submit said:\n{out[-800:]}\n"
+                                            f"its log:\n{agent_log_tail(temp_dir)}")
             time.sleep(3)
         assert r.returncode == 0 and "succeeded" in out.lower(), out[-4000:]  # the CLI: "Job ... succeeded"
         # A user reads an error-level line as a failure: neither Ray (glog "E", Python "ERROR") nor the project
