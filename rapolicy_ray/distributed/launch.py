@@ -1,4 +1,4 @@
-"""Orchestration of an online RAPolicy run on Ray (``cluster.py`` starts or joins Ray).
+"""Orchestration of an online RAPolicy run on Ray: the only module that uses ``ray.remote``.
 
 The driver creates the WeightStore, ReplayActor, Coordinator and
 RolloutActor(s) (long-lived: actors made inside train workers would die with
@@ -25,8 +25,9 @@ from ..core.metrics import EPISODES, INTERVENTION_RATE, LEARNER_PREFIXES, ROBOT_
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
-from .rollout_service import RolloutService
+from .cluster import init_ray
 from .periodic_eval import Evaluator, PeriodicEvaluation
+from .rollout_service import RolloutService
 
 WeightStoreActor = None
 ReplayActor = None
@@ -61,11 +62,44 @@ def _start_periodic_eval(builder: Builder, policy_dir, store, tracker, log, robo
     return PeriodicEvaluation(pe, actor, store, tracker, log, robot_s0)
 
 
+def run_queue(fn, items, concurrent: int, submit, done) -> None:
+    """Run ``fn`` as a Ray task per item, at most ``concurrent`` at once, in the items' order (a sweep's cells).
+
+    ``submit(item, running, queued)`` returns ``(args, options)`` for the task
+    (``options`` as ``.options(...)``: num_cpus, name) or None when it handled
+    the item itself; ``done(item, result)`` gets the task's return value, or
+    the exception when the task itself died (worker lost, out of memory).
+    ``ray.remote`` stays in this module: the caller knows no Ray.
+    """
+    import ray
+
+    init_ray()
+    task = ray.remote(max_retries=0)(fn)
+    queue, pending = list(items), {}
+    while queue or pending:
+        while queue and len(pending) < concurrent:
+            item = queue.pop(0)
+            call = submit(item, len(pending) + 1, len(queue))
+            if call is not None:
+                args, options = call
+                pending[task.options(**options).remote(*args)] = item
+        if not pending:
+            continue
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        item = pending.pop(ready[0])
+        try:
+            result = ray.get(ready[0])
+        except Exception as e:  # noqa: BLE001 - handed to the caller, which records it
+            result = e
+        done(item, result)
+
+
 def log_learner_group(tracker, m: dict) -> None:
     """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
     for k, v in m.items():
         if k.startswith(LEARNER_PREFIXES):  # SPEC §6
             tracker.metric(k, v, int(m["learner/groups"]))
+
 
 #: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
 PERIODIC_POLL_S = 0.5
@@ -253,7 +287,8 @@ class OnlineRun:
         self._log_window(now, totals, win, learner)
         _write_progress(self.run_dir, now, totals["robot_s"])
         recent = Window.of(self.history[-20:])
-        sr, ir = (recent.rates()[SUCCESS_RATE], recent.rates()[INTERVENTION_RATE]) if recent.episodes else (np.nan, np.nan)
+        rates = recent.rates() if recent.episodes else {SUCCESS_RATE: np.nan, INTERVENTION_RATE: np.nan}
+        sr, ir = rates[SUCCESS_RATE], rates[INTERVENTION_RATE]
         last = self.periodic.last if self.periodic is not None else None
         ev = f" | eval {last['successes']}/{last['trials']} at v{last['version']}" if last else ""
         self.log(f"online {int(now // 60):02d}:{int(now % 60):02d} | episodes {totals['episodes']} | "

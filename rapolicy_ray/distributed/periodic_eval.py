@@ -15,8 +15,10 @@ is the driver's side, polled from the online loop.
 from __future__ import annotations
 
 import time
+
+from ..core.metrics import ROBOT_TIME
 from ..core.stats import rate_text, wilson
-from ..workflows.evaluate import PeriodicEval  # noqa: F401 - the config lives with evaluation
+from ..workflows.evaluate import PeriodicEval
 
 
 class Evaluator:
@@ -97,5 +99,5 @@ class PeriodicEvaluation:
                 "eval/trials": r["trials"], "eval/ci_low": lo, "eval/ci_high": hi, "eval/policy_version": r["version"]}
         for k, v in vals.items():
             self.tracker.metric(k, v, int(online_s))
-            self.tracker.metric(f"robot_time/{k}", v, int(robot_s))
+            self.tracker.metric(ROBOT_TIME + k, v, int(robot_s))
         self.tracker.flush()

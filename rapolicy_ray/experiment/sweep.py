@@ -254,7 +254,7 @@ def _log_result(cell: Cell, r: dict, log) -> None:
 
 def _cells_on_ray(cfg: SweepConfig, cells: list[Cell], sft: SftStarts, log) -> dict[Cell, dict]:
     """Up to ``cfg.concurrent`` cells at once, each a Ray task; SFT starts are made here first, once per task."""
-    from ..distributed.cluster import run_queue
+    from ..distributed.launch import run_queue
     from .job import error_text
 
     checkpoints = {t: sft.get(t) for t in dict.fromkeys(c.task for c in cells)}

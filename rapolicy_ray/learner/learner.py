@@ -14,10 +14,8 @@ critic's bootstrap (V'(s_{t+1}) or the predicted action's Q'); this loop calls
 them through one small interface each and knows none by name. ``flow_steps``
 2, 3 are the multi-step ablations.
 
-Across several workers, gradients are averaged explicitly (one flattened
-all-reduce per step) instead of wrapping in DDP: the critic and actor are
-called through several methods (v, q, sample), which DDP's forward hooks
-would not see.
+Across several workers, gradients are averaged explicitly (``collective.py``
+says why not DDP).
 
 On a GPU (``device``) the models, every batch and every tensor handed to a
 collective live on that device (NCCL refuses CPU tensors); the fresh noise

@@ -47,7 +47,7 @@ class EvalResult:
 
 def env_config(policy: VLAPolicy | None) -> EnvConfig:
     """The robot's config for ``policy``: cameras rendered at its ``camera_size``, none for a state policy."""
-    size = getattr(policy, "camera_size", None) if policy is not None else None
+    size = policy.camera_size if policy is not None else None
     return EnvConfig(render=size is not None, **({"image_size": size} if size is not None else {}))
 
 
