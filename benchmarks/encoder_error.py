@@ -2,11 +2,12 @@
 
 A linear probe (ridge regression, closed form) from the frozen features to each task's privileged state is
 fitted on frames of one set of seeds and scored on frames of another, both apart from the encoder's corpus,
-the demo and the evaluation seeds. Per task, the median and 90th-percentile error of each object's
-position relative to the gripper (the gripper's own position is proprio, exact, so this is the object's
-position error), of the object relative to its goal (xy), and of its heading.
+the demo and the evaluation seeds. The probe reads what the policy reads: the features and the proprio
+(the gripper's exact pose; ``--no-proprio``: the features alone). Per task, the median and 90th-percentile
+error of each object's position (with the gripper's pose known, the error of where the object is relative
+to the gripper), of the object relative to its goal (xy), and of its heading.
 
-    python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15]
+    python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15] [--no-proprio]
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder
 
@@ -46,14 +48,16 @@ def wipe(t):    # eraser pose (0:6), board position (6:9), marks (x, y, present)
 QUANTITIES = {"plug-charger": plug, "pick-banana": banana, "stack-blocks": stack, "wipe-whiteboard": wipe}
 
 
-def features(encoder, corpus) -> np.ndarray:
+def features(encoder, corpus, proprio: bool = True) -> np.ndarray:
+    """The frozen features of every frame of ``corpus`` (and its proprio, the targets' last PROPRIO_DIM)."""
     out = []
     with torch.no_grad():
         for i in range(0, len(corpus.targets), 256):
             p = encoder.prompts.index(corpus.instructions[i:i + 256])
             out.append(encoder(torch.from_numpy(corpus.wrist[i:i + 256]), torch.from_numpy(corpus.scene[i:i + 256]),
                                p).numpy())
-    return np.concatenate(out)
+    f = np.concatenate(out)
+    return np.c_[f, corpus.targets[:, -PROPRIO_DIM:]] if proprio else f
 
 
 def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
@@ -64,8 +68,14 @@ def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
     return lambda q: np.c_[(q - mu) / sd, np.ones(len(q))] @ w
 
 
-def errors(task: str, pred: np.ndarray, true: np.ndarray) -> dict[str, tuple[float, float]]:
-    """Quantity -> (median, p90): mm for positions, degrees for headings (mod pi for the symmetric ones)."""
+#: "Near the goal": frames whose true object-to-goal distance (xy) is under this (mm): where insertion, placing and
+#: stacking are decided and millimetres count.
+NEAR_MM = 30.0
+
+
+def errors(task: str, pred: np.ndarray, true: np.ndarray) -> dict[str, tuple[float, float, float | None, int]]:
+    """Quantity -> (median, p90, median near the goal, frames near the goal): mm for positions, degrees for
+    headings (mod the object's symmetry); "near" only for the object-to-goal quantity (None elsewhere)."""
     out = {}
     for (name, p), t in zip(QUANTITIES[task](pred).items(), QUANTITIES[task](true).values()):
         if "(deg" in name:  # a heading, modulo the object's symmetry (a cube looks the same every 90 degrees)
@@ -73,7 +83,12 @@ def errors(task: str, pred: np.ndarray, true: np.ndarray) -> dict[str, tuple[flo
             e = np.degrees(np.abs(np.angle(np.exp(1j * (p - t) * 2 * math.pi / period)))) * period / (2 * math.pi)
         else:
             e = 1000 * np.linalg.norm(p - t, axis=1)
-        out[name] = (float(np.median(e)), float(np.percentile(e, 90)))
+        near, n = None, 0
+        if " to " in name:
+            mask = 1000 * np.linalg.norm(t[:, :2], axis=1) < NEAR_MM  # xy: a stacked block sits a block above
+            n = int(mask.sum())
+            near = float(np.median(e[mask])) if n else None
+        out[name] = (float(np.median(e)), float(np.percentile(e, 90)), near, n)
     return out
 
 
@@ -82,20 +97,25 @@ def main() -> None:
     ap.add_argument("encoder")
     ap.add_argument("--train-episodes", type=int, default=30)
     ap.add_argument("--test-episodes", type=int, default=15)
+    ap.add_argument("--no-proprio", action="store_true", help="the probe reads the features alone")
     args = ap.parse_args()
     encoder = load_pretrained_encoder(args.encoder)
     size = encoder.config.image_size
-    print(f"encoder {args.encoder}: linear probe fitted on {args.train_episodes} episodes per task, "
+    reads = "features" if args.no_proprio else "features + proprio"
+    print(f"encoder {args.encoder}: linear probe ({reads}) fitted on {args.train_episodes} episodes per task, "
           f"scored on {args.test_episodes} others (held-out seeds)")
-    print("| task | quantity | median | 90th percentile |\n| --- | --- | --- | --- |")
+    print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
+          "| --- | --- | --- | --- | --- |")
     for i, task in enumerate(QUANTITIES):
         base = PretrainConfig()
         train = gather_corpus(task, replace(base, episodes_per_task=args.train_episodes, seed=TRAIN_SEED), size, i)
         test = gather_corpus(task, replace(base, episodes_per_task=args.test_episodes, seed=TEST_SEED), size, i)
-        predict = ridge(features(encoder, train), train.targets)
-        for name, (med, p90) in errors(task, predict(features(encoder, test)), test.targets).items():
+        predict = ridge(features(encoder, train, not args.no_proprio), train.targets)
+        for name, (med, p90, near, n) in errors(task, predict(features(encoder, test, not args.no_proprio)),
+                                                test.targets).items():
             unit = "deg" if "(deg" in name else "mm"
-            print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} |", flush=True)
+            near_text = f"{near:.1f} {unit} ({n})" if near is not None else ""
+            print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} | {near_text} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -134,7 +134,7 @@ def add_train_arguments(t) -> None:
     t.add_argument("--seed", type=int, default=None, help="rollout seed")
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
     t.add_argument("--sft-checkpoint", default=None, help="start from this policy instead of running SFT")
-    t.add_argument("--encoder", default=None, help="pretrained encoder directory (made if absent)")
+    t.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent (default: the one shipped with the package, docs/ENCODER.md)")
     t.add_argument("--mlflow-uri", default=None, help="tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///<run root>/mlflow.db)")
     t.add_argument("--experiment", default="rapolicy", help="MLflow experiment")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -246,7 +246,7 @@ def _add_policy_commands(sub) -> None:
     s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
     s.add_argument("--preset", default="default", help="debug, debug-state or default")
     s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
-    s.add_argument("--encoder", default=None, help="pretrained encoder directory (made if absent)")
+    s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent (default: the one shipped with the package, docs/ENCODER.md)")
     s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
     s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")

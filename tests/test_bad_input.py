@@ -21,6 +21,7 @@ import pytest
 from rapolicy_ray.cli import main
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.workflows.pretrain import SHIPPED_ENCODER
 
 TRAIN = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "{tmp}/run"]
 
@@ -78,6 +79,8 @@ CASES = [
                                                  "--quiet", "--out", "{tmp}/used"], ["already", "used"]),
     ("unknown encoder preset", ["pretrain-encoder", "--preset", "defualt", "--out", "{tmp}/enc"],
      ["Did you mean 'default'"]),
+    ("a corrupt encoder file", ["sft", "--task", "plug-charger", "--run-dir", "{tmp}/sft-run", "--encoder",
+                                "{tmp}/corrupt-encoder"], ["checksum", "rapolicy pretrain-encoder --preset default"]),
     ("a run directory that already holds a run", ["train", "--task", "plug-charger", "--preset", "debug",
                                                   "--run-dir", "{tmp}/used-run"], ["already holds", "--resume"]),
     ("resume of a directory that is not a run", ["train", "--resume", "{tmp}/foreign"], ["cannot resume", "run.json"]),
@@ -110,6 +113,11 @@ def make_fixtures(tmp: Path) -> dict[str, str]:
     (tmp / "old-run").mkdir()
     (tmp / "old-run" / "run.json").write_text('{"format": "rapolicy-run", "format_version": 0}')
     (tmp / "old-run" / "train_config.json").write_text("{}")
+    shutil.copytree(SHIPPED_ENCODER, tmp / "corrupt-encoder")
+    weights = tmp / "corrupt-encoder" / "encoder.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-100] ^= 0xFF  # one flipped byte in the weights
+    weights.write_bytes(bytes(data))
     return {"tmp": str(tmp), "plug": str(plug)}
 
 

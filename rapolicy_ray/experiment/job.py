@@ -137,7 +137,7 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
     if checkpoint is None:
         log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
         checkpoint, sft_eval = run_sft(task, policy_preset(cfg.policy_preset), run / "sft", demos=cfg.sft_demos,
-                                       encoder_dir=encoder_dir or run.parent / "encoder",
+                                       encoder_dir=encoder_dir, default_encoder_dir=run.parent / "encoder",
                                        trials=cfg.eval_trials, progress=progress, log=log, stages=stages)
     checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
     build = Builder(cfg)

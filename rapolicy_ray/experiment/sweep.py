@@ -145,7 +145,7 @@ class SftStarts:
         base = self.cfg.base
         self.log(f"sweep: making the SFT start of {task} in {d} (once: every variant and seed starts from it)")
         ckpt, result = run_sft(task, policy_preset(base.policy_preset), d, demos=base.sft_demos,
-                               encoder_dir=self.cfg.encoder_dir or self.cfg.run_root / "encoder",
+                               encoder_dir=self.cfg.encoder_dir, default_encoder_dir=self.cfg.run_root / "encoder",
                                trials=base.eval_trials, progress=self.cfg.progress, log=self.log)
         self.log(f"sweep: SFT start of {task}: {result.successes}/{result.trials}")
         return Path(ckpt).resolve()

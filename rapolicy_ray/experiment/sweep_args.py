@@ -22,7 +22,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-root", default=None, help="cell runs, SFT starts, encoder (default runs/sweep-<experiment>)")
     p.add_argument("--mlflow-uri", default=None, help="tracking URI (default sqlite:///<run root>/mlflow.db)")
     p.add_argument("--sft-checkpoints", default=None, help="task=path,...: SFT starts to use instead of making them")
-    p.add_argument("--encoder", default=None, help="pretrained encoder directory (default <run root>/encoder)")
+    p.add_argument("--encoder", default=None, help="pretrained encoder directory (default: the shipped one, docs/ENCODER.md; else <run root>/encoder)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a base-config field for every cell, e.g. --set offline_demos=true (repeatable)")
     p.add_argument("--concurrent", type=int, default=1, help="cells at once as Ray tasks (default 1: in turn)")

@@ -16,8 +16,12 @@ class EncoderConfig:
     kind: str = "vision"
     #: Side of the camera images the CNNs read (px).
     image_size: int = 96
-    #: CNN channel widths, one stride-2 conv per entry.
-    channels: tuple[int, ...] = (16, 32, 64, 64)
+    #: CNN channel widths, one 3x3 conv per entry.
+    channels: tuple[int, ...] = (32, 32, 32, 32)
+    #: Stride of each conv (one per channel entry): the last map's side is image_size / prod(strides), and the
+    #: spatial soft-argmax reads positions off it (24 x 24 at 96 px: sub-millimetre keypoints near the socket,
+    #: where a 6 x 6 map gave centimetres; RESULTS.md section 1). None: all 2 (encoders saved before strides).
+    strides: tuple[int, ...] | None = (2, 2, 1, 1)
     #: Output features per camera.
     camera_dim: int = 128
     #: Output features of the attention-pooled instruction.
@@ -28,6 +32,14 @@ class EncoderConfig:
     def __post_init__(self) -> None:
         if self.kind not in ("vision", "state"):
             raise ValueError(f"EncoderConfig.kind must be 'vision' or 'state', got {self.kind!r}")
+        if self.strides is not None and len(self.strides) != len(self.channels):
+            raise ValueError(f"EncoderConfig.strides {self.strides} needs one stride per channel entry "
+                             f"{self.channels}; e.g. strides={(2,) * len(self.channels)}")
+
+    @property
+    def conv_strides(self) -> tuple[int, ...]:
+        """The stride of each conv (``strides``, or all 2 for an encoder saved before the field existed)."""
+        return tuple(self.strides) if self.strides is not None else (2,) * len(self.channels)
 
 
 @dataclass(frozen=True)
@@ -69,19 +81,25 @@ class PretrainConfig:
     """Pretraining of the vision encoder on a broad corpus of frames from all five scenes."""
 
     #: Episodes per task (prompt cycled for five-task) in the corpus.
-    episodes_per_task: int = 60
+    episodes_per_task: int = 120
     #: Expert noise values the corpus is gathered with (each episode picks one).
     noises: tuple[float, ...] = (0.0, 0.3, 0.6)
     #: Keep every k-th frame (neighbouring frames are near duplicates).
     frame_stride: int = 2
-    #: Gradient steps.
-    steps: int = 2000
+    #: Gradient steps (at most: the held-out stopping rule keeps the best checkpoint seen).
+    steps: int = 4000
     #: Frames per batch.
     batch_size: int = 64
-    #: Adam learning rate.
+    #: Adam learning rate (cosine-decayed to zero over ``steps``).
     lr: float = 1e-3
     #: First reset seed of the corpus (kept apart from demo and eval seeds).
     seed: int = 100_000
+    #: Episodes per task of the held-out validation frames (seeds apart from the corpus'); 0: no stopping rule.
+    val_episodes: int = 6
+    #: Validate (and keep the best weights) every this many steps.
+    val_every: int = 250
+    #: Colour jitter: each training image's brightness and contrast scaled by 1 +- this (uniform).
+    jitter: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -96,11 +114,18 @@ class PolicyConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicyConfig":
-        enc = dict(d.get("encoder", {}))
-        if "channels" in enc:
-            enc["channels"] = tuple(enc["channels"])
-        return cls(encoder=_build(EncoderConfig, enc), actor=_build(ActorConfig, d.get("actor", {})))
+        return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})))
 
+
+def encoder_config(values: dict) -> EncoderConfig:
+    """An EncoderConfig from its saved dict; one saved before ``strides`` existed is the all-stride-2 CNN it was."""
+    enc = dict(values)
+    for key in ("channels", "strides"):
+        if enc.get(key) is not None:
+            enc[key] = tuple(enc[key])
+    if "channels" in enc and "strides" not in enc:
+        enc["strides"] = None
+    return _build(EncoderConfig, enc)
 
 def _build(cls, values: dict):
     """Construct ``cls`` from a dict, rejecting unknown keys with the closest valid name."""
@@ -123,10 +148,11 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     # Seconds: tiny images and networks; drives the end-to-end tests.
     "debug": Preset(
-        PolicyConfig(EncoderConfig(image_size=32, channels=(8, 16), camera_dim=16, language_dim=8),
+        PolicyConfig(EncoderConfig(image_size=32, channels=(8, 16), strides=(2, 1), camera_dim=16, language_dim=8),
                      ActorConfig(hidden=64, blocks=1, time_dim=8)),
         SFTConfig(steps=150, batch_size=64, lr=1e-3),
-        PretrainConfig(episodes_per_task=2, noises=(0.0, 0.5), frame_stride=4, steps=60, batch_size=32),
+        PretrainConfig(episodes_per_task=2, noises=(0.0, 0.5), frame_stride=4, steps=60, batch_size=32,
+                       val_episodes=1, val_every=20),
     ),
     # The same tiny actor on the privileged state: no rendering, no encoder to pretrain.
     "debug-state": Preset(

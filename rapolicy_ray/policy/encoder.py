@@ -31,13 +31,13 @@ class Encoder(Protocol):
 
 
 class CameraCNN(nn.Module):
-    """Stride-2 convolutions, then a spatial soft-argmax (where things are) and a linear head."""
+    """3x3 convolutions, then a spatial soft-argmax (where things are) and a linear head."""
 
-    def __init__(self, channels: tuple[int, ...], out_dim: int):
+    def __init__(self, channels: tuple[int, ...], out_dim: int, strides: tuple[int, ...] | None = None):
         super().__init__()
         layers, c_in = [], 3
-        for c in channels:
-            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.GroupNorm(min(8, c), c), nn.SiLU()]
+        for c, stride in zip(channels, strides or (2,) * len(channels)):
+            layers += [nn.Conv2d(c_in, c, 3, stride=stride, padding=1), nn.GroupNorm(min(8, c), c), nn.SiLU()]
             c_in = c
         self.convs = nn.Sequential(*layers)
         # Keypoints (x, y per channel) + pooled appearance per channel.
@@ -61,8 +61,8 @@ class VisionLanguageEncoder(nn.Module):
         super().__init__()
         self.config = config
         self.prompts = prompts or PromptBank()
-        self.wrist = CameraCNN(config.channels, config.camera_dim)
-        self.scene = CameraCNN(config.channels, config.camera_dim) if config.separate_cameras else self.wrist
+        self.wrist = CameraCNN(config.channels, config.camera_dim, config.conv_strides)
+        self.scene = CameraCNN(config.channels, config.camera_dim, config.conv_strides) if config.separate_cameras else self.wrist
         self.camera_embed = nn.Parameter(torch.zeros(2, config.camera_dim), requires_grad=not config.separate_cameras)
         self.language = AttentionPool(config.language_dim)
         self.feature_dim = 2 * config.camera_dim + config.language_dim

@@ -10,8 +10,9 @@ apart). The encoder is frozen from then on and reused by every task.
 
 from __future__ import annotations
 
+import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from torch import nn
 from ..core.progress import bar as progress_bar
 from ..envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
 from ..experts import make_expert
-from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig
+from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig, encoder_config
 from ..policy.encoder import VisionLanguageEncoder
 from ..policy.language import PromptBank
 from ..policy.policy import load_encoder, read_json, save_encoder
@@ -67,71 +68,186 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
 
 
 class PretrainHeads(nn.Module):
-    """One linear regression head per task, and the prompt classifier."""
+    """Per task, a linear regression of the state from the features and the proprio; the prompt classifier.
+
+    The proprio (the gripper's exact pose) is an input, as it is the policy's: the features need to carry
+    where the objects are relative to the gripper, which the wrist camera sees to the millimetre, not the
+    gripper's own place in the room, which the scene camera sees to centimetres.
+    """
 
     def __init__(self, feature_dim: int, language_dim: int, target_dims: dict[str, int], n_prompts: int):
         super().__init__()
-        self.regress = nn.ModuleDict({t.replace("-", "_"): nn.Linear(feature_dim, d) for t, d in target_dims.items()})
+        self.regress = nn.ModuleDict({t.replace("-", "_"): nn.Linear(feature_dim + PROPRIO_DIM, d)
+                                      for t, d in target_dims.items()})
         self.classify = nn.Linear(language_dim, n_prompts)
+
+
+class Standardise:
+    """Each task's targets (privileged state + proprio) in units of their corpus std."""
+
+    def __init__(self, corpora: list[Corpus]):
+        self.stats = {c.task: (c.targets.mean(0), c.targets.std(0) + 1e-3) for c in corpora}
+
+    def __call__(self, task: str, targets: np.ndarray) -> torch.Tensor:
+        mean, std = self.stats[task]
+        return torch.from_numpy((targets - mean) / std)
+
+
+def jitter(images: np.ndarray, amount: float, rng: np.random.Generator) -> torch.Tensor:
+    """uint8 (B, S, S, 3) with each image's brightness and contrast scaled by 1 +- amount (still uint8)."""
+    x = torch.from_numpy(images).float()
+    if amount > 0:
+        b = len(images)
+        gain = torch.from_numpy(rng.uniform(1 - amount, 1 + amount, (b, 1, 1, 1)).astype(np.float32))
+        shift = torch.from_numpy(rng.uniform(-amount, amount, (b, 1, 1, 1)).astype(np.float32)) * 127.5
+        mean = x.mean((1, 2, 3), keepdim=True)
+        x = ((x - mean) * gain + mean + shift).clamp(0, 255)
+    return x.round().to(torch.uint8)
+
+
+def state_loss(encoder, heads, norm: Standardise, c: Corpus, idx: np.ndarray, rng=None, amount: float = 0.0):
+    """(normalised regression MSE, prompt cross-entropy) of frames ``idx`` of corpus ``c``."""
+    p_idx = encoder.prompts.index([c.instructions[i] for i in idx])
+    wrist, scene = (jitter(c.wrist[idx], amount, rng), jitter(c.scene[idx], amount, rng)) if rng is not None \
+        else (torch.from_numpy(c.wrist[idx]), torch.from_numpy(c.scene[idx]))
+    feats = encoder(wrist, scene, p_idx)
+    target = norm(c.task, c.targets[idx])
+    proprio = target[:, -PROPRIO_DIM:]
+    pred = heads.regress[c.task.replace("-", "_")](torch.cat([feats, proprio], 1))
+    lang = feats[:, -encoder.config.language_dim:]
+    return ((pred - target) ** 2).mean(), nn.functional.cross_entropy(heads.classify(lang), p_idx)
+
+
+def validation_mse(encoder, heads, norm: Standardise, corpora: list[Corpus]) -> float:
+    """Mean over tasks of the held-out normalised regression MSE (no jitter, no gradient)."""
+    encoder.eval()
+    per_task = []
+    with torch.no_grad():
+        for c in corpora:
+            n = len(c.targets)
+            chunks = [np.arange(i, min(i + 256, n)) for i in range(0, n, 256)]
+            per_task.append(sum(float(state_loss(encoder, heads, norm, c, idx)[0]) * len(idx) for idx in chunks) / n)
+    encoder.train()
+    return float(np.mean(per_task))
 
 
 def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progress: bool = True,
                      log=print) -> dict:
-    """Gather the corpus, train, save ``encoder.json`` + ``encoder.safetensors`` in ``out``."""
+    """Gather the corpus, train, save ``encoder.json`` + ``encoder.safetensors`` in ``out``.
+
+    Training keeps the weights of the step whose held-out validation error (frames of other seeds) is
+    lowest: the stopping rule that keeps a long run from fitting its own frames.
+    """
     torch.manual_seed(cfg.seed)
     prompts = [p for cls in TASKS.values() for p in cls.prompts]
     from ..policy.language import token_embeddings
 
     encoder = VisionLanguageEncoder(enc_cfg, PromptBank(token_embeddings(prompts)))
-    bar = progress_bar(total=cfg.episodes_per_task * len(TASKS), desc="encoder corpus", unit="ep", enabled=progress)
-    corpora = [gather_corpus(t, cfg, enc_cfg.image_size, i, bar) for i, t in enumerate(TASKS)]
-    bar.close()
-    stats = {c.task: (c.targets.mean(0), c.targets.std(0) + 1e-3) for c in corpora}
+    corpora, val = gather_corpora(cfg, enc_cfg.image_size, progress)
+    norm = Standardise(corpora)
     heads = PretrainHeads(encoder.feature_dim, enc_cfg.language_dim,
                           {c.task: c.targets.shape[1] for c in corpora}, len(prompts))
-    opt = torch.optim.AdamW(list(encoder.parameters()) + list(heads.parameters()), lr=cfg.lr, weight_decay=1e-4)
+    params = list(encoder.parameters()) + list(heads.parameters())
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(cfg.steps, 1))
     rng = np.random.default_rng(cfg.seed)
-    history = []
+    history, val_history, best = [], [], (float("inf"), -1, None)
     bar = progress_bar(range(cfg.steps), desc="encoder pretrain", unit="step", enabled=progress)
     for step in bar:
-        loss_reg, loss_cls = 0.0, 0.0
-        for c in corpora:
-            idx = rng.integers(0, len(c.targets), cfg.batch_size // len(corpora) + 1)
-            p_idx = encoder.prompts.index([c.instructions[i] for i in idx])
-            feats = encoder(torch.from_numpy(c.wrist[idx]), torch.from_numpy(c.scene[idx]), p_idx)
-            mean, std = stats[c.task]
-            target = torch.from_numpy((c.targets[idx] - mean) / std)
-            loss_reg = loss_reg + ((heads.regress[c.task.replace("-", "_")](feats) - target) ** 2).mean()
-            lang = feats[:, -enc_cfg.language_dim:]
-            loss_cls = loss_cls + nn.functional.cross_entropy(heads.classify(lang), p_idx)
-        loss = (loss_reg + loss_cls) / len(corpora)
+        losses = [state_loss(encoder, heads, norm, c, rng.integers(0, len(c.targets), cfg.batch_size // len(corpora) + 1),
+                             rng, cfg.jitter) for c in corpora]
+        loss_reg, loss_cls = sum(r for r, _ in losses) / len(corpora), sum(c for _, c in losses) / len(corpora)
         opt.zero_grad()
-        loss.backward()
+        (loss_reg + loss_cls).backward()
         opt.step()
-        history.append(float(loss_reg.detach()) / len(corpora))
+        sched.step()
+        history.append(float(loss_reg.detach()))
+        if val and ((step + 1) % cfg.val_every == 0 or step + 1 == cfg.steps):
+            v = validation_mse(encoder, heads, norm, val)
+            val_history.append((step + 1, v))
+            if v < best[0]:
+                best = (v, step + 1, {k: t.clone() for k, t in encoder.state_dict().items()})
         if step % 50 == 0:
-            bar.set_postfix(state_mse=f"{history[-1]:.3f}", prompt_ce=f"{float(loss_cls.detach()) / len(corpora):.3f}")
+            bar.set_postfix(state_mse=f"{history[-1]:.3f}", val_mse=f"{best[0]:.3f}",
+                            prompt_ce=f"{float(loss_cls.detach()):.3f}")
     bar.close()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    saved_prompts = save_encoder(encoder, out / "encoder.safetensors")
-    summary = {"encoder": asdict(enc_cfg), "pretrain": asdict(cfg), "prompts": saved_prompts,
+    if best[2] is not None:
+        encoder.load_state_dict(best[2])
+    summary = {"encoder": asdict(enc_cfg), "pretrain": asdict(cfg),
                "frames": int(sum(len(c.targets) for c in corpora)),
-               "state_mse_first": history[0], "state_mse_last": float(np.mean(history[-20:]))}
-    (out / "encoder.json").write_text(json.dumps(summary, indent=2))
+               "val_frames": int(sum(len(c.targets) for c in val)),
+               "state_mse_first": history[0] if history else None,
+               "state_mse_last": float(np.mean(history[-20:])) if history else None,
+               "val_mse": val_history, "best_step": best[1], "best_val_mse": best[0] if val else None}
+    save_pretrained(encoder, out, summary)
     log(f"encoder pretrained on {summary['frames']} frames: normalised state MSE "
-        f"{summary['state_mse_first']:.3f} -> {summary['state_mse_last']:.3f}; saved to {out}")
+        f"{summary['state_mse_first']:.3f} -> {summary['state_mse_last']:.3f}"
+        + (f", held-out {best[0]:.3f} (kept step {best[1]})" if val else "") + f"; saved to {out}")
     return summary
 
 
+def gather_corpora(cfg: PretrainConfig, image_size: int, progress: bool) -> tuple[list[Corpus], list[Corpus]]:
+    """The training corpus of every task, and its held-out validation frames (seeds 5,000 on)."""
+    n_val = cfg.val_episodes if cfg.val_episodes > 0 else 0
+    bar = progress_bar(total=(cfg.episodes_per_task + n_val) * len(TASKS), desc="encoder corpus", unit="ep",
+                       enabled=progress)
+    corpora = [gather_corpus(t, cfg, image_size, i, bar) for i, t in enumerate(TASKS)]
+    val_cfg = replace(cfg, episodes_per_task=n_val, seed=cfg.seed + 5_000)
+    val = [gather_corpus(t, val_cfg, image_size, i, bar) for i, t in enumerate(TASKS)] if n_val else []
+    bar.close()
+    return corpora, val
+
+
+def save_pretrained(encoder: VisionLanguageEncoder, out, summary: dict) -> Path:
+    """``encoder.safetensors`` and ``encoder.json`` (config, prompts, corpus, checksum of the weights)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = dict(summary, prompts=save_encoder(encoder, out / "encoder.safetensors"))
+    summary["sha256"] = sha256(out / "encoder.safetensors")
+    (out / "encoder.json").write_text(json.dumps(summary, indent=2))
+    return out
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def rebuild_hint(enc_cfg: EncoderConfig, directory) -> str:
+    """The command that makes an encoder of this config (the named preset that has it, if any)."""
+    from ..policy.config import PRESETS
+
+    name = next((n for n, p in PRESETS.items() if p.policy.encoder == enc_cfg), "default")
+    return f"rapolicy pretrain-encoder --preset {name} --out {directory}"
+
+
 def load_pretrained_encoder(directory) -> VisionLanguageEncoder:
-    """An encoder saved by ``pretrain_encoder``."""
+    """An encoder saved by ``pretrain_encoder``; a corrupt, replaced or mismatched file is refused, named."""
     d = Path(directory)
     meta = read_json(d / "encoder.json", what="pretrained encoder (run `rapolicy pretrain-encoder`)")
-    enc = dict(meta["encoder"])
-    enc["channels"] = tuple(enc["channels"])
-    config = PolicyConfig(encoder=EncoderConfig(**enc))
-    return load_encoder(d / "encoder.safetensors", config, meta["prompts"])
+    config = PolicyConfig(encoder=encoder_config(meta["encoder"]))
+    weights = d / "encoder.safetensors"
+    hint = f"rebuild it with `{rebuild_hint(config.encoder, d)}`"
+    if not weights.exists():
+        raise FileNotFoundError(f"{d} has encoder.json but no encoder.safetensors; {hint}")
+    if meta.get("sha256") not in (None, sha256(weights)):
+        raise ValueError(f"{weights} does not match the checksum recorded in {d / 'encoder.json'} "
+                         f"(corrupt, truncated or replaced); {hint}")
+    try:
+        return load_encoder(weights, config, meta["prompts"])
+    except (ValueError, KeyError, OSError) as e:  # safetensors' own errors are ValueError/OSError subclasses
+        raise ValueError(f"{weights} cannot be read as the encoder its encoder.json describes ({e}); {hint}") from e
 
 
-__all__ = ["pretrain_encoder", "load_pretrained_encoder", "gather_corpus", "PROPRIO_DIM"]
+#: The pretrained encoder that ships with the package (docs/ENCODER.md is its model card).
+SHIPPED_ENCODER = Path(__file__).resolve().parent.parent / "policy" / "encoders" / "default"
+
+
+def shipped_encoder(enc_cfg: EncoderConfig) -> Path | None:
+    """The shipped encoder's directory when it was pretrained with ``enc_cfg``; None otherwise."""
+    meta_path = SHIPPED_ENCODER / "encoder.json"
+    if not meta_path.exists():
+        return None
+    return SHIPPED_ENCODER if encoder_config(json.loads(meta_path.read_text())["encoder"]) == enc_cfg else None
+
+
+__all__ = ["pretrain_encoder", "load_pretrained_encoder", "shipped_encoder", "gather_corpus", "PROPRIO_DIM"]

@@ -13,7 +13,7 @@ from ..envs import make_env, resolve_task
 from ..policy.config import Preset
 from ..policy.policy import Policy
 from .evaluate import EvalResult, evaluate
-from .pretrain import load_pretrained_encoder, pretrain_encoder
+from .pretrain import load_pretrained_encoder, pretrain_encoder, shipped_encoder
 from .sft import demo_dataset, one_step_error, train_sft
 
 #: The stages of run_sft: encoder, demos, SFT, evaluation.
@@ -27,10 +27,20 @@ def default_demos(task: str) -> int:
     return DEFAULT_DEMOS.get(resolve_task(task), 10)
 
 
-def ensure_encoder(preset: Preset, encoder_dir, progress: bool = True, log=print):
-    """The pretrained frozen encoder: loaded from ``encoder_dir``, or pretrained there first."""
+def ensure_encoder(preset: Preset, encoder_dir, progress: bool = True, log=print, default_dir=None):
+    """The frozen encoder: from ``encoder_dir`` (pretrained there first if absent); without one, the encoder
+    shipped with the package when the preset asks for its config, else pretrained in ``default_dir``."""
     if preset.policy.encoder.kind == "state":
         return None
+    if encoder_dir is None:
+        shipped = shipped_encoder(preset.policy.encoder)
+        if shipped is not None:
+            log(f"using the pretrained encoder shipped with the package ({shipped}; docs/ENCODER.md)")
+            return load_pretrained_encoder(shipped)
+        if default_dir is None:
+            raise ValueError("the preset's encoder is not the one shipped with the package: pass an encoder "
+                             "directory (`--encoder DIR`; pretrained there if absent)")
+        encoder_dir = default_dir
     d = Path(encoder_dir)
     if (d / "encoder.json").exists():
         encoder = load_pretrained_encoder(d)
@@ -61,15 +71,19 @@ def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: flo
 
 def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, encoder_dir=None, demo_dir=None,
             noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print,
-            stages: Stages | None = None) -> tuple[Path, EvalResult]:
-    """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate."""
+            stages: Stages | None = None, default_encoder_dir=None) -> tuple[Path, EvalResult]:
+    """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate.
+
+    The encoder: ``encoder_dir``; else the shipped one if the preset's; else ``default_encoder_dir`` (default:
+    beside ``run_dir``)."""
     stages = stages or Stages(log, total=SFT_STAGES)
     task = resolve_task(task)
     run = Path(run_dir)
     probe = make_env(task, render=False)
     chunk_len, state_dim = probe.task.chunk_len, probe.task.state_dim
     with stages.stage("frozen encoder (pretrained once, then reused)"):
-        encoder = ensure_encoder(preset, encoder_dir or run.parent / "encoder", progress, log)
+        encoder = ensure_encoder(preset, encoder_dir, progress, log,
+                                 default_dir=default_encoder_dir or run.parent / "encoder")
     image_size = None if encoder is None else preset.policy.encoder.image_size
     n = demos or default_demos(task)
     with stages.stage(f"demonstrations ({n} per prompt)"):
