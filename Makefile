@@ -23,7 +23,7 @@ venv: $(BIN)/rapolicy
 run: venv
 	$(BIN)/rapolicy render --task all --out $(RUN_DIR)/render --no-gif
 	$(BIN)/rapolicy train --task plug-charger --budget-minutes $(or $(BUDGET),10) --learner-workers 1 \
-	  --run-dir $(RUN_DIR)/plug-charger --encoder $(RUN_DIR)/encoder
+	  --run-dir $(RUN_DIR)/plug-charger
 
 test: venv
 	$(BIN)/python -m pytest -q

@@ -70,6 +70,13 @@ def main() -> None:
     label = "shared" if cfg.encoder.separate_cameras else "separate"
     print(f"encoder with {label} camera CNNs instead: {ms:6.2f} ms "
           f"({sum(p.numel() for p in shared.parameters()):,} params)")
+    # The encoder before issue 13 (keypoints off a 6 x 6 map), timed in the same process: the cost of the finer map.
+    before = freeze(VisionLanguageEncoder(dataclasses.replace(cfg.encoder, channels=(16, 32, 64, 64), strides=None),
+                                          enc.prompts))
+    ms_before = timed(lambda: before.encode([obs]), args.repeats)
+    enc_ms = timed(lambda: policy.encode([obs]), args.repeats)  # again, beside it
+    print(f"encoder before issue 13 (stride-2 only, 6 x 6 keypoint map): {ms_before:6.2f} ms; "
+          f"this one {enc_ms:6.2f} ms ({enc_ms / ms_before:.2f}x)")
 
 
 if __name__ == "__main__":

@@ -45,14 +45,17 @@ def _sft(args) -> None:
 
 
 def _eval(args) -> None:
+    from .config.builder import Builder, Factories
+    from .config.train_config import TrainConfig
     from .envs import resolve_task
-    from .policy.policy import Policy
     from .workflows.evaluate import EVAL_SEED, evaluate
 
     task = resolve_task(args.task)
-    policy = Policy.load(args.checkpoint, task=task)
+    build = Builder(TrainConfig(factories=Factories(env=args.env, policy=args.policy_class).check()))
+    policy = build.policy(args.checkpoint, task=task)
     seed = EVAL_SEED if args.seed is None else args.seed
-    print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet).table())
+    print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet,
+                   make_env=build.env).table())
 
 
 def train_config_from_args(args, base=None):
@@ -134,7 +137,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--seed", type=int, default=None, help="rollout seed")
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
     t.add_argument("--sft-checkpoint", default=None, help="start from this policy instead of running SFT")
-    t.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent (default: the one shipped with the package, docs/ENCODER.md)")
+    t.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
+                   "(default: the one shipped with the package, docs/ENCODER.md)")
     t.add_argument("--mlflow-uri", default=None, help="tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///<run root>/mlflow.db)")
     t.add_argument("--experiment", default="rapolicy", help="MLflow experiment")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -246,7 +250,8 @@ def _add_policy_commands(sub) -> None:
     s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
     s.add_argument("--preset", default="default", help="debug, debug-state or default")
     s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
-    s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent (default: the one shipped with the package, docs/ENCODER.md)")
+    s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
+                   "(default: the one shipped with the package, docs/ENCODER.md)")
     s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
     s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
@@ -260,6 +265,9 @@ def _add_policy_commands(sub) -> None:
     v.add_argument("--seed", type=int, default=None, help="reset seed of the first trial; trial k uses seed+k "
                    "(default: the project's evaluation seeds, 1000000..., unseen by demos and training)")
     v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    v.add_argument("--env", default="rapolicy_ray.envs:make_env", help="MODULE:FACTORY of the robot (default: the sim)")
+    v.add_argument("--policy-class", default="rapolicy_ray.policy.policy:Policy",
+                   help="MODULE:CLASS whose load(directory, task) reads the checkpoint (docs/POLICY.md)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_eval)
 

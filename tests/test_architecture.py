@@ -85,3 +85,10 @@ def test_a_users_robot_teleop_and_vla_train_through_the_same_learner_on_ray(ray_
     assert s["periodic_eval"] and all(p["version"] > 0 for p in s["periodic_eval"])
     params = client.get_run(s["mlflow_run_id"]).data.params
     assert params["factories.policy"] == "tests.user_parts:TinyVLA"
+    # `rapolicy eval` reads the user's checkpoint through the same class and robot factory.
+    from rapolicy_ray.cli import main
+
+    assert main(["eval", "--checkpoint", str(s["final_policy"]), "--task", "plug-charger", "--trials", "2",
+                 "--quiet", "--env", "tests.user_parts:make_robot", "--policy-class", "tests.user_parts:TinyVLA"]) == 0
+    assert main(["eval", "--checkpoint", str(s["final_policy"]), "--task", "plug-charger", "--trials", "1",
+                 "--quiet"]) == 2  # the framework's own Policy class refuses the user's format

@@ -173,3 +173,20 @@ def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
     critic: Critic = learner.critic
     assert critic.input_clip == cfg.input_clip and torch.equal(critic.obs_std, actor.obs_std)
     assert torch.equal(critic.v(far, prop[:1]), critic.v(farther, prop[:1]))
+
+
+def test_colour_jitter_keeps_the_image_and_changes_only_its_colours():
+    from rapolicy_ray.workflows.pretrain import jitter
+
+    img = observe(size=32)["scene_rgb"][None].repeat(4, 0)
+    same = jitter(img, 0.0, np.random.default_rng(0))
+    assert same.dtype == torch.uint8 and np.array_equal(same.numpy(), img)
+    out = jitter(img, 0.1, np.random.default_rng(0)).numpy().astype(float)
+    assert out.shape == img.shape and not np.array_equal(out[0], out[1])  # each image its own draw
+    # Brightness and contrast only: each pixel's new value is one increasing function of its old value per image
+    # (per channel too), so nothing moves in space and the order of intensities is kept.
+    for k in range(4):
+        x, y = img[k].reshape(-1).astype(float), out[k].reshape(-1)
+        order = np.argsort(x, kind="stable")
+        assert (np.diff(y[order]) >= 0).all()
+        assert abs(np.corrcoef(x, y)[0, 1]) > 0.99

@@ -20,6 +20,12 @@ def test_sft_then_eval_on_the_debug_preset(tmp_path):
     summary = json.loads((run_dir / "sft.json").read_text())
     assert summary["mse_after"] < summary["mse_before"] and summary["eval"]["trials"] == 2
     assert (tmp_path / "encoder" / "encoder.safetensors").exists()
+    # Pretraining kept the weights of its best held-out step, and recorded the curve and their checksum.
+    meta = json.loads((tmp_path / "encoder" / "encoder.json").read_text())
+    assert [s for s, _ in meta["val_mse"]] == [20, 40, 60] and meta["val_frames"] > 0
+    assert meta["best_val_mse"] == min(v for _, v in meta["val_mse"])
+    assert meta["best_step"] == next(s for s, v in meta["val_mse"] if v == meta["best_val_mse"])
+    assert len(meta["sha256"]) == 64
     assert (run_dir / "policy" / "actor.safetensors").exists()
 
     # A second task reuses the pretrained encoder instead of training another.

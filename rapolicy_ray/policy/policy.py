@@ -14,6 +14,7 @@ from typing import Iterable, Protocol
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from ..core.spaces import ACTION_DIM, PROPRIO_DIM
@@ -161,8 +162,16 @@ def save_encoder(encoder: VisionLanguageEncoder, path) -> list[str]:
     return list(encoder.prompts.prompts)
 
 
+def read_tensors(path) -> dict[str, torch.Tensor]:
+    """A safetensors file's tensors; a truncated or foreign file raises ValueError naming it."""
+    try:
+        return load_file(str(path))
+    except SafetensorError as e:
+        raise ValueError(f"{path} is not a readable safetensors file ({e})") from None
+
+
 def load_encoder(path, config: PolicyConfig, prompts: list[str]) -> VisionLanguageEncoder:
-    tensors = load_file(str(path))
+    tensors = read_tensors(path)
     bank = PromptBank.from_state(prompts, {k.split(".", 1)[1]: v for k, v in tensors.items()
                                            if k.startswith("prompt_bank.")})
     encoder = VisionLanguageEncoder(config.encoder, bank)
@@ -171,7 +180,7 @@ def load_encoder(path, config: PolicyConfig, prompts: list[str]) -> VisionLangua
 
 
 def load_checked(module: torch.nn.Module, path) -> None:
-    check_and_load(module, load_file(str(path)), path)
+    check_and_load(module, read_tensors(path), path)
 
 
 def check_and_load(module: torch.nn.Module, tensors: dict[str, torch.Tensor], path) -> None:

@@ -71,8 +71,8 @@ class PretrainHeads(nn.Module):
     """Per task, a linear regression of the state from the features and the proprio; the prompt classifier.
 
     The proprio (the gripper's exact pose) is an input, as it is the policy's: the features need to carry
-    where the objects are relative to the gripper, which the wrist camera sees to the millimetre, not the
-    gripper's own place in the room, which the scene camera sees to centimetres.
+    where the objects are relative to the gripper, which the wrist camera sees from close by, not the
+    gripper's own place in the room, which the policy already knows exactly.
     """
 
     def __init__(self, feature_dim: int, language_dim: int, target_dims: dict[str, int], n_prompts: int):
@@ -154,8 +154,9 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
     history, val_history, best = [], [], (float("inf"), -1, None)
     bar = progress_bar(range(cfg.steps), desc="encoder pretrain", unit="step", enabled=progress)
     for step in bar:
-        losses = [state_loss(encoder, heads, norm, c, rng.integers(0, len(c.targets), cfg.batch_size // len(corpora) + 1),
-                             rng, cfg.jitter) for c in corpora]
+        per_task = cfg.batch_size // len(corpora) + 1
+        losses = [state_loss(encoder, heads, norm, c, rng.integers(0, len(c.targets), per_task), rng, cfg.jitter)
+                  for c in corpora]
         loss_reg, loss_cls = sum(r for r, _ in losses) / len(corpora), sum(c for _, c in losses) / len(corpora)
         opt.zero_grad()
         (loss_reg + loss_cls).backward()
@@ -234,7 +235,7 @@ def load_pretrained_encoder(directory) -> VisionLanguageEncoder:
                          f"(corrupt, truncated or replaced); {hint}")
     try:
         return load_encoder(weights, config, meta["prompts"])
-    except (ValueError, KeyError, OSError) as e:  # safetensors' own errors are ValueError/OSError subclasses
+    except (ValueError, KeyError, OSError) as e:  # read_tensors turns safetensors' own error into ValueError
         raise ValueError(f"{weights} cannot be read as the encoder its encoder.json describes ({e}); {hint}") from e
 
 
