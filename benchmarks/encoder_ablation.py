@@ -1,0 +1,87 @@
+"""One task's encoder, trained from scratch on a chosen corpus, scored as encoder_error.py scores (held-out mm).
+
+A quick bench for what limits the frozen encoder (docs/RESULTS.md section 1): the CNN's keypoint map, the
+number of distinct scenes (episodes) against the number of frames (stride), the training steps. Both camera
+CNNs and a linear head over [features, proprio] are trained on the task's corpus (seeds 100,000+), then a
+ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300,000+).
+
+    python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+from encoder_error import errors, ridge
+from rapolicy_ray.envs import PROPRIO_DIM
+from rapolicy_ray.policy.config import PretrainConfig
+from rapolicy_ray.policy.encoder import CameraCNN
+from rapolicy_ray.workflows.pretrain import gather_corpus
+
+#: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
+ARCHS = {"old": ((16, 32, 64, 64), (2, 2, 2, 2)), "new": ((32, 32, 32, 32), (2, 2, 1, 1))}
+
+
+class TwoCameras(torch.nn.Module):
+    def __init__(self, channels, strides):
+        super().__init__()
+        self.wrist, self.scene = CameraCNN(channels, 128, strides), CameraCNN(channels, 128, strides)
+
+    def forward(self, wrist: np.ndarray, scene: np.ndarray) -> torch.Tensor:
+        return torch.cat([self.wrist(torch.from_numpy(wrist)), self.scene(torch.from_numpy(scene))], 1)
+
+
+def features(enc: TwoCameras, c) -> np.ndarray:
+    with torch.no_grad():
+        f = np.concatenate([enc(c.wrist[i:i + 256], c.scene[i:i + 256]).numpy() for i in range(0, len(c.targets), 256)])
+    return np.c_[f, c.targets[:, -PROPRIO_DIM:]]
+
+
+def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0) -> TwoCameras:
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    enc, y = TwoCameras(*ARCHS[arch]), corpus.targets
+    mu, sd = y.mean(0), y.std(0) + 1e-3
+    head = torch.nn.Linear(256 + PROPRIO_DIM, y.shape[1])
+    opt = torch.optim.AdamW(list(enc.parameters()) + list(head.parameters()), lr=1e-3, weight_decay=1e-4)
+    t0 = time.time()
+    for step in range(steps):
+        idx = rng.integers(0, len(y), batch)
+        target = torch.from_numpy((y[idx] - mu) / sd)
+        loss = ((head(torch.cat([enc(corpus.wrist[idx], corpus.scene[idx]), target[:, -PROPRIO_DIM:]], 1))
+                 - target) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 500 == 0 or step == steps - 1:
+            print(f"{arch} step {step}: training MSE {loss.item():.3f} ({time.time() - t0:.0f} s)", flush=True)
+    return enc
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="plug-charger")
+    ap.add_argument("--episodes", type=int, default=180, help="training episodes (distinct scenes)")
+    ap.add_argument("--stride", type=int, default=2, help="keep every k-th frame of each episode")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--arch", default="new", choices=sorted(ARCHS))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    base = PretrainConfig()
+    corpus = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.episodes, seed=100_000,
+                                                          frame_stride=args.stride), 96, 0)
+    probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), 96, 0)
+    test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)
+    print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
+    enc = train(corpus, args.arch, args.steps)
+    pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
+    for name, (med, p90, near, n) in errors(args.task, pred, test.targets).items():
+        print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))
+
+
+if __name__ == "__main__":
+    main()
