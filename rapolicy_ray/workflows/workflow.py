@@ -81,7 +81,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
     run = Path(run_dir)
     probe = make_env(task, render=False)
     chunk_len, state_dim = probe.task.chunk_len, probe.task.state_dim
-    with stages.stage("frozen encoder (pretrained once, then reused)"):
+    with stages.stage("frozen encoder (the shipped one, or pretrained once and reused)"):
         encoder = ensure_encoder(preset, encoder_dir, progress, log,
                                  default_dir=default_encoder_dir or run.parent / "encoder")
     image_size = None if encoder is None else preset.policy.encoder.image_size
