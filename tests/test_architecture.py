@@ -64,7 +64,9 @@ def test_a_users_robot_teleop_and_vla_train_through_the_same_learner_on_ray(ray_
     start = TinyVLA("plug-charger", env.observation_space["state"].shape[0], env.task.chunk_len, seed=3)
     start.save(tmp_path / "start")
     args = build_parser().parse_args([
-        "train", "--task", "plug-charger", "--preset", "debug", "--groups", "6",
+        # 6 groups are the budget; the wall-clock one (the debug preset's 3 minutes) only a backstop: on a loaded
+        # machine the learner's workers started late and a 3-minute budget ended at 0 groups.
+        "train", "--task", "plug-charger", "--preset", "debug", "--groups", "6", "--budget-minutes", "12",
         "--env", "tests.user_parts:make_robot", "--operator", "tests.user_parts:make_operator",
         "--policy-class", "tests.user_parts:TinyVLA"])
     cfg = train_config_from_args(args)
