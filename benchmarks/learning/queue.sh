@@ -3,6 +3,8 @@
 # (runs started elsewhere count). Each line of the job file:  NAME TASK SEED ARGS...  (ARGS go to
 # `rapolicy train`). Each run has its own MLflow sqlite store (ROOT/NAME/mlflow.db): concurrent first
 # writers of one sqlite file race on MLflow's schema migration. A finished run (summary.json) is skipped.
+# The store's path is resolved (realpath): run from a frozen worktree whose runs/ links here, the summaries still
+# name the real store after the worktree is gone.
 set -u
 JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLEL=${PARALLEL:-2}
 SFT=${SFT:-runs/sft-state}  # the SFT starts: SFT/TASK/policy
@@ -17,7 +19,7 @@ run() {
   rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
   MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
     --budget-minutes 90 --sft-checkpoint "$SFT/$task/policy" --run-dir "$ROOT/$name/run" \
-    --mlflow-uri "sqlite:///$PWD/$ROOT/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
+    --mlflow-uri "sqlite:///$(realpath "$ROOT")/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
   echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
 }
 grep -v '^#' "$JOBS" | grep . | while read -r line; do
