@@ -94,23 +94,22 @@ class Standardise:
 
 
 def jitter(images: np.ndarray, amount: float, rng: np.random.Generator) -> torch.Tensor:
-    """uint8 (B, S, S, 3) with each image's brightness and contrast scaled by 1 +- amount (still uint8)."""
+    """uint8 (B, S, S, 3) with each image's brightness and contrast scaled by 1 +- amount (still uint8);
+    amount 0: the images as they are (``rng`` unused)."""
+    if amount <= 0:
+        return torch.from_numpy(images)
     x = torch.from_numpy(images).float()
-    if amount > 0:
-        b = len(images)
-        gain = torch.from_numpy(rng.uniform(1 - amount, 1 + amount, (b, 1, 1, 1)).astype(np.float32))
-        shift = torch.from_numpy(rng.uniform(-amount, amount, (b, 1, 1, 1)).astype(np.float32)) * 127.5
-        mean = x.mean((1, 2, 3), keepdim=True)
-        x = ((x - mean) * gain + mean + shift).clamp(0, 255)
-    return x.round().to(torch.uint8)
+    b = len(images)
+    gain = torch.from_numpy(rng.uniform(1 - amount, 1 + amount, (b, 1, 1, 1)).astype(np.float32))
+    shift = torch.from_numpy(rng.uniform(-amount, amount, (b, 1, 1, 1)).astype(np.float32)) * 127.5
+    mean = x.mean((1, 2, 3), keepdim=True)
+    return ((x - mean) * gain + mean + shift).clamp(0, 255).round().to(torch.uint8)
 
 
 def state_loss(encoder, heads, norm: Standardise, c: Corpus, idx: np.ndarray, rng=None, amount: float = 0.0):
     """(normalised regression MSE, prompt cross-entropy) of frames ``idx`` of corpus ``c``."""
     p_idx = encoder.prompts.index([c.instructions[i] for i in idx])
-    wrist, scene = (jitter(c.wrist[idx], amount, rng), jitter(c.scene[idx], amount, rng)) if rng is not None \
-        else (torch.from_numpy(c.wrist[idx]), torch.from_numpy(c.scene[idx]))
-    feats = encoder(wrist, scene, p_idx)
+    feats = encoder(jitter(c.wrist[idx], amount, rng), jitter(c.scene[idx], amount, rng), p_idx)
     target = norm(c.task, c.targets[idx])
     proprio = target[:, -PROPRIO_DIM:]
     pred = heads.regress[c.task.replace("-", "_")](torch.cat([feats, proprio], 1))
@@ -169,7 +168,7 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
             if v < best[0]:
                 best = (v, step + 1, {k: t.clone() for k, t in encoder.state_dict().items()})
         if step % 50 == 0:
-            bar.set_postfix(state_mse=f"{history[-1]:.3f}", val_mse=f"{best[0]:.3f}",
+            bar.set_postfix(state_mse=f"{history[-1]:.3f}", best_val_mse=f"{best[0]:.3f}",
                             prompt_ce=f"{float(loss_cls.detach()):.3f}")
     bar.close()
     if best[2] is not None:
@@ -189,7 +188,7 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
 
 def gather_corpora(cfg: PretrainConfig, image_size: int, progress: bool) -> tuple[list[Corpus], list[Corpus]]:
     """The training corpus of every task, and its held-out validation frames (seeds 5,000 on)."""
-    n_val = cfg.val_episodes if cfg.val_episodes > 0 else 0
+    n_val = max(cfg.val_episodes, 0)
     bar = progress_bar(total=(cfg.episodes_per_task + n_val) * len(TASKS), desc="encoder corpus", unit="ep",
                        enabled=progress)
     corpora = [gather_corpus(t, cfg, image_size, i, bar) for i, t in enumerate(TASKS)]
