@@ -15,7 +15,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rapolicy_ray.experiment.sweep import run_sweep, sweep_config_from_args  # noqa: E402
+from rapolicy_ray.experiment.sweep import run_sweep  # noqa: E402
+from rapolicy_ray.experiment.sweep_args import sweep_config_from_args  # noqa: E402
 from rapolicy_ray.experiment.sweep_args import add_sweep_arguments  # noqa: E402
 
 

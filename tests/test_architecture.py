@@ -94,3 +94,18 @@ def test_a_users_robot_teleop_and_vla_train_through_the_same_learner_on_ray(ray_
                  "--quiet", "--env", "tests.user_parts:make_robot", "--policy-class", "tests.user_parts:TinyVLA"]) == 0
     assert main(["eval", "--checkpoint", str(s["final_policy"]), "--task", "plug-charger", "--trials", "1",
                  "--quiet"]) == 2  # the framework's own Policy class refuses the user's format
+
+
+def test_an_sft_start_is_evaluated_on_the_users_robot(tmp_path):
+    """``run_sft`` (SFT from scratch inside ``rapolicy train``) takes the run's robot from the Builder."""
+    from rapolicy_ray.config.builder import Builder, Factories
+    from rapolicy_ray.config.train_config import TrainConfig
+    from rapolicy_ray.policy.config import preset
+    from rapolicy_ray.workflows.workflow import run_sft
+    from tests.user_parts import UserRobot
+
+    build = Builder(TrainConfig(factories=Factories(env="tests.user_parts:make_robot")))
+    UserRobot.resets = 0
+    _, result = run_sft("plug-charger", preset("debug-state"), tmp_path / "sft", demos=2, trials=3, progress=False,
+                        log=lambda *a: None, make_env=build.env)
+    assert result.trials == 3 and UserRobot.resets == 3  # every evaluation trial ran on the user's robot

@@ -17,7 +17,8 @@ import mlflow
 from rapolicy_ray.config.builder import Builder
 from rapolicy_ray.envs import PROPRIO_DIM, make_env
 from rapolicy_ray.experts.operator import NoOperator
-from rapolicy_ray.distributed.launch import OnlineRun, _actors
+from rapolicy_ray.distributed.launch import OnlineRun
+from rapolicy_ray.distributed.remote import ray_actors
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
@@ -211,7 +212,7 @@ def test_operator_raising_inside_an_episode_drops_it_and_rollout_goes_on(ray_loc
     import ray
 
     policy_dir, dims = sft_start(tmp_path)
-    store_cls, replay_cls, coord_cls, rollout_cls = _actors()
+    store_cls, replay_cls, coord_cls, rollout_cls = ray_actors()
     names = ServiceNames.for_new_run()
     coordinator, store = coord_cls.options(name=names.coordinator).remote(), store_cls.options(name=names.store).remote()
     replay = replay_cls.options(name=names.replay).remote(dims, str(tmp_path / "replay"), 256, None, 0, False)

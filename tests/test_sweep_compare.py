@@ -12,7 +12,8 @@ from mlflow.tracking import MlflowClient
 
 from rapolicy_ray.cli import build_parser, main
 from rapolicy_ray.experiment.compare import compare, mean_over_seeds, smoothed_rate, success_cell
-from rapolicy_ray.experiment.sweep import run_sweep, sweep_config_from_args, sweep_id_for
+from rapolicy_ray.experiment.sweep import run_sweep, sweep_id_for
+from rapolicy_ray.experiment.sweep_args import sweep_config_from_args
 from rapolicy_ray.experiment.tracking import sqlite_uri
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -74,10 +74,10 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
 def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
     import ray
 
-    from rapolicy_ray.distributed.launch import _actors
+    from rapolicy_ray.distributed.remote import ray_actors
     from tests.test_replay import DIMS, episode
 
-    _, replay_cls, _, _ = _actors()
+    _, replay_cls, _, _ = ray_actors()
     # As launch.OnlineRun makes it: Ray restarts it, and calls in flight are retried on the new one.
     a = replay_cls.options(max_restarts=1, max_task_retries=-1).remote(DIMS, str(tmp_path), 20, None, 0, False)
     ray.get([a.add_episode.remote(episode(6, success=i % 2 == 0, length=80 - i, intervene=[1] if i % 4 == 0 else (),

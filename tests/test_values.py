@@ -31,6 +31,7 @@ from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.analysis.checkpoints import critic_config, load
 from rapolicy_ray.analysis.disturbance import Disturbance, disturb
 from rapolicy_ray.analysis.values import run_values
+from tests.user_parts import UserRobot
 
 #: task -> (chunk length, privileged state size)
 TASKS = {"plug-charger": (5, 10), "pick-banana": (10, 9)}
@@ -220,3 +221,45 @@ def test_a_bad_checkpoint_is_one_line_with_status_2(tmp_path, case):
     for f in BAD[case]:
         assert f in err, (f, err)
     assert not any(p.name == "values" for p in tmp_path.rglob("*"))  # nothing written
+
+
+def test_the_figure_runs_on_a_users_robot_and_refuses_to_disturb_it(tmp_path):
+    run, _, _ = make_run(tmp_path, "plug-charger")
+    sim = run_values(run, "plug-charger", rollouts=2, out=tmp_path / "sim", log=None)
+    UserRobot.resets = 0
+    user = run_values(run, "plug-charger", rollouts=2, out=tmp_path / "user", env="tests.user_parts:make_robot",
+                      log=None)
+    assert UserRobot.resets == 2  # the figure's rollouts ran on the robot the factory made
+    # The same simulation behind the user's protocol: the same episodes, the same values.
+    for a, b in zip(sim.undisturbed, user.undisturbed):
+        np.testing.assert_allclose(a.values, b.values, rtol=1e-6)
+    rc, _, err = run_cli(["values", "--checkpoint", run, "--task", "plug-charger", "--rollouts", 1, "--disturb",
+                          "--env", "tests.user_parts:make_robot", "--out", tmp_path / "knocked", "--quiet"])
+    assert rc == 2 and "drop --disturb" in err and "UserRobot" in err, err
+    assert UserRobot.resets == 2 and not (tmp_path / "knocked").exists()  # refused before any rollout
+
+
+def test_the_figure_reads_a_users_vla_through_its_class(tmp_path):
+    """A run of the user's policy class (tests/user_parts.py): critic and actor from its learner.pt, the policy
+    read by ``--policy-class``; the framework's class refuses the user's format."""
+    from tests.user_parts import TinyVLA
+
+    chunk, state_dim = TASKS["plug-charger"]
+    run = tmp_path / "run"
+    vla = TinyVLA("plug-charger", state_dim, chunk, seed=2)
+    vla.save(run / "final_policy")
+    learner = Learner(copy.deepcopy(vla.actor), vla.feature_dim, PROPRIO_DIM, LearnerConfig(critic=SIZES), seed=1)
+    with torch.no_grad():
+        learner.critic.v_head[-1].bias += 4.0
+    d = run / "ray_results" / "learner" / "checkpoint_0"
+    d.mkdir(parents=True)
+    torch.save({**learner.state_dict(), "mlflow_run_id": None}, d / "learner.pt")
+    out = run_values(run, "plug-charger", rollouts=1, out=tmp_path / "out", policy_class="tests.user_parts:TinyVLA",
+                     env="tests.user_parts:make_robot", log=None)
+    assert isinstance(out.loaded.policy, TinyVLA) and out.figure.exists()
+    r = out.undisturbed[0]
+    with torch.no_grad():
+        want = learner.critic.v(torch.as_tensor(r.features), torch.as_tensor(r.proprio)).numpy()
+    np.testing.assert_allclose(r.values, want, rtol=1e-5)  # the checkpoint's critic on the user's features
+    rc, _, err = run_cli(["values", "--checkpoint", run, "--task", "plug-charger", "--rollouts", 1, "--quiet"])
+    assert rc == 2 and "final_policy is not a policy checkpoint" in err, err  # the framework's Policy refuses it

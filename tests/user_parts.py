@@ -27,6 +27,9 @@ FORMAT = "user-tiny-vla"
 class UserRobot:
     """A RobotEnv around the simulation that hides everything but the protocol (envs/robot.py)."""
 
+    #: Episodes begun on any UserRobot of this process (the tests' proof that a factory's robot was used).
+    resets = 0
+
     def __init__(self, task: str, config):
         self._env = make_env(task, config)
         self.observation_space, self.action_space = self._env.observation_space, self._env.action_space
@@ -34,6 +37,7 @@ class UserRobot:
         self.steps = 0
 
     def reset(self, *, seed=None, options=None):
+        UserRobot.resets += 1
         return self._env.reset(seed=seed, options=options)
 
     def step(self, action):

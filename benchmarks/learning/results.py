@@ -61,7 +61,8 @@ def uri_of(experiment: str) -> str:
 
 def run_sweeps() -> None:
     from rapolicy_ray.cli import build_parser
-    from rapolicy_ray.experiment.sweep import run_sweep, sweep_config_from_args
+    from rapolicy_ray.experiment.sweep import run_sweep
+    from rapolicy_ray.experiment.sweep_args import sweep_config_from_args
 
     for experiment, argv in SWEEPS:
         args = build_parser().parse_args(["sweep", *shlex.split(argv), *shlex.split(COMMON),

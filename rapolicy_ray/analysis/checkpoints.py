@@ -86,6 +86,11 @@ def _mlflow_sft_checkpoint(run_dir: Path, run_id: str | None) -> Path | None:
     return Path(value) if value else None
 
 
+def _saved(directory: Path) -> bool:
+    """A policy was saved here: a non-empty directory (the framework's config.json, or a user's own format)."""
+    return directory.is_dir() and any(directory.iterdir())
+
+
 def find_policy(run_dir: Path | None, state: dict) -> Path:
     """The run's policy: final_policy, summary.json's final policy, sft/policy, then MLflow's sft_checkpoint."""
     if run_dir is None:
@@ -97,10 +102,10 @@ def find_policy(run_dir: Path | None, state: dict) -> Path:
         candidates += [Path(final)] if final else []
     candidates.append(run_dir / "sft" / "policy")
     for c in candidates:
-        if (c / "config.json").exists():
+        if _saved(c):
             return c
     sft = _mlflow_sft_checkpoint(run_dir, state.get("mlflow_run_id"))
-    if sft is not None and (sft / "config.json").exists():
+    if sft is not None and _saved(sft):
         return sft
     raise FileNotFoundError(f"no policy found for run {run_dir} (no final_policy, sft/policy or recorded "
                             "sft_checkpoint); pass --policy POLICY_DIR")
@@ -119,15 +124,16 @@ class Loaded:
     counters: dict = field(default_factory=dict)
 
 
-def load(checkpoint, task: str, policy_dir=None, policy_actor: bool = False) -> Loaded:
+def load(checkpoint, task: str, policy_dir=None, policy_actor: bool = False, load_policy=None) -> Loaded:
     """Critic from ``checkpoint`` (run dir or learner.pt); policy from ``policy_dir`` or the run's own.
 
     The actor is the checkpoint's unless ``policy_actor``: the policy directory then supplies it too.
+    ``load_policy(directory, task)``: how a policy is read (a run's ``Builder.policy``); None: the framework's.
     """
     pt, run_dir = find_checkpoint(checkpoint)
     state = load_state(pt)
     pdir = Path(policy_dir) if policy_dir is not None else find_policy(run_dir, state)
-    policy = Policy.load(pdir, task=task)
+    policy = (load_policy or Policy.load)(pdir, task=task)
     critic = load_critic(state, pt, policy, pdir)
     if not policy_actor:
         try:

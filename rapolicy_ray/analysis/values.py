@@ -9,10 +9,13 @@ the policy this critic was being trained alongside. The value is the ONLINE
 critic's V(s_t) (``Critic.v``), not the EMA target V'.
 
 Rollouts are evaluate.py's: z ~ N(0, I) from the reset seed, no exploration
-noise, one decision per action chunk. A ``Disturbance`` knocks the task's
+noise, one decision per action chunk, on the robot a ``Builder`` makes
+(``--env MODULE:FACTORY``; default the simulation). A ``Disturbance`` knocks the task's
 object away at one decision (opening the fingers first when it is held), as the
 paper's person moves the lemon just before the grasp; the same seeds run with
-and without it, so the two panels differ only by the disturbance.
+and without it, so the two panels differ only by the disturbance. The
+disturbance moves simulated bodies: on a user's robot the figure has the
+undisturbed panel only.
 """
 
 from __future__ import annotations
@@ -23,7 +26,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..envs import EnvConfig, ManipulationEnv, make_env, resolve_task
+from ..config.builder import Builder, Factories
+from ..config.train_config import TrainConfig
+from ..envs import ManipulationEnv, resolve_task
 from ..envs.chunking import execute_chunk
 from ..method.critic import Critic
 from ..policy.policy import Policy
@@ -98,15 +103,19 @@ def rollout_values(policy: Policy, critic: Critic, env: ManipulationEnv, seed: i
 
 
 def value_rollouts(loaded: Loaded, task: str, n: int, seed: int = EVAL_SEED, disturbance: Disturbance | None = None,
-                   max_steps: int | None = None, steps: int | None = None, progress=None) -> list[ValueRollout]:
-    """``n`` rollouts on reset seeds ``seed``, ``seed + 1``, ...; ``max_steps`` shortens the task's time limit."""
+                   max_steps: int | None = None, steps: int | None = None, progress=None,
+                   builder: Builder | None = None) -> list[ValueRollout]:
+    """``n`` rollouts on reset seeds ``seed``, ``seed + 1``, ...; ``max_steps`` shortens the task's time limit;
+    ``builder`` makes the robot (default: the simulation's)."""
     if n <= 0:
         raise ValueError(f"--rollouts must be positive, got {n}")
     policy = loaded.policy
-    state = policy.config.encoder.kind == "state"
-    env = make_env(task, EnvConfig(render=not state, image_size=policy.config.encoder.image_size,
-                                   max_steps=max_steps))
+    builder = builder or Builder(TrainConfig())
+    env = builder.env(task, policy, max_steps=max_steps)
     try:
+        if disturbance is not None and not isinstance(env, ManipulationEnv):
+            raise ValueError(f"--disturb knocks the object away in the simulation; the robot of "
+                             f"{builder.cfg.factories.env} is {type(env).__name__}: drop --disturb")
         if env.task.chunk_len != policy.chunk_len:
             raise ValueError(f"policy {loaded.policy_dir} makes chunks of {policy.chunk_len} steps, task {task!r} "
                              f"uses H = {env.task.chunk_len}; pass --policy trained on {task!r}")
@@ -139,23 +148,29 @@ class ValuesResult:
 
 def run_values(checkpoint, task: str, *, policy_dir=None, rollouts: int = 4, disturbance: Disturbance | None = None,
                out=None, seed: int | None = None, policy_actor: bool = False, max_steps: int | None = None,
-               flow_steps: int | None = None, log=print) -> ValuesResult:
+               flow_steps: int | None = None, env: str = Factories.env, policy_class: str = Factories.policy,
+               log=print) -> ValuesResult:
     """Load, roll out (and again, disturbed, on the same seeds), plot, write the series; see the module doc.
 
     ``seed`` None: the evaluation seeds, so the undisturbed rollouts are ``rapolicy eval``'s first trials.
     ``flow_steps`` None: the actor's own (a flow-steps-k run rolls out with k: pass it).
+    ``env``, ``policy_class``: ``MODULE:NAME`` of the robot and of the policy's class (default the simulation and
+    the framework's ``Policy``), made by the ``Builder`` as in training.
     """
     task = resolve_task(task)
     seed = EVAL_SEED if seed is None else seed
     if rollouts <= 0:  # before loading anything
         raise ValueError(f"--rollouts must be positive, got {rollouts}")
     log = log or (lambda _: None)
-    loaded = load(checkpoint, task, policy_dir, policy_actor)
+    builder = Builder(TrainConfig(factories=Factories(env=env, policy=policy_class).check()))
+    loaded = load(checkpoint, task, policy_dir, policy_actor, builder.policy)
     log(f"critic {loaded.checkpoint} (groups {loaded.counters.get('groups', '?')}); policy {loaded.policy_dir}"
         f"{' (its own actor)' if policy_actor else ' (actor from the checkpoint)'}")
-    plain = value_rollouts(loaded, task, rollouts, seed, None, max_steps, flow_steps, lambda r: log(_summary(r)))
+    # Disturbed first: a robot that cannot be disturbed is refused before any rollout.
     knocked = value_rollouts(loaded, task, rollouts, seed, disturbance, max_steps, flow_steps,
-                             lambda r: log(_summary(r))) if disturbance else []
+                             lambda r: log(_summary(r)), builder) if disturbance else []
+    plain = value_rollouts(loaded, task, rollouts, seed, None, max_steps, flow_steps, lambda r: log(_summary(r)),
+                           builder)
     base = loaded.run_dir if loaded.run_dir is not None else Path(".")
     out_dir = Path(out) if out is not None else base / "values"
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -57,11 +57,14 @@ class Builder:
         """The policy saved in ``directory`` (a checkpoint of the configured policy class); ``task`` is checked."""
         return resolve(self.cfg.factories.policy, "factories.policy").load(directory, task=task)
 
-    def env(self, task: str, policy=None):
-        """The robot for ``task``, rendering the cameras only when ``policy`` reads images (``camera_size``)."""
+    def env(self, task: str, policy=None, **env_changes):
+        """The robot for ``task``, rendering the cameras only when ``policy`` reads images (``camera_size``);
+        ``env_changes`` set other ``EnvConfig`` fields (the value figure's shorter ``max_steps``)."""
         from ..workflows.evaluate import env_config
 
-        return resolve(self.cfg.factories.env, "factories.env")(task, env_config(policy))
+        config = env_config(policy)
+        return resolve(self.cfg.factories.env, "factories.env")(task, config.replace(**env_changes) if env_changes
+                                                                 else config)
 
     def operator(self, env, seed: int = 0):
         """Who may take over ``env``: the factory given, else the simulated operator of ``cfg.operator``."""

@@ -70,3 +70,10 @@ def windows(history: list[dict], every_s: float, key: str = "online_s") -> list[
     for h in sorted(history, key=lambda e: e[key]):
         buckets.setdefault(int(h[key] // every_s), []).append(h)
     return [(eps[-1], Window.of(eps)) for eps in buckets.values()]
+
+
+def log_learner_group(tracker, m: dict) -> None:
+    """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
+    for k, v in m.items():
+        if k.startswith(LEARNER_PREFIXES):  # SPEC §6
+            tracker.metric(k, v, int(m["learner/groups"]))

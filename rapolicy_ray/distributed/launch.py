@@ -1,4 +1,4 @@
-"""Orchestration of an online RAPolicy run on Ray: the only module that uses ``ray.remote``.
+"""Orchestration of an online RAPolicy run on Ray (its Ray wrappers: ``remote.py``).
 
 The driver creates the WeightStore, ReplayActor, Coordinator and
 RolloutActor(s) (long-lived: actors made inside train workers would die with
@@ -9,8 +9,6 @@ and evaluates the final policy.
 
 from __future__ import annotations
 
-import json
-import os
 import threading
 import time
 from dataclasses import asdict
@@ -21,91 +19,15 @@ import numpy as np
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import RobotClock
-from ..core.metrics import EPISODES, INTERVENTION_RATE, LEARNER_PREFIXES, ROBOT_TIME, SUCCESS_RATE, Window
+from ..core.metrics import EPISODES, INTERVENTION_RATE, ROBOT_TIME, SUCCESS_RATE, Window, log_learner_group
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
-from .cluster import init_ray
-from .periodic_eval import Evaluator, PeriodicEvaluation
-from .rollout_service import RolloutService
-
-WeightStoreActor = None
-ReplayActor = None
-CoordinatorActor = None
-RolloutActor = None
-
-
-def _actors():
-    """The Ray wrappers of the plain services (made on first use, after ``ray`` is imported)."""
-    global WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
-    import ray
-
-    if WeightStoreActor is None:
-        WeightStoreActor = ray.remote(num_cpus=0)(services.WeightStore)
-        ReplayActor = ray.remote(num_cpus=0)(services.ReplayService)
-        CoordinatorActor = ray.remote(num_cpus=0)(services.Coordinator)
-        # Two threads: one runs the episode loop, the other answers stop/version calls.
-        RolloutActor = ray.remote(num_cpus=0, max_concurrency=2)(RolloutService)
-    return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
-
-
-def _start_periodic_eval(builder: Builder, policy_dir, store, tracker, log, robot_s0: float):
-    """The evaluation actor and its driver-side poller, or None when the config turns it off."""
-    import ray
-
-    cfg = builder.cfg
-    pe = cfg.periodic_eval
-    if pe.every_robot_minutes is None or cfg.mode != "concurrent":
-        return None
-    actor = ray.remote(num_cpus=0)(Evaluator).remote(builder, str(policy_dir), cfg.task, pe.trials,
-                                                     cfg.rollout.flow_steps)
-    return PeriodicEvaluation(pe, actor, store, tracker, log, robot_s0)
-
-
-def run_queue(fn, items, concurrent: int, submit, done) -> None:
-    """Run ``fn`` as a Ray task per item, at most ``concurrent`` at once, in the items' order (a sweep's cells).
-
-    ``submit(item, running, queued)`` returns ``(args, options)`` for the task
-    (``options`` as ``.options(...)``: num_cpus, name) or None when it handled
-    the item itself; ``done(item, result)`` gets the task's return value, or
-    the exception when the task itself died (worker lost, out of memory).
-    ``ray.remote`` stays in this module: the caller knows no Ray.
-    """
-    import ray
-
-    init_ray()
-    task = ray.remote(max_retries=0)(fn)
-    queue, pending = list(items), {}
-    while queue or pending:
-        while queue and len(pending) < concurrent:
-            item = queue.pop(0)
-            call = submit(item, len(pending) + 1, len(queue))
-            if call is not None:
-                args, options = call
-                pending[task.options(**options).remote(*args)] = item
-        if not pending:
-            continue
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        item = pending.pop(ready[0])
-        try:
-            result = ray.get(ready[0])
-        except Exception as e:  # noqa: BLE001 - handed to the caller, which records it
-            result = e
-        done(item, result)
-
-
-def log_learner_group(tracker, m: dict) -> None:
-    """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
-    for k, v in m.items():
-        if k.startswith(LEARNER_PREFIXES):  # SPEC §6
-            tracker.metric(k, v, int(m["learner/groups"]))
-
+from .remote import ray_actors, start_periodic_eval
+from .run_files import read_progress, write_json, write_progress
 
 #: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
 PERIODIC_POLL_S = 0.5
-
-#: Where OnlineRun keeps its clocks between jobs: a resumed run's metrics continue on the same axes.
-PROGRESS_FILE = "online_progress.json"
 
 
 class OnlineRun:
@@ -139,7 +61,7 @@ class OnlineRun:
 
         from ..rollout.worker import RolloutConfig
 
-        store_cls, replay_cls, coord_cls, rollout_cls = _actors()
+        store_cls, replay_cls, coord_cls, rollout_cls = ray_actors()
         cfg = self.cfg
         names = services.ServiceNames.for_new_run()
         self.store = store_cls.options(name=names.store).remote()
@@ -150,7 +72,7 @@ class OnlineRun:
         ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume)
         first = {}
         if self.resume:
-            self.before.update(_read_progress(self.run_dir))
+            self.before.update(read_progress(self.run_dir))
             self.before["episodes"] = ray.get(self.replay.sizes.remote())["episodes"]
             # Episode k of robot r resets with seed + 1000 r + k: carry on after the last recorded k.
             first = {r: s - cfg.seed - 1000 * r + 1 for r, s in ray.get(self.replay.last_seeds.remote()).items()}
@@ -172,7 +94,7 @@ class OnlineRun:
             self.rollouts.append(rollout_cls.options(**opts).remote(
                 self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
-        self.periodic = _start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
+        self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
                                              self.before["robot_s"])
 
     def trainer(self):
@@ -285,7 +207,7 @@ class OnlineRun:
             totals["groups"] = int(m["learner/groups"])
             self.learner_history.append({**m, "online_s": m["time"] - t_start})
         self._log_window(now, totals, win, learner)
-        _write_progress(self.run_dir, now, totals["robot_s"])
+        write_progress(self.run_dir, now, totals["robot_s"])
         recent = Window.of(self.history[-20:])
         rates = recent.rates() if recent.episodes else {SUCCESS_RATE: np.nan, INTERVENTION_RATE: np.nan}
         sr, ir = rates[SUCCESS_RATE], rates[INTERVENTION_RATE]
@@ -357,23 +279,4 @@ class OnlineRun:
             ray.kill(a)
 
 
-def write_json(path, data) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, default=str))
-
-
-def _write_progress(run_dir: Path, online_s: float, robot_s: float) -> None:
-    # Replaced atomically: a job killed while writing leaves the previous clocks readable.
-    tmp = run_dir / (PROGRESS_FILE + ".tmp")
-    tmp.write_text(json.dumps({"online_s": online_s, "robot_s": robot_s}))
-    os.replace(tmp, run_dir / PROGRESS_FILE)
-
-
-def _read_progress(run_dir: Path) -> dict:
-    path = run_dir / PROGRESS_FILE
-    if not path.exists():
-        return {}
-    data = json.loads(path.read_text())
-    return {"online_s": float(data["online_s"]), "robot_s": float(data["robot_s"])}
-
-
-__all__ = ["PROPRIO_DIM", "OnlineRun", "log_learner_group", "write_json"]
+__all__ = ["PROPRIO_DIM", "OnlineRun", "write_json"]

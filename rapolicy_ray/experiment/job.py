@@ -18,11 +18,11 @@ from pathlib import Path
 from ..analysis.plots import rollout_curves
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
-from ..core.metrics import EPISODES, ROBOT_TIME, windows
+from ..core.metrics import EPISODES, ROBOT_TIME, log_learner_group, windows
 from ..core.stages import Stages
 from ..core.stats import wilson
 from ..distributed.cluster import init_ray
-from ..distributed.launch import OnlineRun, log_learner_group, write_json
+from ..distributed.launch import OnlineRun, write_json
 from ..envs import PROPRIO_DIM, resolve_task
 from ..policy.config import preset as policy_preset
 from ..policy.policy import Policy
@@ -134,13 +134,14 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
     """(checkpoint, policy, evaluation) of the SFT start: the given checkpoint, or demos + SFT made here."""
     stages = stages or Stages(log)
     sft_eval = None
+    build = Builder(cfg)
     if checkpoint is None:
         log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
         checkpoint, sft_eval = run_sft(task, policy_preset(cfg.policy_preset), run / "sft", demos=cfg.sft_demos,
                                        encoder_dir=encoder_dir, default_encoder_dir=run.parent / "encoder",
-                                       trials=cfg.eval_trials, progress=progress, log=log, stages=stages)
+                                       trials=cfg.eval_trials, progress=progress, log=log, stages=stages,
+                                       make_env=build.env)
     checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
-    build = Builder(cfg)
     policy = build.policy(checkpoint, task=task)
     if cfg.rollout.flow_steps not in (None, policy.actor.config.flow_steps):
         sft_eval = None  # flow-steps-2/3: the start is measured with the Euler steps the variant acts with

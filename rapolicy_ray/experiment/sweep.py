@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config.train_config import Budget, TrainConfig, train_preset
+from ..config.train_config import TrainConfig
 from ..config.variants import VARIANTS, apply_variant
 from ..core.choices import pick
 from ..envs import resolve_task
@@ -254,7 +254,7 @@ def _log_result(cell: Cell, r: dict, log) -> None:
 
 def _cells_on_ray(cfg: SweepConfig, cells: list[Cell], sft: SftStarts, log) -> dict[Cell, dict]:
     """Up to ``cfg.concurrent`` cells at once, each a Ray task; SFT starts are made here first, once per task."""
-    from ..distributed.launch import run_queue
+    from ..distributed.remote import run_queue
     from .job import error_text
 
     checkpoints = {t: sft.get(t) for t in dict.fromkeys(c.task for c in cells)}
@@ -279,50 +279,3 @@ def _cells_on_ray(cfg: SweepConfig, cells: list[Cell], sft: SftStarts, log) -> d
 
     run_queue(run_cell, cells, cfg.concurrent, submit, done)
     return results
-
-
-def split(text: str) -> tuple[str, ...]:
-    return tuple(p.strip() for p in text.split(",") if p.strip())
-
-
-def parse_checkpoints(text: str | None) -> tuple[tuple[str, str], ...]:
-    """``task=path,task=path`` -> ((task, path), ...)."""
-    out = []
-    for item in split(text or ""):
-        task, sep, path = item.partition("=")
-        if not sep or not task or not path:
-            raise ValueError(f"--sft-checkpoints wants task=path[,task=path...], got {item!r}")
-        out.append((resolve_task(task.strip()), path.strip()))
-    return tuple(out)
-
-
-def base_config(args) -> TrainConfig:
-    """The preset with the command line's ``--set`` overrides, budget and worker counts: the same for every cell.
-
-    Each cell's variant edits this base afterwards, so a variant's own fields win over ``--set``.
-    """
-    cfg = train_preset(args.preset)
-    if getattr(args, "set", None):
-        from ..config.overrides import apply_overrides
-
-        cfg = apply_overrides(cfg, args.set)
-    b = cfg.budget
-    limits = {"online_minutes": args.budget_minutes, "robot_minutes": args.robot_minutes, "groups": args.groups}
-    b = Budget(**{k: v if v is not None else getattr(b, k) for k, v in limits.items()})
-    workers = {"learner_workers": args.learner_workers, "rollout_actors": args.rollout_actors}
-    return cfg.replace(budget=b, **{k: v for k, v in workers.items() if v is not None})
-
-
-def sweep_config_from_args(args, root: Path = Path("runs")) -> SweepConfig:
-    """``root``: where the default run root ``sweep-<experiment>`` goes (jobs/sweep.py passes an absolute one)."""
-    seeds = []
-    for s in split(args.seeds):
-        try:
-            seeds.append(int(s))
-        except ValueError:
-            raise ValueError(f"--seeds wants comma-separated integers, got {s!r}") from None
-    return SweepConfig(tasks=split(args.tasks), variants=split(args.variants), seeds=tuple(seeds),
-                       base=base_config(args), experiment=args.experiment,
-                       run_root=Path(args.run_root or root / f"sweep-{args.experiment}"), mlflow_uri=args.mlflow_uri,
-                       sweep_id=args.sweep_id, sft_checkpoints=parse_checkpoints(args.sft_checkpoints),
-                       encoder_dir=args.encoder, concurrent=args.concurrent, progress=not args.quiet)

@@ -1,8 +1,13 @@
-"""The ``rapolicy sweep`` / ``jobs/sweep.py`` command line, apart from rapolicy_ray.experiment.sweep so ``--help`` imports no torch."""
+"""The ``rapolicy sweep`` / ``jobs/sweep.py`` command line and the SweepConfig it makes.
+
+Apart from rapolicy_ray.experiment.sweep, and importing it only when a config is made, so ``--help`` imports
+no torch.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 DEFAULT_EXPERIMENT = "rapolicy-sweep"
 
@@ -27,3 +32,57 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a base-config field for every cell, e.g. --set offline_demos=true (repeatable)")
     p.add_argument("--concurrent", type=int, default=1, help="cells at once as Ray tasks (default 1: in turn)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def split(text: str) -> tuple[str, ...]:
+    return tuple(p.strip() for p in text.split(",") if p.strip())
+
+
+def parse_checkpoints(text: str | None) -> tuple[tuple[str, str], ...]:
+    """``task=path,task=path`` -> ((task, path), ...)."""
+    from ..envs import resolve_task
+
+    out = []
+    for item in split(text or ""):
+        task, sep, path = item.partition("=")
+        if not sep or not task or not path:
+            raise ValueError(f"--sft-checkpoints wants task=path[,task=path...], got {item!r}")
+        out.append((resolve_task(task.strip()), path.strip()))
+    return tuple(out)
+
+
+def base_config(args):
+    """The preset with the command line's ``--set`` overrides, budget and worker counts: the same for every cell.
+
+    Each cell's variant edits this base afterwards, so a variant's own fields win over ``--set``.
+    """
+    from ..config.train_config import Budget, train_preset
+
+    cfg = train_preset(args.preset)
+    if getattr(args, "set", None):
+        from ..config.overrides import apply_overrides
+
+        cfg = apply_overrides(cfg, args.set)
+    b = cfg.budget
+    limits = {"online_minutes": args.budget_minutes, "robot_minutes": args.robot_minutes, "groups": args.groups}
+    b = Budget(**{k: v if v is not None else getattr(b, k) for k, v in limits.items()})
+    workers = {"learner_workers": args.learner_workers, "rollout_actors": args.rollout_actors}
+    return cfg.replace(budget=b, **{k: v for k, v in workers.items() if v is not None})
+
+
+def sweep_config_from_args(args, root: Path = Path("runs")):
+    """The ``SweepConfig`` of a command line; ``root``: where the default run root ``sweep-<experiment>`` goes
+    (jobs/sweep.py passes an absolute one)."""
+    from .sweep import SweepConfig
+
+    seeds = []
+    for s in split(args.seeds):
+        try:
+            seeds.append(int(s))
+        except ValueError:
+            raise ValueError(f"--seeds wants comma-separated integers, got {s!r}") from None
+    return SweepConfig(tasks=split(args.tasks), variants=split(args.variants), seeds=tuple(seeds),
+                       base=base_config(args), experiment=args.experiment,
+                       run_root=Path(args.run_root or root / f"sweep-{args.experiment}"), mlflow_uri=args.mlflow_uri,
+                       sweep_id=args.sweep_id, sft_checkpoints=parse_checkpoints(args.sft_checkpoints),
+                       encoder_dir=args.encoder, concurrent=args.concurrent, progress=not args.quiet)

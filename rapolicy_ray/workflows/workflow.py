@@ -9,7 +9,7 @@ from pathlib import Path
 from ..core.stages import Stages
 from ..data.demos import read_demos, read_meta
 from ..data.record import record_demos
-from ..envs import make_env, resolve_task
+from ..envs import TASKS, resolve_task
 from ..policy.config import Preset
 from ..policy.policy import Policy
 from .evaluate import EvalResult, evaluate
@@ -71,16 +71,18 @@ def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: flo
 
 def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, encoder_dir=None, demo_dir=None,
             noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print,
-            stages: Stages | None = None, default_encoder_dir=None) -> tuple[Path, EvalResult]:
+            stages: Stages | None = None, default_encoder_dir=None, make_env=None) -> tuple[Path, EvalResult]:
     """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate.
 
     The encoder: ``encoder_dir``; else the shipped one if the preset's; else ``default_encoder_dir`` (default:
-    beside ``run_dir``)."""
+    beside ``run_dir``). ``make_env(task, policy) -> RobotEnv``: the robot the start is evaluated on (a run's
+    ``Builder.env``); None: the simulation. Demos are recorded by the scripted expert in the simulation unless
+    ``demo_dir`` holds them (a person's, on the robot)."""
     stages = stages or Stages(log, total=SFT_STAGES)
     task = resolve_task(task)
     run = Path(run_dir)
-    probe = make_env(task, render=False)
-    chunk_len, state_dim = probe.task.chunk_len, probe.task.state_dim
+    probe = TASKS[task]()  # the task's shapes and prompts; nothing is simulated
+    chunk_len, state_dim = probe.chunk_len, probe.state_dim
     with stages.stage("frozen encoder (the shipped one, or pretrained once and reused)"):
         encoder = ensure_encoder(preset, encoder_dir, progress, log,
                                  default_dir=default_encoder_dir or run.parent / "encoder")
@@ -97,9 +99,9 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
         after = one_step_error(policy, data)
         ckpt = policy.save(run / "policy")
     log(f"SFT on {len(data)} chunks: one-step chunk MSE {before:.4f} -> {after:.4f}; checkpoint {ckpt}")
-    trials = trials or (10 if len(probe.task.prompts) > 1 else 20)
+    trials = trials or (10 if len(probe.prompts) > 1 else 20)
     with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
-        result = evaluate(policy, task, trials, progress=progress)
+        result = evaluate(policy, task, trials, progress=progress, make_env=make_env)
     summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
                "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1],
                "eval": {"trials": result.trials, "successes": result.successes, "rows": result.rows}}

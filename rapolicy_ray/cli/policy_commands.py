@@ -1,0 +1,107 @@
+"""``demos``, ``render``, ``pretrain-encoder``, ``sft``, ``eval``: everything before the online phase."""
+
+from __future__ import annotations
+
+
+def _demos(args) -> None:
+    from ..data.record import record_demos
+
+    s = record_demos(args.task, args.n, args.seed, args.out, noise=args.noise,
+                     image_size=None if args.no_images else args.image_size, progress=not args.quiet)
+    print(f"recorded {s.episodes} successful {s.task} episodes in {s.attempts} attempts -> {s.out}")
+
+
+def _render(args) -> None:
+    from ..analysis.render import render_tasks
+
+    for path in render_tasks(args.task, args.out, size=args.size, seed=args.seed, gif=not args.no_gif):
+        print(path)
+
+
+def _pretrain(args) -> None:
+    from ..policy.config import preset
+    from ..workflows.pretrain import pretrain_encoder
+
+    p = preset(args.preset)
+    if p.policy.encoder.kind == "state":
+        raise ValueError(f"preset {args.preset!r} uses the state encoder: there is nothing to pretrain")
+    pretrain_encoder(args.out, p.policy.encoder, p.pretrain, progress=not args.quiet)
+
+
+def _sft(args) -> None:
+    from ..policy.config import preset
+    from ..workflows.workflow import run_sft
+
+    run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
+    ckpt, result = run_sft(args.task, preset(args.preset), run_dir, demos=args.demos, encoder_dir=args.encoder,
+                           demo_dir=args.demo_dir, noise=args.noise, trials=args.trials, progress=not args.quiet)
+    print(result.table())
+    print(f"checkpoint: {ckpt}")
+
+
+def _eval(args) -> None:
+    from ..config.builder import Builder, Factories
+    from ..config.train_config import TrainConfig
+    from ..envs import resolve_task
+    from ..workflows.evaluate import EVAL_SEED, evaluate
+
+    task = resolve_task(args.task)
+    build = Builder(TrainConfig(factories=Factories(env=args.env, policy=args.policy_class).check()))
+    policy = build.policy(args.checkpoint, task=task)
+    seed = EVAL_SEED if args.seed is None else args.seed
+    print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet,
+                   make_env=build.env).table())
+
+
+def add_policy_commands(sub) -> None:
+    """demos, render, pretrain-encoder, sft, eval: everything before the online phase."""
+    d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files")
+    d.add_argument("--task", required=True, help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
+    d.add_argument("--n", type=int, default=10, help="successful episodes per prompt (five-task: per prompt)")
+    d.add_argument("--seed", type=int, default=0, help="reset seed of the first episode; episode k uses seed+k")
+    d.add_argument("--out", required=True, help="empty directory to write meta.json and episode_*.arrow into")
+    d.add_argument("--noise", type=float, default=0.0, help="expert action noise std (normalised units)")
+    d.add_argument("--image-size", type=int, default=96, help="camera image side (px)")
+    d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=_demos)
+
+    r = sub.add_parser("render", help="write a PNG of both cameras per task and a GIF of an expert episode")
+    r.add_argument("--task", default="all", help="a task name or 'all'")
+    r.add_argument("--out", required=True, help="directory for the images")
+    r.add_argument("--size", type=int, default=256, help="image side (px)")
+    r.add_argument("--seed", type=int, default=0, help="reset seed")
+    r.add_argument("--no-gif", action="store_true", help="skip the expert-episode GIFs")
+    r.set_defaults(func=_render)
+
+    e = sub.add_parser("pretrain-encoder", help="pretrain the frozen vision encoder on frames of all five scenes")
+    e.add_argument("--preset", default="default", help="debug, debug-state or default")
+    e.add_argument("--out", required=True, help="directory for encoder.json + encoder.safetensors")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.set_defaults(func=_pretrain)
+
+    s = sub.add_parser("sft", help="fine-tune the actor on demonstrations, save, evaluate")
+    s.add_argument("--task", required=True, help="the task to fine-tune on")
+    s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
+    s.add_argument("--preset", default="default", help="debug, debug-state or default")
+    s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
+    s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
+                   "(default: the one shipped with the package, docs/ENCODER.md)")
+    s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
+    s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
+    s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
+    s.add_argument("--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=_sft)
+
+    v = sub.add_parser("eval", help="evaluate a checkpoint: seeded trials, no exploration noise")
+    v.add_argument("--checkpoint", required=True, help="policy checkpoint directory")
+    v.add_argument("--task", required=True, help="the task to evaluate on")
+    v.add_argument("--trials", type=int, default=20, help="trials per prompt")
+    v.add_argument("--seed", type=int, default=None, help="reset seed of the first trial; trial k uses seed+k "
+                   "(default: the project's evaluation seeds, 1000000..., unseen by demos and training)")
+    v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    v.add_argument("--env", default="rapolicy_ray.envs:make_env", help="MODULE:FACTORY of the robot (default: the sim)")
+    v.add_argument("--policy-class", default="rapolicy_ray.policy.policy:Policy",
+                   help="MODULE:CLASS whose load(directory, task) reads the checkpoint (docs/POLICY.md)")
+    v.add_argument("--quiet", action="store_true", help="no progress bars")
+    v.set_defaults(func=_eval)
