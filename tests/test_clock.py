@@ -84,3 +84,6 @@ def test_a_slowed_learner_runs_the_same_groups_in_the_same_robot_minutes(ray_loc
         p = r["pace"]
         assert 60.0 <= r["robot_s"] <= 61.0
         assert r["groups"] == math.ceil((60.0 - p["origin_s"]) / 2.0)
+        # Learning overlaps the robot: the simulated wall (issue 16) is the robot time, the robot acts all of it.
+        assert abs(r["sim_wall_s"] - r["robot_s"]) <= 0.01 * r["robot_s"]
+        assert r["robot_utilisation"] >= 0.99

@@ -22,3 +22,30 @@ def test_rounds_alternate_collection_and_training(tmp_path):
     # Round 1 collected with version 0, round 2 with the weights deployed after 3 groups.
     assert versions[:2] == [[0], [0]] and versions[2:] == [[3], [3]]
     assert (tmp_path / "run" / "replay" / "open").exists()
+
+
+def test_a_sequential_runs_wall_is_its_robot_time_plus_its_groups(tmp_path):
+    """Issue 16: collect-then-train on the robot clock; rounds at the concurrent update-to-data ratio; the wall, the
+    robot's share of it and the periodic evaluation against the three clocks, in the summary and in MLflow."""
+    import mlflow
+
+    from rapolicy_ray.config.variants import apply_variant
+    from rapolicy_ray.experiment.job import train
+
+    cfg = apply_variant(train_preset("debug").replace(task="plug-charger", budget=Budget(online_minutes=5.0,
+                                                                                          robot_minutes=1.0)),
+                        "sequential")
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    s = train(cfg, tmp_path / "run", mlflow_uri=uri, experiment="seq", progress=False, log=lambda *a: None)
+    per_group = cfg.robot_seconds_per_group
+    assert s["mode"] == "sequential" and s["groups"] > 0 and s["robot_s"] >= 60.0
+    assert abs(s["sim_wall_s"] - (s["robot_s"] + s["groups"] * per_group)) <= 0.01 * s["sim_wall_s"]
+    assert abs(s["robot_utilisation"] - s["robot_s"] / s["sim_wall_s"]) < 1e-9 and s["robot_utilisation"] < 0.9
+    # Matched rounds: about one group per robot_seconds_per_group collected (the last round may be cut short).
+    assert s["groups"] <= s["robot_s"] / per_group + 1 and s["groups"] >= 0.5 * s["robot_s"] / per_group
+    walls = [h["sim_wall_s"] for h in s["episodes_history"]]
+    assert walls == sorted(walls) and walls[-1] < s["sim_wall_s"]
+    assert s["periodic_eval"] and all(e["sim_wall_s"] >= e["robot_s"] for e in s["periodic_eval"])
+    client = mlflow.tracking.MlflowClient(uri)
+    for name in ("sim_wall/rollout/success_rate", "sim_wall/eval/success_rate", "time/robot_utilisation"):
+        assert client.get_metric_history(s["mlflow_run_id"], name), name

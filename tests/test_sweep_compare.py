@@ -11,7 +11,7 @@ from mlflow.entities import Metric
 from mlflow.tracking import MlflowClient
 
 from rapolicy_ray.cli import build_parser, main
-from rapolicy_ray.experiment.compare import compare, mean_over_seeds, smoothed_rate, success_cell
+from rapolicy_ray.experiment.compare import compare, mean_over_seeds, ordered, smoothed_rate, success_cell
 from rapolicy_ray.experiment.sweep import run_sweep, sweep_id_for
 from rapolicy_ray.experiment.sweep_args import sweep_config_from_args
 from rapolicy_ray.experiment.tracking import sqlite_uri
@@ -277,3 +277,9 @@ def test_compare_of_chosen_tasks_and_variants_keeps_their_order_and_names_a_miss
     assert "pick-banana/rapolicy/seed2 (FAILED" in md and "plug-charger" not in md
     with pytest.raises(ValueError, match="Did you mean 'hg-dagger'"):
         compare("cmp", uri, tmp_path / "bad", variants=("rapolicy", "hg-dager"), log=quiet)
+
+
+def test_a_variant_listed_twice_in_the_order_comes_once():
+    """results.py orders by its table's variants then every variant (RESULTS §5's tables had each row twice)."""
+    assert ordered(["rapolicy", "sft", "zeta"], ["sft", "rapolicy", "sft", "hg-dagger", "rapolicy"]) == \
+        ["sft", "rapolicy", "zeta"]

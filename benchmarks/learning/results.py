@@ -106,7 +106,9 @@ def summaries(experiment: str):
 
 
 def per_prompt_table(experiment: str) -> str:
-    """Table II: final success per prompt (rows) and variant (columns), summed over seeds."""
+    """Table II: final success per prompt (rows) and variant (columns), summed over seeds, with Wilson intervals."""
+    from rapolicy_ray.core.stats import rate_text
+
     variants, got = summaries(experiment)
     cells: dict[str, dict[str, list[int]]] = {}
     for r, summary in got:
@@ -115,10 +117,10 @@ def per_prompt_table(experiment: str) -> str:
             c[0], c[1] = c[0] + s, c[1] + n
     lines = ["| prompt | " + " | ".join(variants) + " |", "|" + " --- |" * (len(variants) + 1)]
     for prompt, by_variant in cells.items():
-        lines.append("| " + " | ".join([prompt] + [f"{by_variant[v][0]}/{by_variant[v][1]}" if v in by_variant
+        lines.append("| " + " | ".join([prompt] + [rate_text(*by_variant[v]) if v in by_variant
                                                    else "–" for v in variants]) + " |")
     totals = [[sum(c[v][i] for c in cells.values() if v in c) for i in (0, 1)] for v in variants]
-    lines.append("| **all** | " + " | ".join(f"**{s}/{n} ({s / n:.0%})**" if n else "–" for s, n in totals) + " |")
+    lines.append("| **all** | " + " | ".join(f"**{rate_text(s, n)}**" if n else "–" for s, n in totals) + " |")
     return "\n".join(lines)
 
 

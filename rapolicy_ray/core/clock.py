@@ -105,3 +105,25 @@ class RobotClock:
     def snapshot(self) -> dict:
         return {"robot_s": self.robot_s, "groups": self.groups, "origin_s": self.origin,
                 "rollout_wait_s": self.waits["rollout"], "learner_wait_s": self.waits["learner"]}
+
+
+def simulated_wall_s(mode: str, robot_s: float, groups: int, seconds_per_group: float | None,
+                     origin_s: float = 0.0) -> float | None:
+    """Wall time on the robot clock (issue 16): a robot at its control rate, each update group
+    ``seconds_per_group`` long.
+
+    Concurrent: learning overlaps the robot, so the wall is the robot time (or the end of the last group, should the
+    learner finish after the robot: ``origin_s + groups * seconds_per_group``). Sequential: the robot stands still
+    while each round trains, so the wall is the robot time plus every group's seconds. None when free running (no
+    group length to count).
+    """
+    if seconds_per_group is None:
+        return None
+    if mode == "sequential":
+        return robot_s + groups * seconds_per_group
+    return max(robot_s, origin_s + groups * seconds_per_group)
+
+
+def robot_utilisation(robot_s: float, wall_s: float | None) -> float | None:
+    """The share of the (simulated) wall time in which the robot acts."""
+    return None if not wall_s else robot_s / wall_s

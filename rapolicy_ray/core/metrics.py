@@ -15,6 +15,8 @@ INTERVENTION_RATE = "rollout/intervention_rate"
 EPISODES = "rollout/episodes"
 #: Prefix of every metric logged a second time against cumulative robot seconds (SPEC §8).
 ROBOT_TIME = "robot_time/"
+#: Prefix of the rollout and evaluation metrics logged against simulated wall seconds (core/clock.py, issue 16).
+SIM_WALL = "sim_wall/"
 #: Learner metrics logged per update group (step = group), by prefix.
 LEARNER_PREFIXES = ("loss/", "critic/", "actor/", "time/", "replay/")
 
@@ -77,3 +79,20 @@ def log_learner_group(tracker, m: dict) -> None:
     for k, v in m.items():
         if k.startswith(LEARNER_PREFIXES):  # SPEC §6
             tracker.metric(k, v, int(m["learner/groups"]))
+
+
+def log_on_clocks(tracker, values: dict, online_s: float, robot_s: float, sim_wall_s: float | None = None) -> None:
+    """Each value at step = online seconds, and again against robot seconds (``robot_time/``) and, on the robot
+    clock, simulated wall seconds (``sim_wall/``): every mode and reader plots on the same three axes."""
+    for k, v in values.items():
+        tracker.metric(k, v, int(online_s))
+        tracker.metric(ROBOT_TIME + k, v, int(robot_s))
+        if sim_wall_s is not None:
+            tracker.metric(SIM_WALL + k, v, int(sim_wall_s))
+
+
+def eval_values(r: dict) -> dict:
+    """The ``eval/`` metrics of one periodic evaluation (successes, trials, Wilson interval, policy version)."""
+    return {"eval/success_rate": r["successes"] / r["trials"], "eval/successes": r["successes"],
+            "eval/trials": r["trials"], "eval/ci_low": r["ci_low"], "eval/ci_high": r["ci_high"],
+            "eval/policy_version": r["version"]}

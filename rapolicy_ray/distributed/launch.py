@@ -18,8 +18,8 @@ import numpy as np
 
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
-from ..core.clock import RobotClock
-from ..core.metrics import EPISODES, INTERVENTION_RATE, ROBOT_TIME, SUCCESS_RATE, Window, log_learner_group
+from ..core.clock import RobotClock, simulated_wall_s
+from ..core.metrics import EPISODES, INTERVENTION_RATE, SUCCESS_RATE, Window, log_learner_group, log_on_clocks
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
@@ -160,6 +160,9 @@ class OnlineRun:
         # Every executed decision, the budget's last (unrecorded) partial episode included.
         totals["robot_s"] = max(totals["robot_s"], clock["robot_s"])
         totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
+        # Learning overlaps the robot: the simulated wall is robot time (core/clock.py; issue 16).
+        totals["sim_wall_s"] = simulated_wall_s("concurrent", totals["robot_s"], clock["groups"],
+                                                self.cfg.robot_seconds_per_group, clock["origin_s"] or 0.0)
         if self.periodic is not None:
             totals["periodic_eval"] = self.periodic.finish()
         totals.update(self._totals_extra())
@@ -249,9 +252,8 @@ class OnlineRun:
                 vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
             if win.latencies:
                 vals["sync/latency_s"] = float(np.mean(win.latencies))
-            for k, v in vals.items():
-                t.metric(k, v, int(now))
-                t.metric(ROBOT_TIME + k, v, int(totals["robot_s"]))
+            paced = self.cfg.robot_seconds_per_group is not None  # paced: the simulated wall is robot time
+            log_on_clocks(t, vals, now, totals["robot_s"], totals["robot_s"] if paced else None)
         # Faults, as running counts: episodes dropped (actor crash or operator/env error) and restarts.
         rank0 = sum(s["rank"] == 0 for s in self.learner_starts)
         for k, v in (("rollout/dropped_episodes", self.counts.get("dropped_episodes", 0)),

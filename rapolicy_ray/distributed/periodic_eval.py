@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 
-from ..core.metrics import ROBOT_TIME
+from ..core.metrics import eval_values, log_on_clocks
 from ..core.stats import rate_text, wilson
 from ..workflows.evaluate import PeriodicEval
 
@@ -45,8 +45,11 @@ class Evaluator:
 class PeriodicEvaluation:
     """The driver's side: start an evaluation when robot time crosses the next mark, log it when it is back."""
 
-    def __init__(self, config: PeriodicEval, actor, store, tracker=None, log=print, robot_s0: float = 0.0):
+    def __init__(self, config: PeriodicEval, actor, store, tracker=None, log=print, robot_s0: float = 0.0,
+                 paced: bool = False):
         self.every_s = config.every_robot_minutes * 60
+        #: On the robot clock the simulated wall is robot time (core/clock.py): results carry it.
+        self.paced = paced
         self.actor, self.store, self.tracker, self.log = actor, store, tracker, log
         self.next_s = robot_s0 + self.every_s
         self.pending = None          # (ref, robot_s, online_s) of the evaluation in flight
@@ -89,15 +92,12 @@ class PeriodicEvaluation:
 
     def _record(self, r: dict, robot_s: float, online_s: float) -> None:
         lo, hi = wilson(r["successes"], r["trials"])
-        r = {**r, "robot_s": robot_s, "online_s": online_s, "ci_low": lo, "ci_high": hi}
+        r = {**r, "robot_s": robot_s, "sim_wall_s": robot_s if self.paced else None, "online_s": online_s,
+             "ci_low": lo, "ci_high": hi}
         self.results.append(r)
         self.log(f"eval at robot {robot_s / 60:.1f} min (policy v{r['version']}, no exploration noise): "
                  f"{rate_text(r['successes'], r['trials'])}")
         if self.tracker is None:
             return
-        vals = {"eval/success_rate": r["successes"] / r["trials"], "eval/successes": r["successes"],
-                "eval/trials": r["trials"], "eval/ci_low": lo, "eval/ci_high": hi, "eval/policy_version": r["version"]}
-        for k, v in vals.items():
-            self.tracker.metric(k, v, int(online_s))
-            self.tracker.metric(ROBOT_TIME + k, v, int(robot_s))
+        log_on_clocks(self.tracker, eval_values(r), online_s, robot_s, r["sim_wall_s"])
         self.tracker.flush()

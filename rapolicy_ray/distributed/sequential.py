@@ -4,7 +4,9 @@ Each round: the robot collects ``episodes_per_round`` episodes with the
 current policy (learning idle), then the learner runs ``groups_per_round``
 update groups on the replay (the robot idle), then the new weights are
 deployed. Same RolloutWorker, ReplayBuffer, Learner and losses as the
-concurrent system; no Ray, so the idle time is plain to see.
+concurrent system; no Ray, so the idle time is plain to see. On the robot
+clock its simulated wall time is robot time plus every group's
+``robot_seconds_per_group`` (core/clock.py); the concurrent run's is robot time.
 """
 
 from __future__ import annotations
@@ -14,24 +16,37 @@ from dataclasses import dataclass
 
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
+from ..core.clock import simulated_wall_s
 from ..core.spaces import PROPRIO_DIM
+from ..core.stats import rate_text, wilson
 from ..replay.schema import Dims
 from ..rollout.worker import RolloutWorker
+from .periodic_eval import Evaluator
 
 
 @dataclass(frozen=True)
 class SequentialConfig:
     """Round shape of the sequential baseline."""
 
-    #: Episodes collected per round.
+    #: Episodes collected per round (about a minute of robot time on the single tasks: a batch-online round).
     episodes_per_round: int = 10
-    #: Update groups trained per round.
-    groups_per_round: int = 40
+    #: Update groups trained per round; None: the round's robot seconds / ``robot_seconds_per_group``, the update-to-
+    #: data ratio of the concurrent run, so the two differ only in when the updates happen (40 when free running).
+    groups_per_round: int | None = None
+
+    def groups_for(self, round_robot_s: float, seconds_per_group: float | None) -> int:
+        if self.groups_per_round is not None:
+            return self.groups_per_round
+        return 40 if seconds_per_group is None else max(1, round(round_robot_s / seconds_per_group))
 
 
 def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir, log=print,
                    initial: list | None = None) -> dict:
-    """Rounds until the budget (online minutes, robot minutes or groups); returns the episode and learner histories."""
+    """Rounds until the budget (online minutes, robot minutes or groups); returns the episode and learner histories.
+
+    The simulated wall clock (``core/clock.py``) runs on with the robot's seconds while it collects and with
+    ``robot_seconds_per_group`` per group while it stands still; the periodic evaluation follows robot time.
+    """
     build = Builder(cfg)
     policy = build.policy(policy_dir, task=cfg.task)
     env = build.env(cfg.task, policy)
@@ -42,25 +57,36 @@ def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir,
     worker = RolloutWorker(env, policy, build.operator(env, cfg.seed), cfg.rollout, sink=replay.add_episode,
                            seed=cfg.seed)
     learner = build.learner(policy)
+    evals = RoundEvaluation(cfg, policy_dir, log)
+    per_group = cfg.robot_seconds_per_group
     t0, robot_s, history, learner_history, episodes = time.time(), 0.0, [], [], 0
     n_batches = cfg.learner.critic_updates + cfg.learner.actor_updates
     b = cfg.budget
 
-    def over() -> bool:
+    def wall() -> float | None:
+        return simulated_wall_s("sequential", robot_s, learner.groups, per_group)
+
+    def training_over() -> bool:
         return ((b.online_minutes is not None and (time.time() - t0) / 60 >= b.online_minutes)
-                or (b.robot_minutes is not None and robot_s / 60 >= b.robot_minutes)
                 or (b.groups is not None and learner.groups >= b.groups))
 
-    while not over():
+    def robot_over() -> bool:  # the robot-minute budget ends collection; the round's training still runs
+        return b.robot_minutes is not None and robot_s / 60 >= b.robot_minutes
+
+    while not (training_over() or robot_over()):
+        round_s = 0.0
         for _ in range(seq.episodes_per_round):
+            if robot_over():
+                break
             _, stats = worker.run_episode(cfg.seed + episodes)
             episodes += 1
             robot_s += stats.robot_seconds
-            history.append({"online_s": time.time() - t0, "robot_total_s": robot_s, "autonomous":
-                            stats.autonomous_success, "intervened": stats.intervened,
+            round_s += stats.robot_seconds
+            history.append({"online_s": time.time() - t0, "robot_total_s": robot_s, "sim_wall_s": wall(),
+                            "autonomous": stats.autonomous_success, "intervened": stats.intervened,
                             "policy_versions": stats.policy_versions})
-        for _ in range(seq.groups_per_round):
-            if replay.online_size < cfg.learner.batch_size or over():
+        for _ in range(seq.groups_for(round_s, per_group)):
+            if replay.online_size < cfg.learner.batch_size or training_over():
                 break
             g0 = time.perf_counter()
             replay.begin_group()
@@ -69,6 +95,34 @@ def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir,
             learner_history.append({**m, "time/group_s": time.perf_counter() - g0, "online_s": time.time() - t0,
                                     "replay/online_size": replay.online_size, "replay/demo_size": replay.demo_size})
         worker.version = learner.groups  # deploy: the actor is shared, the version moves
+        evals.after_round(policy, learner.groups, robot_s, wall(), time.time() - t0)
         log(f"sequential: {episodes} episodes, {learner.groups} groups, {(time.time() - t0) / 60:.1f} min")
     return {"episodes": episodes, "groups": learner.groups, "robot_s": robot_s, "online_s": time.time() - t0,
-            "history": history, "learner_history": learner_history, "policy": policy}
+            "sim_wall_s": wall(), "history": history, "learner_history": learner_history, "policy": policy,
+            "periodic_eval": evals.results}
+
+
+class RoundEvaluation:
+    """The periodic evaluation of a sequential run: after the round in which robot time crossed the next mark,
+    the deployed weights on the evaluation seeds (no exploration noise; no robot time), as the concurrent run's."""
+
+    def __init__(self, cfg: TrainConfig, policy_dir, log=print):
+        pe = cfg.periodic_eval
+        self.every_s = None if pe.every_robot_minutes is None else pe.every_robot_minutes * 60
+        self.next_s = self.every_s
+        self.evaluator = None if self.every_s is None else Evaluator(Builder(cfg), str(policy_dir), cfg.task,
+                                                                     pe.trials, cfg.rollout.flow_steps)
+        self.log, self.results = log, []
+
+    def after_round(self, policy, version: int, robot_s: float, wall_s: float | None, online_s: float) -> None:
+        if self.every_s is None or robot_s < self.next_s:
+            return
+        state = {k: v.detach().cpu().numpy() for k, v in policy.actor_state_dict().items()}  # as published
+        r = self.evaluator.evaluate(version, state)
+        lo, hi = wilson(r["successes"], r["trials"])
+        self.results.append({**r, "robot_s": robot_s, "sim_wall_s": wall_s, "online_s": online_s,
+                             "ci_low": lo, "ci_high": hi})
+        self.log(f"eval at robot {robot_s / 60:.1f} min (policy v{version}, no exploration noise): "
+                 f"{rate_text(r['successes'], r['trials'])}")
+        while self.next_s <= robot_s:
+            self.next_s += self.every_s

@@ -52,7 +52,7 @@ def load_runs(uri: str, experiment: str, sweep_id: str | None = None):
 
 def ordered(names, order) -> list[str]:
     """``names`` in the order of ``order`` (SPEC order of tasks and variants), others after, sorted."""
-    names = set(names)
+    names, order = set(names), list(dict.fromkeys(order))  # a name listed twice in ``order`` comes once
     return [n for n in order if n in names] + sorted(names - set(order))
 
 

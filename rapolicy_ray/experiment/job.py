@@ -18,7 +18,7 @@ from pathlib import Path
 from ..analysis.plots import rollout_curves
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
-from ..core.metrics import EPISODES, ROBOT_TIME, log_learner_group, windows
+from ..core.clock import robot_utilisation
 from ..core.stages import Stages
 from ..core.stats import wilson
 from ..distributed.cluster import init_ray
@@ -29,6 +29,7 @@ from ..policy.policy import Policy
 from ..replay.schema import Dims
 from ..workflows.evaluate import EvalResult, evaluate
 from ..workflows.workflow import SFT_STAGES, run_sft
+from .history import log_learner_history, log_periodic_evals, log_rollout_history
 from .resume import RunRecord, resume_job, write_run_record
 from .tracking import Tracker, default_uri
 
@@ -206,7 +207,8 @@ def _run_sequential(s: Start) -> Outcome:
     out = run_sequential(s.cfg, seq, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
     log_rollout_history(s.tracker, out["history"], s.cfg.log_every_s)
     log_learner_history(s.tracker, out["learner_history"])
-    totals = {k: out[k] for k in ("episodes", "groups", "robot_s", "online_s")}
+    log_periodic_evals(s.tracker, out["periodic_eval"])
+    totals = {k: out[k] for k in ("episodes", "groups", "robot_s", "online_s", "sim_wall_s", "periodic_eval")}
     versions = [v for h in out["history"] for v in h["policy_versions"]]
     return Outcome(out["policy"], out["history"], {**totals, "version": max(versions, default=0)},
                    max(versions, default=0))
@@ -221,29 +223,6 @@ def _run_none(s: Start) -> Outcome:
 MODES = {"concurrent": _run_concurrent, "sequential": _run_sequential, "none": _run_none}
 
 
-def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -> None:
-    """SPEC §6 rollout metrics from an episode history, per ``every_s`` of online time, against both clocks.
-
-    The same names and steps as launch.OnlineRun's live logging (step = online
-    seconds; ``robot_time/...`` step = cumulative robot seconds), so runs of any
-    mode plot on the same axes.
-    """
-    episodes = 0
-    for last, win in windows(history, every_s):
-        episodes += win.episodes
-        for k, v in {**win.rates(), EPISODES: episodes}.items():
-            tracker.metric(k, v, int(last["online_s"]))
-            tracker.metric(ROBOT_TIME + k, v, int(last["robot_total_s"]))
-    tracker.flush()
-
-
-def log_learner_history(tracker: Tracker, learner_history: list[dict]) -> None:
-    """Per-group learner metrics (step = group), the names launch.OnlineRun uses."""
-    for m in learner_history:
-        log_learner_group(tracker, m)
-    tracker.flush()
-
-
 def _finish(s: Start, o: Outcome) -> dict:
     """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
     cfg, run, t = s.cfg, s.run, s.tracker
@@ -253,6 +232,9 @@ def _finish(s: Start, o: Outcome) -> dict:
                                           progress=s.progress, make_env=Builder(cfg).env)
     # After the periodic evaluations' steps (online seconds), so the latest eval/ value is the final one.
     _log_eval(t, "eval/", result, int(o.totals.get("online_s", 0)) + 1)
+    if o.totals.get("sim_wall_s") is not None:  # the robot clock's wall, and the robot's share of it (issue 16)
+        t.metric("time/sim_wall_s", o.totals["sim_wall_s"], 0)
+        t.metric("time/robot_utilisation", robot_utilisation(o.totals["robot_s"], o.totals["sim_wall_s"]), 0)
     artefacts = [run / "eval.md", run / "summary.json"]
     if o.history:
         title = f"{s.task}: {cfg.variant} ({MODE_TITLES.get(cfg.mode, cfg.mode)})"
@@ -267,6 +249,7 @@ def _finish(s: Start, o: Outcome) -> dict:
                # (prompt, successes, trials): the five-task table is per prompt (the paper's Table II).
                "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
                "final_version": o.version, **o.totals,
+               "robot_utilisation": robot_utilisation(o.totals.get("robot_s", 0.0), o.totals.get("sim_wall_s")),
                "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
                "stage_seconds": [[name, seconds] for name, seconds in s.stages.times],
                "episodes_history": o.history}
