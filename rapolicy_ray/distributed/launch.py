@@ -95,7 +95,7 @@ class OnlineRun:
                 self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
         self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
-                                             self.before["robot_s"])
+                                            self.before["robot_s"])
 
     def trainer(self):
         from ray.train import FailureConfig, RunConfig, ScalingConfig
