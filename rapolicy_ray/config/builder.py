@@ -62,9 +62,7 @@ class Builder:
         ``env_changes`` set other ``EnvConfig`` fields (the value figure's shorter ``max_steps``)."""
         from ..workflows.evaluate import env_config
 
-        config = env_config(policy)
-        return resolve(self.cfg.factories.env, "factories.env")(task, config.replace(**env_changes) if env_changes
-                                                                 else config)
+        return resolve(self.cfg.factories.env, "factories.env")(task, env_config(policy).replace(**env_changes))
 
     def operator(self, env, seed: int = 0):
         """Who may take over ``env``: the factory given, else the simulated operator of ``cfg.operator``."""

@@ -42,6 +42,14 @@ class Evaluator:
                 "wall_s": time.perf_counter() - t0}
 
 
+def record(r: dict, robot_s: float, online_s: float, sim_wall_s: float | None, log=print) -> dict:
+    """An ``Evaluator.evaluate`` result with its clocks and Wilson interval, announced on the console (both modes)."""
+    lo, hi = wilson(r["successes"], r["trials"])
+    log(f"eval at robot {robot_s / 60:.1f} min (policy v{r['version']}, no exploration noise): "
+        f"{rate_text(r['successes'], r['trials'])}")
+    return {**r, "robot_s": robot_s, "sim_wall_s": sim_wall_s, "online_s": online_s, "ci_low": lo, "ci_high": hi}
+
+
 class PeriodicEvaluation:
     """The driver's side: start an evaluation when robot time crosses the next mark, log it when it is back."""
 
@@ -91,12 +99,8 @@ class PeriodicEvaluation:
         return self.results
 
     def _record(self, r: dict, robot_s: float, online_s: float) -> None:
-        lo, hi = wilson(r["successes"], r["trials"])
-        r = {**r, "robot_s": robot_s, "sim_wall_s": robot_s if self.paced else None, "online_s": online_s,
-             "ci_low": lo, "ci_high": hi}
+        r = record(r, robot_s, online_s, robot_s if self.paced else None, self.log)
         self.results.append(r)
-        self.log(f"eval at robot {robot_s / 60:.1f} min (policy v{r['version']}, no exploration noise): "
-                 f"{rate_text(r['successes'], r['trials'])}")
         if self.tracker is None:
             return
         log_on_clocks(self.tracker, eval_values(r), online_s, robot_s, r["sim_wall_s"])

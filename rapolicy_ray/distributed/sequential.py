@@ -18,10 +18,9 @@ from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import simulated_wall_s
 from ..core.spaces import PROPRIO_DIM
-from ..core.stats import rate_text, wilson
 from ..replay.schema import Dims
 from ..rollout.worker import RolloutWorker
-from .periodic_eval import Evaluator
+from .periodic_eval import Evaluator, record
 
 
 @dataclass(frozen=True)
@@ -118,11 +117,6 @@ class RoundEvaluation:
         if self.every_s is None or robot_s < self.next_s:
             return
         state = {k: v.detach().cpu().numpy() for k, v in policy.actor_state_dict().items()}  # as published
-        r = self.evaluator.evaluate(version, state)
-        lo, hi = wilson(r["successes"], r["trials"])
-        self.results.append({**r, "robot_s": robot_s, "sim_wall_s": wall_s, "online_s": online_s,
-                             "ci_low": lo, "ci_high": hi})
-        self.log(f"eval at robot {robot_s / 60:.1f} min (policy v{version}, no exploration noise): "
-                 f"{rate_text(r['successes'], r['trials'])}")
+        self.results.append(record(self.evaluator.evaluate(version, state), robot_s, online_s, wall_s, self.log))
         while self.next_s <= robot_s:
             self.next_s += self.every_s

@@ -232,9 +232,10 @@ def _finish(s: Start, o: Outcome) -> dict:
                                           progress=s.progress, make_env=Builder(cfg).env)
     # After the periodic evaluations' steps (online seconds), so the latest eval/ value is the final one.
     _log_eval(t, "eval/", result, int(o.totals.get("online_s", 0)) + 1)
-    if o.totals.get("sim_wall_s") is not None:  # the robot clock's wall, and the robot's share of it (issue 16)
+    utilisation = robot_utilisation(o.totals.get("robot_s", 0.0), o.totals.get("sim_wall_s"))
+    if utilisation is not None:  # the robot clock's wall, and the robot's share of it (issue 16)
         t.metric("time/sim_wall_s", o.totals["sim_wall_s"], 0)
-        t.metric("time/robot_utilisation", robot_utilisation(o.totals["robot_s"], o.totals["sim_wall_s"]), 0)
+        t.metric("time/robot_utilisation", utilisation, 0)
     artefacts = [run / "eval.md", run / "summary.json"]
     if o.history:
         title = f"{s.task}: {cfg.variant} ({MODE_TITLES.get(cfg.mode, cfg.mode)})"
@@ -249,7 +250,7 @@ def _finish(s: Start, o: Outcome) -> dict:
                # (prompt, successes, trials): the five-task table is per prompt (the paper's Table II).
                "sft_per_prompt": [list(r) for r in s.sft_eval.rows], "final_per_prompt": [list(r) for r in result.rows],
                "final_version": o.version, **o.totals,
-               "robot_utilisation": robot_utilisation(o.totals.get("robot_s", 0.0), o.totals.get("sim_wall_s")),
+               "robot_utilisation": utilisation,
                "policy_versions_used": sorted({v for h in o.history for v in h["policy_versions"]}),
                "stage_seconds": [[name, seconds] for name, seconds in s.stages.times],
                "episodes_history": o.history}
