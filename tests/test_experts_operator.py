@@ -239,3 +239,23 @@ def test_catch_release_takes_over_the_step_a_held_object_would_be_let_go(state_e
     else:
         assert op.reasons == ["dropped"]  # seen only after the fact
         assert not env.sim.grasped("banana")
+
+
+@pytest.mark.parametrize("task", ["plug-charger", "pick-banana"])
+def test_no_progress_takes_over_at_the_same_control_step_whatever_chunk_the_policy_acts_in(task, state_env):
+    """The operator judges progress once per task chunk (H steps): a one-step policy (HIL-SERL) is not taken
+    over H times sooner than a chunking one for sitting still."""
+    first = {}
+    env = state_env(task)
+    for h in (env.task.chunk_len, 1):
+        env.reset(seed=5)
+        op = SimulatedOperator(env, OperatorConfig(watch_risk=False), seed=5)
+        step = 0
+        while not op.reasons and step < 400:
+            r = execute_chunk(env, np.zeros((h, 5), np.float32), op)
+            step += r.n_steps
+            if r.terminated or r.truncated:
+                break
+        assert op.reasons[:1] == ["no progress"], (h, op.reasons)
+        first[h] = r.intervened.argmax() + step - r.n_steps  # the control step of the first take-over
+    assert first[1] == first[env.task.chunk_len], first

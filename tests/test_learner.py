@@ -54,8 +54,8 @@ def test_critic_values_and_advantage_weighting_move_the_actor_to_the_good_chunk(
         m = learner.update_group(bandit_batches(rng, 25, 64))
     feats = torch.tensor([[1.0, 0.0, 0.5, -0.5]])
     with torch.no_grad():
-        q_good = float(learner.critic.q_min(feats, torch.zeros(1, P), torch.from_numpy(GOOD)[None]))
-        q_bad = float(learner.critic.q_min(feats, torch.zeros(1, P), torch.from_numpy(BAD)[None]))
+        q_good = float(learner.critic.q_lower(feats, torch.zeros(1, P), torch.from_numpy(GOOD)[None]))
+        q_bad = float(learner.critic.q_lower(feats, torch.zeros(1, P), torch.from_numpy(BAD)[None]))
         v = float(learner.critic.v(feats, torch.zeros(1, P)))
     assert q_good > 8 and q_bad < 2, (q_good, q_bad)
     assert 5 < v < q_good  # the 0.7-expectile of a 50:50 mix of 10 and 0
@@ -91,7 +91,7 @@ def test_restandardise_fits_the_batches_and_leaves_actor_and_critic_functions_un
     rng = np.random.default_rng(3)
     probe = {k: torch.from_numpy(v[0, :16].astype(np.float32)) for k, v in varied_batches(rng, 1, 16, 0.2).items()}
     f, p, a, z = probe["features"], probe["proprio"], probe["actions"], probe["latents"]
-    before = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_min(f, p, a))
+    before = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_lower(f, p, a))
     batches = varied_batches(rng, 25, 64, scale=3.0)  # a much wider spread than the actor's statistics (0, 1)
     m = learner.restandardise(batches)
     rows = np.concatenate([batches["features"].reshape(-1, F), batches["proprio"].reshape(-1, P)], 1).astype(float)
@@ -99,7 +99,7 @@ def test_restandardise_fits_the_batches_and_leaves_actor_and_critic_functions_un
     assert np.allclose(learner.actor.obs_std.numpy(), rows.std(0, ddof=1), rtol=1e-3)
     for c in (learner.critic, learner.target):
         assert torch.equal(c.obs_mean, learner.actor.obs_mean) and torch.equal(c.obs_std, learner.actor.obs_std)
-    after = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_min(f, p, a))
+    after = (learner.actor.sample(f, p, z), learner.critic.v(f, p), learner.target.q_lower(f, p, a))
     for x, y in zip(before, after):
         assert torch.allclose(x, y, atol=1e-4), float((x - y).abs().max())
     assert m["learner/input_std_change"] > 2.0

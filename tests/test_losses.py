@@ -45,7 +45,7 @@ def test_q_loss_touches_only_q_side_of_the_critic(nets, batch):
     critic, target, actor = nets
     y = q_target(batch["r"], batch["d"], target.v(batch["s2"], batch["p2"]), CFG.chunk_discount(H))
     assert not y.requires_grad
-    q_loss(*critic.q(batch["s"], batch["p"], batch["a"]), y).backward()
+    q_loss(critic.q(batch["s"], batch["p"], batch["a"]), y).backward()
     assert all(has_grad(critic, "q1").values()) and all(has_grad(critic, "q2").values())
     assert all(has_grad(critic, "chunk").values()) and any(has_grad(critic, "backbone").values())
     assert not any(has_grad(critic, "v_head").values())
@@ -54,7 +54,7 @@ def test_q_loss_touches_only_q_side_of_the_critic(nets, batch):
 
 def test_v_loss_touches_only_v_side(nets, batch):
     critic, target, actor = nets
-    q_min = target.q_min(batch["s"], batch["p"], batch["a"])
+    q_min = target.q_lower(batch["s"], batch["p"], batch["a"])
     v_loss(q_min, critic.v(batch["s"], batch["p"]), CFG.expectile).backward()
     assert all(has_grad(critic, "v_head").values()) and any(has_grad(critic, "backbone").values())
     assert not any(has_grad(critic, "q1").values()) and not any(has_grad(critic, "chunk").values())
@@ -63,7 +63,7 @@ def test_v_loss_touches_only_v_side(nets, batch):
 
 def test_actor_loss_touches_only_the_actor_and_weights_carry_no_gradient(nets, batch):
     critic, target, actor = nets
-    w = advantage_weights(target.q_min(batch["s"], batch["p"], batch["a"]), critic.v(batch["s"], batch["p"]),
+    w = advantage_weights(target.q_lower(batch["s"], batch["p"], batch["a"]), critic.v(batch["s"], batch["p"]),
                           CFG.beta, CFG.weight_clip)
     assert not w.requires_grad and torch.all(w <= math.exp(CFG.weight_clip) + 1e-6)
     lp = gaussian_log_prob(batch["a"], actor.sample(batch["s"], batch["p"], batch["z"], 1), CFG.sigma)

@@ -17,6 +17,8 @@ from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weight
 from rapolicy_ray.method.flow_matching import flow_matching_loss
 from rapolicy_ray.policy.actor import FlowActor, flow_matching_prediction
 from rapolicy_ray.policy.config import ActorConfig
+from rapolicy_ray.policy.gaussian import GaussianActor
+from rapolicy_ray.objectives.weighted import Weighted
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims, Episode
 from rapolicy_ray.rollout.worker import RolloutWorker
@@ -35,8 +37,13 @@ def make_actor(seed=0):
 
 
 def learner_for(variant: str) -> Learner:
+    """The variant's learner on tiny networks; a baseline with a policy of its own (hil-serl) gets that actor."""
     cfg = apply_variant(TrainConfig(learner=LearnerConfig(**SMALL)), variant)
-    return Learner(make_actor(), F, P, cfg.learner, seed=0)
+    actor = make_actor()
+    if cfg.start_actor is not None:  # the test's chunks (H), the actor's kind
+        torch.manual_seed(0)
+        actor = GaussianActor(F, P, H, A, dataclasses.replace(cfg.start_actor, hidden=32, chunk_len=None))
+    return Learner(actor, F, P, cfg.learner, seed=0)
 
 
 def sample_like(rng, n, batch=B, demo=0.5):
@@ -136,7 +143,7 @@ def test_flow_matching_loss_without_weights_is_the_sft_loss_unchanged(batch):
 def test_flow_matching_actor_loss_touches_only_the_actor(nets, batch):
     critic, target, actor = nets
     f, p, a = batch["features"], batch["proprio"], batch["actions"]
-    w = advantage_weights(target.q_min(f, p, a), critic.v(f, p), CFG.beta, CFG.weight_clip)
+    w = advantage_weights(target.q_lower(f, p, a), critic.v(f, p), CFG.beta, CFG.weight_clip)
     a_hat = flow_matching_prediction(actor, f, p, a, torch.Generator().manual_seed(0))
     flow_matching_actor_loss(w, a_hat, a).backward()
     assert all(q.grad is not None and q.grad.abs().sum() > 0 for q in actor.parameters())
@@ -173,7 +180,7 @@ def test_predicted_action_target_carries_no_gradient(nets, batch):
     assert not y.requires_grad
     assert torch.allclose(y, q_target(b["chunk_return"], b["done"], q_next.detach(), CFG.chunk_discount(H)))
     assert torch.equal(y[b["done"] == 1], b["chunk_return"][b["done"] == 1])
-    q_loss(*critic.q(b["features"], b["proprio"], b["actions"]), y).backward()
+    q_loss(critic.q(b["features"], b["proprio"], b["actions"]), y).backward()
     assert all(q.grad is None for q in actor.parameters()) and all(q.grad is None for q in target.parameters())
     assert critic.v_head[0].weight.grad is None  # only the Q side learns from y_Q
 
@@ -239,7 +246,7 @@ def test_flow_matching_actor_uses_fresh_noise_not_the_stored_latent():
     loss, _ = learner.objective.loss(learner.models, b)
     # The same weighted squared error at the stored latent (tau = 0, x = z_t) is another number.
     with torch.no_grad():
-        w = advantage_weights(learner.target.q_min(b["features"], b["proprio"], b["actions"]),
+        w = advantage_weights(learner.target.q_lower(b["features"], b["proprio"], b["actions"]),
                               learner.critic.v(b["features"], b["proprio"]), CFG.beta, CFG.weight_clip)
         stored = flow_matching_actor_loss(w, learner.actor.sample(b["features"], b["proprio"], b["latents"], 1),
                                           b["actions"])
@@ -301,9 +308,11 @@ def test_each_variant_runs_update_groups_and_moves_what_it_trains(variant):
         assert all(np.isfinite(v) for v in m.values()), m
     assert changed(critic, learner.critic) == cfg.trains_critic == changed(target, learner.target)
     assert changed(actor, learner.actor) and m["learner/actor_updated"] == 1.0
-    assert set(m) >= ({"loss/q", "loss/v", "critic/v_mean", "actor/weight_mean"} if cfg.trains_critic else set())
-    # The critic's warm-up holds the actor for the first group; behaviour cloning has none.
-    assert "loss/actor" in m and learner.actor_steps == (2 if cfg.trains_critic else 3) * cfg.actor_updates
+    assert set(m) >= ({"loss/q", "loss/v", "critic/v_mean"} if cfg.trains_critic else set())
+    assert ("actor/weight_mean" in m) == isinstance(learner.objective, Weighted)
+    # The critic's warm-up holds the actor for the groups before it; behaviour cloning has none.
+    acting = sum(not cfg.trains_critic or g * cfg.critic_updates >= cfg.critic_warmup for g in (1, 2, 3))
+    assert "loss/actor" in m and learner.actor_steps == acting * cfg.actor_updates
 
 
 @pytest.mark.parametrize("variant", ["flow-matching-actor", "predicted-action-target", "hg-dagger"])
@@ -329,6 +338,10 @@ EXPECTED_CHANGES = {
     "hg-dagger": {"learner.actor_objective", "learner.critic_updates"},
     "sequential": {"mode"},
     "sft": {"mode"},
+    "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},
+    "hil-serl": {"learner.actor_objective", "learner.q_target", "learner.batch_size", "learner.critic_updates",
+                 "learner.actor_updates", "learner.critic_warmup", "rollout.sigma", "start_sft_steps", "offline_demos",
+                 "fastest_successes", *(f"start_actor.{f.name}" for f in dataclasses.fields(ActorConfig))},
 }
 
 
@@ -337,7 +350,7 @@ def test_each_variant_changes_only_its_own_fields_and_is_tagged():
     assert set(VARIANTS) == set(EXPECTED_CHANGES)
     for name, fields in EXPECTED_CHANGES.items():
         cfg = apply_variant(base, name)
-        diff = {k for k, v in cfg.flat().items() if base.flat()[k] != v}
+        diff = {k for k, v in cfg.flat().items() if base.flat().get(k) != v}
         assert diff == fields | ({"variant"} if name != "rapolicy" else set()), name
         assert cfg.variant == name and apply_variant(cfg, name) == cfg
         assert dataclasses.replace(cfg.learner) == cfg.learner  # still a valid LearnerConfig
@@ -363,7 +376,7 @@ def test_stored_latent_actor_loss_is_still_eq_7(batch):
     learner = learner_for("rapolicy")
     b = batch
     with torch.no_grad():
-        w = advantage_weights(learner.target.q_min(b["features"], b["proprio"], b["actions"]),
+        w = advantage_weights(learner.target.q_lower(b["features"], b["proprio"], b["actions"]),
                               learner.critic.v(b["features"], b["proprio"]), CFG.beta, CFG.weight_clip)
     ref = actor_loss(w, gaussian_log_prob(b["actions"], learner.actor.sample(b["features"], b["proprio"],
                                                                              b["latents"], 1), CFG.sigma))

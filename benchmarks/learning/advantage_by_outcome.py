@@ -66,7 +66,7 @@ def by_outcome(learner: Learner, buf: ReplayBuffer) -> dict:
     rows = np.flatnonzero(own)
     b = learner.prepare(to_torch({k: v[rows] for k, v in cols.items()}))
     with torch.no_grad():
-        q, v = learner.target.q_min(b["features"], b["proprio"], b["actions"]), learner.critic.v(b["features"], b["proprio"])
+        q, v = learner.target.q_lower(b["features"], b["proprio"], b["actions"]), learner.critic.v(b["features"], b["proprio"])
     lc = learner.config.losses
     adv, w = (q - v).numpy(), advantage_weights(q, v, lc.beta, lc.weight_clip).numpy()
     summon = nxt_inter[rows]

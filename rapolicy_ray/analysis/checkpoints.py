@@ -50,8 +50,9 @@ def load_state(pt: Path) -> dict:
 
 def critic_config(critic_state: dict) -> CriticConfig:
     """The sizes a critic state dict was built with, read off its tensor shapes."""
+    heads = {k.split(".")[0] for k in critic_state if k.split(".")[0][1:].isdigit() and k.startswith("q")}
     return CriticConfig(hidden=int(critic_state["backbone.0.weight"].shape[0]),
-                        chunk_hidden=int(critic_state["chunk.weight_hh_l0"].shape[1]))
+                        chunk_hidden=int(critic_state["chunk.weight_hh_l0"].shape[1]), ensemble=len(heads))
 
 
 def load_critic(state: dict, pt: Path, policy: Policy, policy_dir: Path) -> Critic:

@@ -31,7 +31,7 @@ from ..config.train_config import TrainConfig
 from ..envs import ManipulationEnv, resolve_task
 from ..envs.chunking import execute_chunk
 from ..method.critic import Critic
-from ..policy.policy import Policy
+from ..policy.policy import Policy, evaluation_latent, expected_chunk_len
 from ..workflows.evaluate import EVAL_SEED
 from .checkpoints import Loaded, load
 from .disturbance import Disturbance, DisturbanceEvent, disturb
@@ -92,7 +92,7 @@ def rollout_values(policy: Policy, critic: Critic, env: ManipulationEnv, seed: i
         stamps.append(step)
         feats.append(f[0])
         props.append(p[0])
-        z = rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)
+        z = evaluation_latent(policy, rng)
         r = execute_chunk(env, np.clip(policy.sample(f, p, z[None], steps)[0], -1, 1))
         obs, info, step = r.obs, r.info, r.info["step"]
         if r.terminated or r.truncated:
@@ -116,7 +116,7 @@ def value_rollouts(loaded: Loaded, task: str, n: int, seed: int = EVAL_SEED, dis
         if disturbance is not None and not isinstance(env, ManipulationEnv):
             raise ValueError(f"--disturb knocks the object away in the simulation; the robot of "
                              f"{builder.cfg.factories.env} is {type(env).__name__}: drop --disturb")
-        if env.task.chunk_len != policy.chunk_len:
+        if expected_chunk_len(policy, env.task.chunk_len) != policy.chunk_len:
             raise ValueError(f"policy {loaded.policy_dir} makes chunks of {policy.chunk_len} steps, task {task!r} "
                              f"uses H = {env.task.chunk_len}; pass --policy trained on {task!r}")
         out = []

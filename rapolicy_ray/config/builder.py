@@ -79,7 +79,8 @@ class Builder:
         from ..replay.buffer import ReplayBuffer
 
         c = self.cfg
-        return ReplayBuffer(dims, directory, shard_rows=c.shard_rows, capacity=c.replay_capacity, seed=c.seed)
+        return ReplayBuffer(dims, directory, shard_rows=c.shard_rows, capacity=c.replay_capacity,
+                            top_k=c.fastest_successes, seed=c.seed)
 
     def learner(self, policy, device=None):
         """A Learner of ``policy``'s actor (what the VLAPolicy exposes to online learning)."""

@@ -10,6 +10,8 @@ from ..experts.operator import OperatorConfig
 from ..learner.learner import LearnerConfig
 from ..method.critic import CriticConfig
 from ..method.losses import LossConfig
+from ..policy.config import ActorConfig, Preset
+from ..policy.config import preset as policy_preset
 from ..rollout.worker import RolloutConfig
 from ..workflows.evaluate import PeriodicEval
 from .builder import Factories
@@ -93,6 +95,12 @@ class TrainConfig:
     sft_demos: int | None = None
     #: Initialise the replay with the SFT start's demonstrations (the five-task setting does; SPEC §2).
     offline_demos: bool = False
+    #: The actor of a start made here, instead of the preset's flow actor (None: the preset's; HIL-SERL: Gaussian).
+    start_actor: ActorConfig | None = None
+    #: SFT steps of a start made here (None: the preset's; 0: a fresh actor, inputs standardised on the demos).
+    start_sft_steps: int | None = None
+    #: Fastest successful episodes the demo buffer keeps beside the interventions (SPEC §2: 20; HIL-SERL: 0).
+    fastest_successes: int = 20
     #: Seed of rollout episodes (episode k of robot r uses seed + 1000 r + k).
     seed: int = 0
     #: Seconds between progress lines and MLflow flushes.
@@ -123,6 +131,9 @@ class TrainConfig:
         bad = [f"{n}={v}" for n, v in positive if not v > 0]
         if bad:
             raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")
+        if self.fastest_successes < 0 or (self.start_sft_steps is not None and self.start_sft_steps < 0):
+            raise ValueError(f"TrainConfig.fastest_successes ({self.fastest_successes}) and start_sft_steps "
+                             f"({self.start_sft_steps}) must be >= 0")
         if self.learner_slowdown_s < 0:
             raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
         if self.learner.batch_size % self.learner_workers:
@@ -140,6 +151,16 @@ class TrainConfig:
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
+
+    def start_preset(self) -> Preset:
+        """The policy preset a start made here is built with: ``policy_preset``, its actor and SFT steps
+        replaced by ``start_actor`` and ``start_sft_steps`` where set (a baseline's own policy)."""
+        p = policy_preset(self.policy_preset)
+        if self.start_actor is not None:
+            p = dataclasses.replace(p, policy=dataclasses.replace(p.policy, actor=self.start_actor))
+        if self.start_sft_steps is not None:
+            p = dataclasses.replace(p, sft=dataclasses.replace(p.sft, steps=self.start_sft_steps))
+        return p
 
     def flat(self) -> dict[str, str]:
         """Every field as a flat ``a.b.c -> str`` dict (MLflow params)."""

@@ -5,8 +5,10 @@ config fields only (``LearnerConfig.actor_objective`` / ``q_target`` /
 ``flow_steps``, ``RolloutConfig.flow_steps``, ``TrainConfig.mode``); the
 learner, rollout and losses read those fields, so no variant has code of its
 own. ``apply_variant`` also records the name in ``TrainConfig.variant`` (the
-MLflow tag). The published baselines (hil-serl, expo-ft, aloe) are not here:
-they are other algorithms, not edits of this one (docs/BASELINES.md).
+MLflow tag). The published baselines (``baselines.py``: aloe; hil-serl and
+expo-ft to come) are other algorithms, not edits of this one, and may change
+several fields; ``VARIANTS`` lists them too, so every command picks them by
+name (docs/BASELINES.md).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from ..core.choices import pick
+from .baselines import BASELINES
 from .train_config import TrainConfig
 
 Variant = Callable[[TrainConfig], TrainConfig]
@@ -71,6 +74,7 @@ VARIANTS: dict[str, Variant] = {
     "hg-dagger": hg_dagger,
     "sequential": sequential,
     "sft": sft,
+    **BASELINES,
 }
 
 

@@ -69,7 +69,8 @@ class OnlineRun:
         self.replay = replay_cls.options(
             name=names.replay, max_restarts=cfg.replay_max_restarts,
             max_task_retries=-1 if cfg.replay_max_restarts else 0,
-        ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume)
+        ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume,
+                 cfg.fastest_successes)
         first = {}
         if self.resume:
             self.before.update(read_progress(self.run_dir))

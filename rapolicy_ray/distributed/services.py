@@ -57,12 +57,13 @@ def restarted_actor() -> bool:
 
 class ReplayService:
     def __init__(self, dims: Dims, directory, shard_rows: int, capacity: int | None, seed: int = 0,
-                 recover: bool = False):
+                 recover: bool = False, top_k: int = 20):
+        kwargs = {"shard_rows": shard_rows, "capacity": capacity, "top_k": top_k, "seed": seed}
         # Restarted by Ray (max_restarts) after a crash: what it held is in the shards on disk.
         if recover or restarted_actor():
-            self.buffer = ReplayBuffer.recover(directory, dims, shard_rows=shard_rows, capacity=capacity, seed=seed)
+            self.buffer = ReplayBuffer.recover(directory, dims, **kwargs)
         else:
-            self.buffer = ReplayBuffer(dims, directory, shard_rows=shard_rows, capacity=capacity, seed=seed)
+            self.buffer = ReplayBuffer(dims, directory, **kwargs)
 
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)

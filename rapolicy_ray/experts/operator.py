@@ -2,7 +2,7 @@
 
 It takes over when the robot is about to fail (the expert's ``risk``: object
 dropped or knocked away, plug misaligned near the socket, eraser lifted off
-the board) or has made no progress for ``patience`` decisions, acts for
+the board) or has made no progress for ``patience`` task chunks, acts for
 ``takeover_steps`` control steps or until the sub-goal is reached (the
 watched progress moves to the next stage), then hands back. Every decision it
 makes is a function of the world and its seed, so runs are repeatable.
@@ -37,7 +37,8 @@ class OperatorConfig:
 
     #: False: the operator never intervenes.
     enabled: bool = True
-    #: Decisions (action chunks) without progress before taking over (K).
+    #: Checks without progress before taking over (K); a check every H control steps of the task (its chunk),
+    #: whatever chunk the policy acts in (a single-step policy meets the same operator in time).
     patience: int = 4
     #: Gain in watched progress that counts as progress.
     min_progress: float = 0.05
@@ -160,6 +161,8 @@ class SimulatedOperator:
         self.cooldown = 0
         self.why = ""
         self.gain = 1.0
+        self.steps = 0           # control steps the operator has seen this episode
+        self.checked_at = None   # self.steps at the last progress check
 
     def _may_take_over(self) -> bool:
         limit = self.config.max_takeovers
@@ -175,6 +178,11 @@ class SimulatedOperator:
             if self.expert.danger_persists(self.unseen):
                 self.pending = (self.config.reaction_steps, self.unseen)
             self.unseen = ""
+        # Progress is judged once per task chunk (H steps), not per decision: a decision every step would
+        # otherwise run out of patience in 4 steps instead of 4 H.
+        if self.checked_at is not None and self.steps - self.checked_at < self.env.task.chunk_len:
+            return
+        self.checked_at = self.steps
         progress = self.expert.observed_progress()
         if progress > self.best + self.config.min_progress:
             self.best, self.stale = progress, 0
@@ -186,6 +194,7 @@ class SimulatedOperator:
     def act(self, proposed: np.ndarray) -> tuple[np.ndarray, bool]:
         if not self.config.enabled:
             return proposed, False
+        self.steps += 1
         if not self.active:
             self.memory["proposed_gripper"] = float(proposed[-1])  # what the robot is about to do (catch_release)
             self._watch()

@@ -151,10 +151,10 @@ class Learner:
         cfg = self.config.losses
         y = self.critic_target(self.models, b)
         with torch.no_grad():
-            q_min_t = self.target.q_min(b["features"], b["proprio"], b["actions"])
-        q1, q2 = self.critic.q(b["features"], b["proprio"], b["actions"])
+            q_min_t = self.target.q_lower(b["features"], b["proprio"], b["actions"])
+        qs = self.critic.q(b["features"], b["proprio"], b["actions"])
         v = self.critic.v(b["features"], b["proprio"])
-        lq, lv = q_loss(q1, q2, y), v_loss(q_min_t, v, cfg.expectile)
+        lq, lv = q_loss(qs, y), v_loss(q_min_t, v, cfg.expectile)
         self.opt_critic.zero_grad(set_to_none=True)
         (lq + lv).backward()
         allreduce_mean_(list(self.critic.parameters()))
@@ -162,7 +162,7 @@ class Learner:
         ema_update(self.target, self.critic, cfg.ema)
         self.critic_steps += 1
         return {"loss/q": float(lq.detach()), "loss/v": float(lv.detach()), "critic/v_mean": float(v.detach().mean()),
-                "critic/q_mean": float(q1.detach().mean())}
+                "critic/q_mean": float(qs[0].detach().mean())}
 
     def actor_step(self, b: dict[str, torch.Tensor]) -> dict[str, float] | None:
         """One actor update; None (no update) when no rank's batch has a row the objective learns from."""

@@ -1,4 +1,7 @@
-"""The chunk-level critic (SPEC §3): shared state backbone, GRU over the chunk, V head, twin Q heads.
+"""The chunk-level critic (SPEC §3): shared state backbone, GRU over the chunk, V head, an ensemble of Q heads.
+
+The method has two Q heads and reads their minimum (eqs. 3, 5); ALOE's conservative ensemble (docs/BASELINES.md)
+has K heads and reads mean - k std, which for two heads is the minimum again (mean - |q1 - q2| / 2).
 
 Targets V' and Q' are an EMA copy of the whole critic (backbone included),
 updated after every critic step by ``losses.ema_update``.
@@ -12,7 +15,11 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from ..core.choices import unknown
 from ..policy.actor import refit_input_layer, standardise
+
+#: Valid ``CriticConfig.aggregate`` values.
+AGGREGATES = ("min", "mean-minus-std")
 
 
 @dataclass(frozen=True)
@@ -23,6 +30,18 @@ class CriticConfig:
     hidden: int = 256
     #: Hidden size of the GRU over the action chunk.
     chunk_hidden: int = 128
+    #: Q heads (2: the method's twin critics).
+    ensemble: int = 2
+    #: How the heads' estimates become one lower estimate: "min" (the method) or "mean-minus-std" (ALOE).
+    aggregate: str = "min"
+    #: k of "mean-minus-std": mean_i Q_i - k std_i Q_i (population std; with two heads and k = 1, the minimum).
+    aggregate_k: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.ensemble < 2:
+            raise ValueError(f"CriticConfig.ensemble must be >= 2 (a lower estimate needs two heads), got {self.ensemble}")
+        if self.aggregate not in AGGREGATES:
+            raise unknown("critic aggregate", self.aggregate, AGGREGATES)
 
 
 def mlp(i: int, h: int, o: int) -> nn.Sequential:
@@ -40,9 +59,12 @@ class Critic(nn.Module):
         self.backbone = nn.Sequential(nn.Linear(feature_dim + proprio_dim, h),
                                       nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU())
         self.chunk = nn.GRU(action_dim, config.chunk_hidden, batch_first=True)
+        self.config = config
         self.v_head = mlp(h, h, 1)
-        self.q1 = mlp(h + config.chunk_hidden, h, 1)
-        self.q2 = mlp(h + config.chunk_hidden, h, 1)
+        # Heads named q1, q2, ... (attributes, not a ModuleList): the method's checkpoints keep their keys.
+        self.heads = [f"q{i + 1}" for i in range(config.ensemble)]
+        for name in self.heads:
+            setattr(self, name, mlp(h + config.chunk_hidden, h, 1))
 
     def state(self, features: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
         return self.backbone(standardise(torch.cat([features, proprio], dim=1), self.obs_mean, self.obs_std,
@@ -62,21 +84,24 @@ class Critic(nn.Module):
         """V(s): (B,)."""
         return self.v_head(self.state(features, proprio)).squeeze(1)
 
-    def q(self, features, proprio, chunk) -> tuple[torch.Tensor, torch.Tensor]:
-        """Q_1(s, a), Q_2(s, a) for chunks (B, H, A): two (B,) tensors."""
+    def q(self, features, proprio, chunk) -> tuple[torch.Tensor, ...]:
+        """Q_i(s, a) of every head for chunks (B, H, A): ``ensemble`` (B,) tensors."""
         _, h = self.chunk(chunk)
         x = torch.cat([self.state(features, proprio), h[-1]], dim=1)
-        return self.q1(x).squeeze(1), self.q2(x).squeeze(1)
+        return tuple(getattr(self, name)(x).squeeze(1) for name in self.heads)
 
-    def q_min(self, features, proprio, chunk) -> torch.Tensor:
-        q1, q2 = self.q(features, proprio, chunk)
-        return torch.minimum(q1, q2)
+    def q_lower(self, features, proprio, chunk) -> torch.Tensor:
+        """The ensemble's lower estimate (B,): min_i Q_i (eqs. 3, 5), or mean - k std (ALOE)."""
+        qs = torch.stack(self.q(features, proprio, chunk))
+        if self.config.aggregate == "min":
+            return qs.min(0).values
+        return qs.mean(0) - self.config.aggregate_k * qs.std(0, unbiased=False)
 
     def v_parameters(self):
         return self.v_head.parameters()
 
     def q_parameters(self):
-        return [*self.chunk.parameters(), *self.q1.parameters(), *self.q2.parameters()]
+        return [*self.chunk.parameters(), *(p for name in self.heads for p in getattr(self, name).parameters())]
 
 
 def make_target(critic: Critic) -> Critic:

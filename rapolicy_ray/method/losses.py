@@ -9,12 +9,14 @@ check that only the intended parameters receive gradients.
 The comparison variants of SPEC §5 (the paper's ablations) add three:
 ``predicted_action_q_target`` (predicted-action bootstrapping),
 ``flow_matching_actor_loss`` (ALOE-style advantage-weighted flow matching) and
-``bc_loss`` (HG-DAgger behaviour cloning).
+``bc_loss`` (HG-DAgger behaviour cloning); the published baselines (docs/BASELINES.md) two more,
+``sac_actor_loss`` and ``sac_temperature_loss`` (HIL-SERL's soft actor-critic).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -61,10 +63,10 @@ def q_target(chunk_return: torch.Tensor, done: torch.Tensor, v_next_target: torc
     return (chunk_return + (1.0 - done) * chunk_discount * v_next_target).detach()
 
 
-def q_loss(q1: torch.Tensor, q2: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """Eq. (2): L_Q = 1/2 * sum_i E[(Q_i(s_t, a_t^b) - y_Q)^2]."""
+def q_loss(qs: Sequence[torch.Tensor], y: torch.Tensor) -> torch.Tensor:
+    """Eq. (2): L_Q = 1/2 * sum_i E[(Q_i(s_t, a_t^b) - y_Q)^2] for the two heads; 1/K sum_i for K heads."""
     y = y.detach()
-    return 0.5 * (((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean())
+    return sum(((q - y) ** 2).mean() for q in qs) / len(qs)
 
 
 def v_loss(q_min_target: torch.Tensor, v: torch.Tensor, expectile: float) -> torch.Tensor:
@@ -155,6 +157,23 @@ def bc_loss(predicted_clean: torch.Tensor, behaviour_chunk: torch.Tensor, is_dem
     """
     rows = is_demo.detach().float()
     return (rows * chunk_sq_error(predicted_clean, behaviour_chunk, mask)).sum() / rows.sum().clamp(min=1.0)
+
+
+def sac_actor_loss(alpha: torch.Tensor, log_prob: torch.Tensor, q_policy: torch.Tensor) -> torch.Tensor:
+    """HIL-SERL's actor loss (SAC): L_pi = E[alpha log pi(a|s) - mean_i Q_i(s, a)], a ~ pi(.|s) reparameterised.
+
+    ``q_policy`` is the ensemble MEAN at the policy's own action (HIL-SERL's actor; its target takes the min);
+    alpha is detached: the temperature has its own loss.
+    """
+    return (alpha.detach() * log_prob - q_policy).mean()
+
+
+def sac_temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:
+    """SAC's temperature loss: L_alpha = alpha (H(pi) - H_bar) = -alpha E[log pi(a|s) + H_bar], log pi detached.
+
+    Gradient descent raises alpha while the policy's entropy is below ``target_entropy`` (HIL-SERL: -dim / 2).
+    """
+    return -(log_alpha.exp() * (log_prob.detach() + target_entropy)).mean()
 
 
 @torch.no_grad()

@@ -48,7 +48,7 @@ class PredictedAction:
             z = torch.randn(b["actions"].shape, generator=m.generator, dtype=b["actions"].dtype).to(m.device)
             # The noise-free chunk the policy would execute at s_{t+1} (rollout clips to the action box).
             a_next = self.frozen_actor.sample(nf, np_, z, m.flow_steps).clamp(-1.0, 1.0)
-            return predicted_action_q_target(b["chunk_return"], b["done"], m.target.q_min(nf, np_, a_next),
+            return predicted_action_q_target(b["chunk_return"], b["done"], m.target.q_lower(nf, np_, a_next),
                                              m.discount)
 
     def policy_updated(self, actor: FlowActor) -> None:

@@ -12,11 +12,15 @@ from .base import Batch, Models
 BOOKKEEPING = ("is_demo", "intervened", "success", "step", "length")
 
 
-def weights_and_instruments(m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
-    """Detached w (B,) from min_i Q'_i(s, a^b) - V(s), with the critic's and the weights' instruments."""
+def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None = None
+                            ) -> tuple[torch.Tensor, dict[str, float]]:
+    """Detached w (B,) from min_i Q'_i(s, a^b) - V(s), with the critic's and the weights' instruments.
+
+    ``baseline`` (B,) replaces V(s) (ALOE: the current policy's value); the instruments then judge it."""
     f, p, a = b["features"], b["proprio"], b["actions"]
     with torch.no_grad():
-        q_min, v = m.target.q_min(f, p, a), m.critic.v(f, p)
+        q_min = m.target.q_lower(f, p, a)
+        v = m.critic.v(f, p) if baseline is None else baseline
         w = advantage_weights(q_min, v, m.losses.beta, m.losses.weight_clip)
     metrics = {"actor/weight_mean": float(w.mean())}
     if all(k in b for k in BOOKKEEPING):

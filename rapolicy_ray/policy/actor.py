@@ -60,6 +60,14 @@ def refit_input_layer(layer: nn.Linear, mean: torch.Tensor, std: torch.Tensor, n
     std.copy_(new_std)
 
 
+@torch.no_grad()
+def fit_input_statistics(actor: nn.Module, features: torch.Tensor, proprio: torch.Tensor) -> None:
+    """An actor's ``obs_mean``/``obs_std`` from these observations, the std floored (``input_std_floor``)."""
+    obs = torch.cat([features, proprio], dim=1)
+    actor.obs_mean.copy_(obs.mean(0))
+    actor.obs_std.copy_(obs.std(0).clamp(min=actor.config.input_std_floor))
+
+
 class ResidualBlock(nn.Module):
     def __init__(self, width: int):
         super().__init__()
@@ -71,6 +79,9 @@ class ResidualBlock(nn.Module):
 
 class FlowActor(nn.Module):
     """Velocity field v_theta(x_tau, tau | features, proprio) over (H, A) action chunks."""
+
+    #: Evaluation draws z ~ N(0, I) unscaled: F(s, z) at a random z is the policy's own (noise-free) chunk.
+    eval_latent_scale = 1.0
 
     def __init__(self, feature_dim: int, proprio_dim: int, chunk_len: int, action_dim: int, config: ActorConfig):
         super().__init__()
@@ -116,12 +127,9 @@ class FlowActor(nn.Module):
         """Standardise by new statistics (floored), the function unchanged inside the clip (``refit_input_layer``)."""
         refit_input_layer(self.cond[0], self.obs_mean, self.obs_std, mean, std.clamp(min=self.config.input_std_floor))
 
-    @torch.no_grad()
     def set_normalization(self, features: torch.Tensor, proprio: torch.Tensor) -> None:
         """Standardise inputs by the statistics of these (training) observations."""
-        obs = torch.cat([features, proprio], dim=1)
-        self.obs_mean.copy_(obs.mean(0))
-        self.obs_std.copy_(obs.std(0).clamp(min=self.config.input_std_floor))
+        fit_input_statistics(self, features, proprio)
 
 
 def flow_path(actions: torch.Tensor, steps: int, generator: torch.Generator | None = None,

@@ -42,9 +42,13 @@ class EncoderConfig:
         return tuple(self.strides) if self.strides is not None else (2,) * len(self.channels)
 
 
+#: Valid ``ActorConfig.kind`` values.
+ACTOR_KINDS = ("flow", "gaussian")
+
+
 @dataclass(frozen=True)
 class ActorConfig:
-    """The flow-matching action expert F_theta(s, z)."""
+    """The action expert: the flow-matching F_theta(s, z), or a baseline's Gaussian head."""
 
     #: Hidden width of the velocity MLP.
     hidden: int = 512
@@ -58,6 +62,20 @@ class ActorConfig:
     input_std_floor: float = 0.01
     #: Standardised inputs are clipped to +-this: online states beyond the demos' range stay in range.
     input_clip: float = 5.0
+    #: "flow": the one-step flow actor F(s, z) (the method); "gaussian": a tanh-Gaussian (HIL-SERL's SAC policy).
+    kind: str = "flow"
+    #: Steps per chunk (None: the task's H; 1: single actions at the control rate, as HIL-SERL acts).
+    chunk_len: int | None = None
+    #: Initial SAC temperature alpha of a "gaussian" actor (HIL-SERL: 0.01).
+    init_temperature: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.kind not in ACTOR_KINDS:
+            raise unknown("actor kind", self.kind, ACTOR_KINDS)
+        if self.chunk_len is not None and self.chunk_len < 1:
+            raise ValueError(f"ActorConfig.chunk_len must be >= 1 or None (the task's H), got {self.chunk_len}")
+        if not self.init_temperature > 0:
+            raise ValueError(f"ActorConfig.init_temperature must be > 0, got {self.init_temperature}")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from safetensors.torch import load_file, save_file
 
 from ..core.spaces import ACTION_DIM, PROPRIO_DIM
 from .actor import FlowActor
+from .gaussian import GaussianActor
 from .config import PolicyConfig
 from .encoder import StateEncoder, VisionLanguageEncoder, freeze
 from .language import PromptBank
@@ -83,7 +84,9 @@ class Policy:
         torch.manual_seed(seed)
         if encoder is None:
             encoder = StateEncoder(state_dim) if config.encoder.kind == "state" else VisionLanguageEncoder(config.encoder)
-        actor = FlowActor(encoder.feature_dim, PROPRIO_DIM, chunk_len, ACTION_DIM, config.actor)
+        actor_class = GaussianActor if config.actor.kind == "gaussian" else FlowActor
+        actor = actor_class(encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM,
+                            config.actor)
         return cls(encoder, actor, task, config, state_dim)
 
     # -- the VLAPolicy interface --------------------------------------------
@@ -201,3 +204,19 @@ def check_and_load(module: torch.nn.Module, tensors: dict[str, torch.Tensor], pa
         raise ValueError(f"checkpoint {path} does not match the config ({' | '.join(parts)}); "
                          "load it with the config it was trained with")
     module.load_state_dict(tensors)
+
+
+def expected_chunk_len(policy, task_chunk_len: int) -> int:
+    """The chunk length ``policy`` must make on a task of H = ``task_chunk_len``: H, unless its actor chose its own
+    (``ActorConfig.chunk_len``: HIL-SERL acts one step at a time on any task)."""
+    actor = getattr(getattr(policy, "config", None), "actor", None)
+    return getattr(actor, "chunk_len", None) or task_chunk_len
+
+
+def evaluation_latent(policy, rng: np.random.Generator) -> np.ndarray:
+    """z of a noise-free evaluation decision, (H, A): N(0, I) draws (the flow policy's own sample), scaled by the
+    actor's ``eval_latent_scale`` (0 for a Gaussian policy: its mean action, as HIL-SERL evaluates)."""
+    z = rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)
+    scale = getattr(getattr(policy, "actor", None), "eval_latent_scale", 1.0)
+    return z if scale == 1.0 else (z * np.float32(scale))
+

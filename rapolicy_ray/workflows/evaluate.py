@@ -11,7 +11,7 @@ from ..core.stats import rate_text
 from ..envs import EnvConfig
 from ..envs import make_env as make_sim
 from ..envs.chunking import execute_chunk
-from ..policy.policy import VLAPolicy
+from ..policy.policy import VLAPolicy, evaluation_latent, expected_chunk_len
 
 #: Evaluation reset seeds start here: apart from demo (0..) and corpus (100000..) seeds.
 EVAL_SEED = 1_000_000
@@ -65,7 +65,7 @@ def evaluate(policy: VLAPolicy, task: str, trials: int, *, seed: int = EVAL_SEED
     if trials <= 0:
         raise ValueError(f"--trials must be positive, got {trials}")
     env = (make_env or sim_env)(task, policy)
-    if env.task.chunk_len != policy.chunk_len:
+    if expected_chunk_len(policy, env.task.chunk_len) != policy.chunk_len:
         raise ValueError(f"policy makes chunks of {policy.chunk_len} steps, task {task!r} uses H = "
                          f"{env.task.chunk_len}; use a checkpoint trained on {task!r}")
     result = EvalResult(env.task.name)
@@ -78,7 +78,7 @@ def evaluate(policy: VLAPolicy, task: str, trials: int, *, seed: int = EVAL_SEED
                 rng = np.random.default_rng(s)
                 obs, _ = env.reset(seed=s, options={"prompt": p})
                 while True:
-                    z = rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)
+                    z = evaluation_latent(policy, rng)
                     r = execute_chunk(env, np.clip(policy.act(obs, z, steps), -1, 1))
                     obs = r.obs
                     if r.terminated or r.truncated:

@@ -72,6 +72,12 @@ def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool
     gen = torch.Generator().manual_seed(cfg.seed)
     feats, prop, acts = (torch.from_numpy(x) for x in (data.features, data.proprio, data.actions))
     policy.actor.set_normalization(feats, prop)
+    if cfg.steps == 0:  # a start from scratch (HIL-SERL): the demos only set the input statistics
+        return []
+    if not hasattr(policy.actor, "predict_chunk"):
+        raise ValueError(f"SFT fits a flow actor by flow matching; this policy's actor is "
+                         f"{type(policy.actor).__name__}, which starts from scratch: set SFT steps to 0 "
+                         "(TrainConfig.start_sft_steps=0, as --variant hil-serl does)")
     opt = torch.optim.AdamW(policy.trainable_parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     policy.actor.train()

@@ -103,7 +103,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
     with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
         result = evaluate(policy, task, trials, progress=progress, make_env=make_env)
     summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
-               "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1],
+               "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1] if losses else None,
                "eval": {"trials": result.trials, "successes": result.successes, "rows": result.rows}}
     (run / "sft.json").write_text(json.dumps(summary, indent=2))
     return ckpt, result
