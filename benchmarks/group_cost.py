@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-DEFAULT = "rapolicy,flow-matching-actor,hg-dagger,predicted-action-target,aloe,hil-serl"
+DEFAULT = "rapolicy,flow-matching-actor,hg-dagger,predicted-action-target,aloe,hil-serl,expo-ft"
 
 
 def batches(rng, n: int, batch: int, f: int, p: int, h: int, a: int) -> dict[str, np.ndarray]:
@@ -53,11 +53,15 @@ def learner_of(variant: str, task: str, preset: str):
     from rapolicy_ray.config.train_config import train_preset
     from rapolicy_ray.config.variants import apply_variant
     from rapolicy_ray.envs import PROPRIO_DIM, TASKS
+    from rapolicy_ray.experiment.start import wrapped_config
     from rapolicy_ray.policy.policy import Policy
 
     cfg = apply_variant(train_preset(preset).replace(task=task), variant)
     probe = TASKS[task]()
-    policy = Policy.build(task, probe.chunk_len, cfg.start_preset().policy, state_dim=probe.state_dim)
+    config = cfg.start_preset().policy
+    if cfg.start_actor is not None and cfg.start_actor.wraps_flow_base:  # expo-ft: edit and selector around it
+        config = wrapped_config(cfg, config)
+    policy = Policy.build(task, probe.chunk_len, config, state_dim=probe.state_dim)
     torch.manual_seed(0)
     learner = Builder(cfg).learner(policy)
     learner.critic_steps = cfg.learner.critic_warmup  # time the steady state: critic and actor steps

@@ -52,3 +52,16 @@ def test_aloe_runs_its_five_head_critic_and_weighs_against_the_policys_value(ray
     state = torch.load(sorted((tmp_path / "run" / "ray_results").rglob("learner.pt"))[-1], weights_only=True)
     assert {k.split(".")[0] for k in state["critic"] if k[0] == "q" and k[1].isdigit()} == {f"q{i}" for i in range(1, 6)}
     assert history(tmp_path, s, "critic/policy_value_mean")  # the advantage's baseline is V^pi, logged
+
+
+def test_expo_ft_wraps_the_sft_policy_and_publishes_its_selector(ray_local, tmp_path):
+    cfg = short("expo-ft")
+    s = train(cfg, tmp_path / "run", experiment="baselines", progress=False, log=lambda *a: None)
+    assert s["groups"] == 6 and s["episodes"] > 0
+    start, final = Policy.load(tmp_path / "run" / "start" / "policy"), Policy.load(s["final_policy"])
+    sft = Policy.load(tmp_path / "run" / "sft" / "policy")
+    f, p, z = torch.randn(2, sft.feature_dim), torch.randn(2, 11), torch.randn(2, sft.chunk_len, sft.action_dim)
+    assert torch.equal(start.actor.base.sample(f, p, z), sft.actor.sample(f, p, z))  # the SFT policy is its base
+    moved = [not torch.equal(a, b) for a, b in zip(start.actor.selector.parameters(), final.actor.selector.parameters())]
+    assert all(moved)  # the published selector is the learner's critic, not the start's random one
+    assert history(tmp_path, s, "actor/edit_q")

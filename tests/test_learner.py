@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from rapolicy_ray.method.critic import CriticConfig
+from rapolicy_ray.policy.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
 from rapolicy_ray.policy.actor import FlowActor
 from rapolicy_ray.policy.config import ActorConfig

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from rapolicy_ray.method.critic import Critic, CriticConfig, make_target
+from rapolicy_ray.policy.critic import Critic, CriticConfig, make_target
 from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss,
                                  q_target, v_loss)
 from rapolicy_ray.policy.actor import FlowActor

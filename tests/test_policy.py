@@ -149,7 +149,7 @@ def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
 def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
     """A feature nearly constant in the demos (the charger's tilt) must not reach actor or critic as a
     100-sigma input once online contact moves it (RESULTS §8): std floor at fit time, clip at run time."""
-    from rapolicy_ray.method.critic import Critic
+    from rapolicy_ray.policy.critic import Critic
     from rapolicy_ray.learner.learner import Learner
     from rapolicy_ray.config.train_config import train_preset
 

@@ -23,7 +23,7 @@ import torch
 
 from rapolicy_ray.cli import main
 from rapolicy_ray.envs import PROPRIO_DIM, make_env
-from rapolicy_ray.method.critic import CriticConfig
+from rapolicy_ray.policy.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.workflows.evaluate import EVAL_SEED, evaluate

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 import torch
 
-from rapolicy_ray.method.critic import Critic, CriticConfig, make_target
+from rapolicy_ray.policy.critic import Critic, CriticConfig, make_target
 from rapolicy_ray.learner.learner import Learner, LearnerConfig, to_torch
 from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weights, bc_loss, flow_matching_actor_loss,
                                  gaussian_log_prob, predicted_action_q_target, q_loss, q_target)
 from rapolicy_ray.method.flow_matching import flow_matching_loss
 from rapolicy_ray.policy.actor import FlowActor, flow_matching_prediction
 from rapolicy_ray.policy.config import ActorConfig
+from rapolicy_ray.policy.expo import ExpoActor
 from rapolicy_ray.policy.gaussian import GaussianActor
 from rapolicy_ray.objectives.weighted import Weighted
 from rapolicy_ray.replay.buffer import ReplayBuffer
@@ -40,9 +41,11 @@ def learner_for(variant: str) -> Learner:
     """The variant's learner on tiny networks; a baseline with a policy of its own (hil-serl) gets that actor."""
     cfg = apply_variant(TrainConfig(learner=LearnerConfig(**SMALL)), variant)
     actor = make_actor()
-    if cfg.start_actor is not None:  # the test's chunks (H), the actor's kind
+    if cfg.start_actor is not None:  # the test's chunks (H), the actor's kind, tiny
         torch.manual_seed(0)
-        actor = GaussianActor(F, P, H, A, dataclasses.replace(cfg.start_actor, hidden=32, chunk_len=None))
+        small = dataclasses.replace(cfg.start_actor, hidden=32, blocks=1, time_dim=8, chunk_len=None)
+        actor = (ExpoActor(F, P, H, A, small, cfg.learner.critic) if small.kind == "expo"
+                 else GaussianActor(F, P, H, A, small))
     return Learner(actor, F, P, cfg.learner, seed=0)
 
 
@@ -342,6 +345,9 @@ EXPECTED_CHANGES = {
     "hil-serl": {"learner.actor_objective", "learner.q_target", "learner.batch_size", "learner.critic_updates",
                  "learner.actor_updates", "learner.critic_warmup", "rollout.sigma", "start_sft_steps", "offline_demos",
                  "fastest_successes", *(f"start_actor.{f.name}" for f in dataclasses.fields(ActorConfig))},
+    "expo-ft": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate",
+                "learner.critic.aggregate_k", "learner.actor_updates", "rollout.sigma",
+                *(f"start_actor.{f.name}" for f in dataclasses.fields(ActorConfig))},
 }
 
 

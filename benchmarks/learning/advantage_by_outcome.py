@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM
-from rapolicy_ray.method.critic import CriticConfig
+from rapolicy_ray.policy.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, to_torch
 from rapolicy_ray.method.losses import advantage_weights
 from rapolicy_ray.policy.policy import Policy

@@ -16,7 +16,7 @@ from rapolicy_ray.rollout.worker import RolloutWorker, RolloutConfig
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
-from rapolicy_ray.method.critic import CriticConfig
+from rapolicy_ray.policy.critic import CriticConfig
 from rapolicy_ray.method.losses import LossConfig
 
 TASK = "plug-charger"

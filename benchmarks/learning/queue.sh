@@ -17,8 +17,11 @@ skip() {  # finished (summary.json), or a live `rapolicy train` on its run direc
 run() {
   name=$1 task=$2 seed=$3; shift 3
   rm -rf "$ROOT/$name"; mkdir -p "$ROOT/$name"
+  start=(--sft-checkpoint "$SFT/$task/policy")
+  # hil-serl trains its own policy from scratch (the same demos, recorded in its run directory): no SFT start.
+  case " $* " in *" --variant hil-serl "*) start=() ;; esac
   MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
-    --budget-minutes 90 --sft-checkpoint "$SFT/$task/policy" --run-dir "$ROOT/$name/run" \
+    --budget-minutes 90 "${start[@]}" --run-dir "$ROOT/$name/run" \
     --mlflow-uri "sqlite:///$(realpath "$ROOT")/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
   echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
 }

@@ -11,7 +11,7 @@ import torch
 
 from ..core.spaces import PROPRIO_DIM
 from ..distributed.train_loop import CHECKPOINT_FILE
-from ..method.critic import Critic, CriticConfig
+from ..policy.critic import Critic, CriticConfig
 from ..policy.policy import Policy, check_and_load
 
 def _run_dir_of(pt: Path) -> Path | None:

@@ -30,7 +30,7 @@ from ..config.builder import Builder, Factories
 from ..config.train_config import TrainConfig
 from ..envs import ManipulationEnv, resolve_task
 from ..envs.chunking import execute_chunk
-from ..method.critic import Critic
+from ..policy.critic import Critic
 from ..policy.policy import Policy, evaluation_latent, expected_chunk_len
 from ..workflows.evaluate import EVAL_SEED
 from .checkpoints import Loaded, load

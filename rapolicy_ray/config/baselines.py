@@ -3,7 +3,7 @@
 Unlike the SPEC §5 comparisons (``variants.py``, one change each), a baseline is another algorithm and
 may change several fields; each still only names objectives and sizes, so the learner, rollout and replay
 run it without knowing its name. ``variants.VARIANTS`` lists these beside the comparisons, so
-``--variant aloe`` (or ``hil-serl``) and the sweeps pick them like any other.
+``--variant aloe`` (``hil-serl``, ``expo-ft``) and the sweeps pick them like any other.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..policy.config import ActorConfig
+from ..policy.config import preset as policy_preset
 from .train_config import TrainConfig
 
 #: ALOE's ensemble: "K critics" with a conservative aggregate (the paper gives neither K nor the rule):
@@ -43,5 +44,24 @@ def hil_serl(cfg: TrainConfig) -> TrainConfig:
                        start_sft_steps=0, offline_demos=True, fastest_successes=0)
 
 
+#: EXPO-FT's ensemble: 10 heads read as min over a random 2 in EXPO; here mean - 0.56 std, the expected minimum
+#: of 2 normal draws (a deterministic rule: the learner's checkpoints replay exactly).
+EXPO_ENSEMBLE, EXPO_K = 10, 0.56
+
+
+def expo_ft(cfg: TrainConfig) -> TrainConfig:
+    """EXPO-FT (Dong et al. 2026): the SFT flow policy as base, kept close to the data by behaviour cloning on
+    successful and demo rows; a Gaussian edit policy adding at most 0.2 to each entry of a chunk, trained to
+    raise Q; the executed chunk the highest-Q of 8 base and 8 edited candidates; the critic's target at that
+    selection at s_{t+1} (cached, refreshed after each policy update). 20 critic steps per actor step, as EXPO's
+    UTD of 20; exploration through the edit and the selection (no added rollout noise)."""
+    critic = replace(cfg.learner.critic, ensemble=EXPO_ENSEMBLE, aggregate="mean-minus-std", aggregate_k=EXPO_K)
+    learner = replace(cfg.learner, actor_objective="expo", q_target="predicted-action", critic=critic,
+                      actor_updates=1)
+    base = policy_preset(cfg.policy_preset).policy.actor  # the base keeps the SFT actor's sizes
+    actor = replace(base, kind="expo", candidates=8, edit_scale=0.2, init_temperature=1.0)
+    return cfg.replace(learner=learner, rollout=replace(cfg.rollout, sigma=0.0), start_actor=actor)
+
+
 #: Baselines by name (the names of ``--variant``).
-BASELINES = {"aloe": aloe, "hil-serl": hil_serl}
+BASELINES = {"aloe": aloe, "hil-serl": hil_serl, "expo-ft": expo_ft}

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from ..core.choices import pick, unknown
 from ..experts.operator import OperatorConfig
 from ..learner.learner import LearnerConfig
-from ..method.critic import CriticConfig
+from ..policy.critic import CriticConfig
 from ..method.losses import LossConfig
 from ..policy.config import ActorConfig, Preset
 from ..policy.config import preset as policy_preset
@@ -156,7 +156,7 @@ class TrainConfig:
         """The policy preset a start made here is built with: ``policy_preset``, its actor and SFT steps
         replaced by ``start_actor`` and ``start_sft_steps`` where set (a baseline's own policy)."""
         p = policy_preset(self.policy_preset)
-        if self.start_actor is not None:
+        if self.start_actor is not None and not self.start_actor.wraps_flow_base:  # expo: SFT trains its base
             p = dataclasses.replace(p, policy=dataclasses.replace(p.policy, actor=self.start_actor))
         if self.start_sft_steps is not None:
             p = dataclasses.replace(p, sft=dataclasses.replace(p.sft, steps=self.start_sft_steps))

@@ -27,9 +27,10 @@ from ..envs import PROPRIO_DIM, resolve_task
 from ..policy.policy import Policy
 from ..replay.schema import Dims
 from ..workflows.evaluate import EvalResult, evaluate
-from ..workflows.workflow import SFT_STAGES, run_sft
+from ..workflows.workflow import SFT_STAGES
 from .history import log_learner_history, log_periodic_evals, log_rollout_history
 from .resume import RunRecord, resume_job, write_run_record
+from .start import sft_start
 from .tracking import Tracker, default_uri
 
 #: Titles of the rollout-curve figure per mode.
@@ -127,43 +128,6 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
 def error_text(e: BaseException, limit: int = 4000) -> str:
     """``Type: message``, cut to fit an MLflow tag."""
     return f"{type(e).__name__}: {e}"[:limit]
-
-
-def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, progress: bool, log,
-              stages: Stages | None = None):
-    """(checkpoint, policy, evaluation) of the SFT start: the given checkpoint, or demos + SFT made here."""
-    stages = stages or Stages(log)
-    sft_eval = None
-    build = Builder(cfg)
-    if checkpoint is None:
-        log(f"no SFT checkpoint given: recording demos and fine-tuning ({cfg.policy_preset} policy)")
-        checkpoint, sft_eval = run_sft(task, cfg.start_preset(), run / "sft", demos=cfg.sft_demos,
-                                       encoder_dir=encoder_dir, default_encoder_dir=run.parent / "encoder",
-                                       trials=cfg.eval_trials, progress=progress, log=log, stages=stages,
-                                       make_env=build.env)
-    checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
-    policy = build.policy(checkpoint, task=task)
-    check_start_actor(cfg, policy, checkpoint)
-    if cfg.rollout.flow_steps not in (None, policy.actor.config.flow_steps):
-        sft_eval = None  # flow-steps-2/3: the start is measured with the Euler steps the variant acts with
-    if sft_eval is None:  # evaluate() refuses a checkpoint whose chunk length is not the task's
-        with stages.stage(f"evaluation of the SFT start ({cfg.eval_trials} trials per prompt)"):
-            sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress,
-                                make_env=build.env)
-    log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
-    return checkpoint, policy, sft_eval
-
-
-def check_start_actor(cfg: TrainConfig, policy, checkpoint: Path) -> None:
-    """A baseline with a policy of its own (``start_actor``: HIL-SERL's Gaussian) refuses another's checkpoint."""
-    want = cfg.start_actor
-    got = getattr(getattr(policy, "actor", None), "config", None)
-    if want is None or got is None or (got.kind, got.chunk_len) == (want.kind, want.chunk_len):
-        return
-    raise ValueError(f"{checkpoint} holds a {got.kind} actor (chunk length {got.chunk_len or 'the task H'}), but "
-                     f"{cfg.variant} trains a {want.kind} actor (chunk length {want.chunk_len or 'the task H'}) from "
-                     f"its own start: drop --sft-checkpoint (the demos are recorded and the start is built in the "
-                     "run directory), or pass a start an earlier run of this variant made (RUN_DIR/sft/policy)")
 
 
 def _record_start(s: Start, tags: dict | None) -> None:

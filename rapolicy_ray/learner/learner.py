@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from ..core.choices import unknown
-from ..method.critic import Critic, CriticConfig, make_target
+from ..policy.critic import Critic, CriticConfig, make_target
 from ..method.instruments import latent_spread, valid_steps
 from ..method.losses import LossConfig, ema_update, q_loss, v_loss
 from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models
@@ -126,6 +126,9 @@ class Learner:
 
     def policy_updated(self) -> None:
         """After the actor moved (a group's actor steps, the start, a restore): targets that query it follow."""
+        sync = getattr(self.objective, "policy_updated", None)  # optional (objectives/base.py)
+        if sync is not None:
+            sync(self.models)
         self.critic_target.policy_updated(self.actor)
 
     def broadcast_parameters(self) -> None:

@@ -9,6 +9,7 @@ Ray, MLflow or the simulator.
 from .aloe import PolicyAdvantageFlowMatching
 from .base import ActorObjective, CriticTarget, Models
 from .behaviour_cloning import BehaviourCloning
+from .expo import EditedFlow
 from .flow_matching import FlowMatching
 from .sac import SoftActorCritic
 from .stored_latent import StoredLatent
@@ -17,7 +18,7 @@ from .targets import PredictedAction, RecordedNextValue
 #: Actor objectives by name: the method (eq. 7), the SPEC §5 comparisons, then the published baselines'.
 ACTOR_OBJECTIVES: dict[str, type] = {"stored-latent": StoredLatent, "flow-matching": FlowMatching,
                                      "bc": BehaviourCloning, "aloe": PolicyAdvantageFlowMatching,
-                                     "sac": SoftActorCritic}
+                                     "sac": SoftActorCritic, "expo": EditedFlow}
 #: Critic targets by name: eq. 1, then the predicted-action variant.
 CRITIC_TARGETS: dict[str, type] = {"recorded-next-value": RecordedNextValue, "predicted-action": PredictedAction}
 

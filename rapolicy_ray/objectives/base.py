@@ -12,7 +12,7 @@ from typing import Protocol
 
 import torch
 
-from ..method.critic import Critic
+from ..policy.critic import Critic
 from ..method.losses import LossConfig
 from ..policy.actor import FlowActor
 
@@ -48,6 +48,9 @@ class ActorObjective(Protocol):
 
     def loss(self, m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         """The loss of one batch (with gradient to the actor only) and its metrics."""
+
+    # Optional: ``policy_updated(m: Models) -> None``, called after each group's actor updates (and at start
+    # and restore) before the critic target refreshes its copy of the actor (EXPO-FT's selector takes Q' here).
 
 
 class CriticTarget(Protocol):

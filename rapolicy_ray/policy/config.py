@@ -42,8 +42,34 @@ class EncoderConfig:
         return tuple(self.strides) if self.strides is not None else (2,) * len(self.channels)
 
 
-#: Valid ``ActorConfig.kind`` values.
-ACTOR_KINDS = ("flow", "gaussian")
+#: Valid ``CriticConfig.aggregate`` values.
+AGGREGATES = ("min", "mean-minus-std")
+
+
+@dataclass(frozen=True)
+class CriticConfig:
+    """Sizes of the critic."""
+
+    #: Width of the state backbone and the heads.
+    hidden: int = 256
+    #: Hidden size of the GRU over the action chunk.
+    chunk_hidden: int = 128
+    #: Q heads (2: the method's twin critics).
+    ensemble: int = 2
+    #: How the heads' estimates become one lower estimate: "min" (the method) or "mean-minus-std" (ALOE).
+    aggregate: str = "min"
+    #: k of "mean-minus-std": mean_i Q_i - k std_i Q_i (population std; with two heads and k = 1, the minimum).
+    aggregate_k: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.ensemble < 2:
+            raise ValueError(f"CriticConfig.ensemble must be >= 2 (a lower estimate needs two heads), got {self.ensemble}")
+        if self.aggregate not in AGGREGATES:
+            raise unknown("critic aggregate", self.aggregate, AGGREGATES)
+
+
+#: Valid ``ActorConfig.kind`` values: the method's flow actor, HIL-SERL's Gaussian, EXPO-FT's edited flow.
+ACTOR_KINDS = ("flow", "gaussian", "expo")
 
 
 @dataclass(frozen=True)
@@ -66,8 +92,12 @@ class ActorConfig:
     kind: str = "flow"
     #: Steps per chunk (None: the task's H; 1: single actions at the control rate, as HIL-SERL acts).
     chunk_len: int | None = None
-    #: Initial SAC temperature alpha of a "gaussian" actor (HIL-SERL: 0.01).
+    #: Initial SAC temperature alpha of a "gaussian" actor, or of an "expo" actor's edit policy (HIL-SERL: 0.01).
     init_temperature: float = 0.01
+    #: "expo": base chunks sampled per decision; each is also edited, and the highest-Q of the 2N is executed.
+    candidates: int = 8
+    #: "expo": bound of the edit, a + edit_scale * u with u in (-1, 1) (EXPO-FT: 0.2).
+    edit_scale: float = 0.2
 
     def __post_init__(self) -> None:
         if self.kind not in ACTOR_KINDS:
@@ -76,6 +106,14 @@ class ActorConfig:
             raise ValueError(f"ActorConfig.chunk_len must be >= 1 or None (the task's H), got {self.chunk_len}")
         if not self.init_temperature > 0:
             raise ValueError(f"ActorConfig.init_temperature must be > 0, got {self.init_temperature}")
+        if self.candidates < 1 or not self.edit_scale > 0:
+            raise ValueError(f"ActorConfig.candidates must be >= 1 and edit_scale > 0, got {self.candidates} and "
+                             f"{self.edit_scale}")
+
+    @property
+    def wraps_flow_base(self) -> bool:
+        """True for an actor made around an SFT flow actor (EXPO-FT): the SFT trains the base, as for the method."""
+        return self.kind == "expo"
 
 
 @dataclass(frozen=True)
@@ -126,13 +164,17 @@ class PolicyConfig:
 
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     actor: ActorConfig = field(default_factory=ActorConfig)
+    #: The critic an "expo" actor selects its chunks with (the learner's, copied in after each update); else None.
+    selector: CriticConfig | None = None
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicyConfig":
-        return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})))
+        selector = d.get("selector")
+        return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})),
+                   selector=None if selector is None else _build(CriticConfig, selector))
 
 
 def encoder_config(values: dict) -> EncoderConfig:

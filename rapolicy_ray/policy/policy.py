@@ -19,6 +19,7 @@ from safetensors.torch import load_file, save_file
 
 from ..core.spaces import ACTION_DIM, PROPRIO_DIM
 from .actor import FlowActor
+from .expo import ExpoActor
 from .gaussian import GaussianActor
 from .config import PolicyConfig
 from .encoder import StateEncoder, VisionLanguageEncoder, freeze
@@ -84,9 +85,13 @@ class Policy:
         torch.manual_seed(seed)
         if encoder is None:
             encoder = StateEncoder(state_dim) if config.encoder.kind == "state" else VisionLanguageEncoder(config.encoder)
-        actor_class = GaussianActor if config.actor.kind == "gaussian" else FlowActor
-        actor = actor_class(encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM,
-                            config.actor)
+        dims = (encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM, config.actor)
+        if config.actor.kind == "expo":
+            if config.selector is None:
+                raise ValueError("an expo actor needs PolicyConfig.selector, the critic it selects chunks with")
+            actor = ExpoActor(*dims, config.selector)
+        else:
+            actor = (GaussianActor if config.actor.kind == "gaussian" else FlowActor)(*dims)
         return cls(encoder, actor, task, config, state_dim)
 
     # -- the VLAPolicy interface --------------------------------------------

@@ -4,45 +4,21 @@ The method has two Q heads and reads their minimum (eqs. 3, 5); ALOE's conservat
 has K heads and reads mean - k std, which for two heads is the minimum again (mean - |q1 - q2| / 2).
 
 Targets V' and Q' are an EMA copy of the whole critic (backbone included),
-updated after every critic step by ``losses.ema_update``.
+updated after every critic step by ``losses.ema_update``. A model beside the actor (``policy/``): EXPO-FT's
+policy acts through a copy of it (``expo.py``).
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
-from ..core.choices import unknown
-from ..policy.actor import refit_input_layer, standardise
+from .actor import refit_input_layer, standardise
+from .config import AGGREGATES, CriticConfig
 
-#: Valid ``CriticConfig.aggregate`` values.
-AGGREGATES = ("min", "mean-minus-std")
-
-
-@dataclass(frozen=True)
-class CriticConfig:
-    """Sizes of the critic."""
-
-    #: Width of the state backbone and the heads.
-    hidden: int = 256
-    #: Hidden size of the GRU over the action chunk.
-    chunk_hidden: int = 128
-    #: Q heads (2: the method's twin critics).
-    ensemble: int = 2
-    #: How the heads' estimates become one lower estimate: "min" (the method) or "mean-minus-std" (ALOE).
-    aggregate: str = "min"
-    #: k of "mean-minus-std": mean_i Q_i - k std_i Q_i (population std; with two heads and k = 1, the minimum).
-    aggregate_k: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.ensemble < 2:
-            raise ValueError(f"CriticConfig.ensemble must be >= 2 (a lower estimate needs two heads), got {self.ensemble}")
-        if self.aggregate not in AGGREGATES:
-            raise unknown("critic aggregate", self.aggregate, AGGREGATES)
-
+__all__ = ["AGGREGATES", "Critic", "CriticConfig", "make_target"]
 
 def mlp(i: int, h: int, o: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(i, h), nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, o))
