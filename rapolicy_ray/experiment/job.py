@@ -30,7 +30,7 @@ from ..workflows.evaluate import EvalResult, evaluate
 from ..workflows.workflow import SFT_STAGES
 from .history import log_learner_history, log_periodic_evals, log_rollout_history
 from .resume import RunRecord, resume_job, write_run_record
-from .start import sft_start
+from .start import check_start_actor, sft_start
 from .tracking import Tracker, default_uri
 
 #: Titles of the rollout-curve figure per mode.
@@ -95,7 +95,8 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         probe_environment()  # a dead RAY_ADDRESS fails now, not after the SFT start's evaluation
     build = Builder(cfg)
     if sft_checkpoint is not None:
-        build.policy(sft_checkpoint, task=task)  # a bad checkpoint fails before anything is written
+        # A bad checkpoint, or one of another kind of actor than the run trains, fails before anything is written.
+        check_start_actor(cfg, build.policy(sft_checkpoint, task=task), Path(sft_checkpoint))
     if not resume and any((run / "replay").glob("**/*.arrow")):
         raise FileExistsError(f"{run} already holds a run's replay: go on with it (--resume {run}) or pick a new "
                               "--run-dir; nothing was changed")

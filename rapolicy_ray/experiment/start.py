@@ -10,6 +10,7 @@ from pathlib import Path
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.stages import Stages
+from ..objectives import ACTOR_OBJECTIVES
 from ..policy.config import PolicyConfig
 from ..policy.policy import Policy
 from ..workflows.evaluate import evaluate
@@ -30,6 +31,7 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
                                        make_env=build.env)
     checkpoint = Path(checkpoint).resolve()  # train workers run in another working directory
     policy = build.policy(checkpoint, task=task)
+    check_start_actor(cfg, policy, checkpoint)  # before any rollout
     if cfg.rollout.flow_steps not in (None, policy.actor.config.flow_steps):
         sft_eval = None  # flow-steps-2/3: the start is measured with the Euler steps the variant acts with
     if sft_eval is None:  # evaluate() refuses a checkpoint whose chunk length is not the task's
@@ -37,11 +39,16 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
             sft_eval = evaluate(policy, task, cfg.eval_trials, steps=cfg.rollout.flow_steps, progress=progress,
                                 make_env=build.env)
     log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
-    if cfg.start_actor is not None and cfg.start_actor.wraps_flow_base and policy.actor.config.kind == "flow":
+    if wraps(cfg, policy):
         checkpoint, policy = wrap_flow_start(cfg, policy, run / "start")  # EXPO-FT: the SFT policy is its base
         log(f"{cfg.variant} start: the SFT flow policy as base, a fresh edit policy and selector; {checkpoint}")
-    check_start_actor(cfg, policy, checkpoint)
     return checkpoint, policy, sft_eval
+
+
+def wraps(cfg: TrainConfig, policy) -> bool:
+    """True when the run's actor is made around this (flow) start (EXPO-FT)."""
+    got = getattr(getattr(policy, "actor", None), "config", None)
+    return bool(cfg.start_actor and cfg.start_actor.wraps_flow_base and got is not None and got.kind == "flow")
 
 
 def wrapped_config(cfg: TrainConfig, flow: PolicyConfig) -> PolicyConfig:
@@ -64,12 +71,19 @@ def wrap_flow_start(cfg: TrainConfig, flow: Policy, directory: Path) -> tuple[Pa
 
 
 def check_start_actor(cfg: TrainConfig, policy, checkpoint: Path) -> None:
-    """A baseline with a policy of its own (``start_actor``: HIL-SERL's Gaussian) refuses another's checkpoint."""
+    """A baseline with a policy of its own (``start_actor``: HIL-SERL's Gaussian) refuses another's checkpoint, and
+    an objective that trains one kind of actor (``actor_kind``) a start of another kind."""
     want = cfg.start_actor
     got = getattr(getattr(policy, "actor", None), "config", None)
-    if want is None or got is None or (got.kind, got.chunk_len) == (want.kind, want.chunk_len):
-        return
-    raise ValueError(f"{checkpoint} holds a {got.kind} actor (chunk length {got.chunk_len or 'the task H'}), but "
-                     f"{cfg.variant} trains a {want.kind} actor (chunk length {want.chunk_len or 'the task H'}) from "
-                     f"its own start: drop --sft-checkpoint (the demos are recorded and the start is built in the "
-                     "run directory), or pass a start an earlier run of this variant made (RUN_DIR/sft/policy)")
+    if wraps(cfg, policy):
+        got = dataclasses.replace(got, kind=want.kind)  # the actor the run will train from this start
+    if want is not None and got is not None and (got.kind, got.chunk_len) != (want.kind, want.chunk_len):
+        raise ValueError(f"{checkpoint} holds a {got.kind} actor (chunk length {got.chunk_len or 'the task H'}), but "
+                         f"{cfg.variant} trains a {want.kind} actor (chunk length {want.chunk_len or 'the task H'}) from "
+                         f"its own start: drop --sft-checkpoint (the demos are recorded and the start is built in the "
+                         "run directory), or pass a start an earlier run of this variant made (RUN_DIR/sft/policy)")
+    need = getattr(ACTOR_OBJECTIVES[cfg.learner.actor_objective], "actor_kind", None)
+    if need is not None and got is not None and got.kind != need:
+        raise ValueError(f"actor objective {cfg.learner.actor_objective!r} trains a {need} actor and {checkpoint} "
+                         f"holds a {got.kind} one: use the variant that builds its actor (--variant "
+                         f"{'hil-serl' if need == 'gaussian' else 'expo-ft'})")

@@ -28,6 +28,8 @@ from .sac import frozen
 class EditedFlow:
     trains_critic = True
     no_critic_reason = ""
+    #: The actor this objective trains (``ActorConfig.kind``): a start of another kind is refused before any rollout.
+    actor_kind = "expo"
 
     def usable_rows(self, b: Batch) -> float | None:
         return None

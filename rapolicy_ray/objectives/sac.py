@@ -32,6 +32,8 @@ def frozen(module: torch.nn.Module):
 class SoftActorCritic:
     trains_critic = True
     no_critic_reason = ""
+    #: The actor this objective trains (``ActorConfig.kind``): a start of another kind is refused before any rollout.
+    actor_kind = "gaussian"
 
     def usable_rows(self, b: Batch) -> float | None:
         return None
