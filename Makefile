@@ -32,11 +32,13 @@ bench: venv
 	$(BIN)/python benchmarks/env_speed.py
 	$(BIN)/python benchmarks/expert_success.py
 
-# docs/RESULTS.md sections 5 and 6: the comparison sweeps and the paced runs (those not finished; hours from
-# nothing), then the tables and figures.
+# docs/RESULTS.md: section 5 (the free-running comparison sweeps), sections 6 and 8 (the paced runs of the job
+# files, the published baselines' rows included: those not finished run, hours from nothing), section 12
+# (concurrent against sequential, from section 8's runs), then the tables and figures.
 results: venv
 	$(BIN)/python benchmarks/learning/results.py
 	$(BIN)/python benchmarks/learning/paced.py
+	$(BIN)/python benchmarks/learning/async_table.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
