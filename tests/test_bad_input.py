@@ -77,6 +77,14 @@ CASES = [
     ("the SAC objective on a flow policy", TRAIN + ["--sft-checkpoint", "{plug}", "--set", "learner.actor_objective=sac"],
      ["trains a gaussian actor", "--variant hil-serl"]),
     ("a critic of one head", TRAIN + ["--set", "learner.critic.ensemble=1"], ["ensemble must be >= 2"]),
+    ("a LeRobot dataset without meta/stats.json",
+     ["demos", "import", "--dataset", "{tmp}/lr-nostats", "--task", "plug-charger", "--out", "{tmp}/imported"],
+     ["meta/stats.json is missing"]),
+    ("a LeRobot dataset of another action size",
+     ["demos", "import", "--dataset", "{tmp}/lr-7d", "--task", "plug-charger", "--out", "{tmp}/imported"],
+     ["has shape [7], task 'plug-charger' takes [5]"]),
+    ("a LeRobot export over existing files", ["demos", "export", "--format", "lerobot", "--demos", "{tmp}/lr-demos",
+                                              "--out", "{tmp}/lr-7d"], ["already exists and is not empty"]),
     ("eval with 0 trials", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--trials", "0"],
      ["--trials must be positive"]),
     ("eval of a checkpoint on another task", ["eval", "--checkpoint", "{plug}", "--task", "stack-blocks"],
@@ -124,7 +132,21 @@ def make_fixtures(tmp: Path) -> dict[str, str]:
     data = bytearray(weights.read_bytes())
     data[-100] ^= 0xFF  # one flipped byte in the weights
     weights.write_bytes(bytes(data))
+    _lerobot_fixtures(tmp)
     return {"tmp": str(tmp), "plug": str(plug)}
+
+
+def _lerobot_fixtures(tmp: Path) -> None:
+    """Two exported LeRobot datasets, one without meta/stats.json, one whose actions are 7-d."""
+    from rapolicy_ray.data.lerobot_export import export_lerobot
+
+    from .test_lerobot import other_action_size, with_operator_episodes
+
+    with_operator_episodes(tmp / "lr-demos", "plug-charger", None, np.random.default_rng(0))
+    for name in ("lr-nostats", "lr-7d"):
+        export_lerobot(tmp / "lr-demos", tmp / name)
+    (tmp / "lr-nostats" / "meta" / "stats.json").unlink()
+    other_action_size(tmp / "lr-7d")
 
 
 def run_case(argv: list[str], where: dict[str, str]) -> tuple[int, str]:

@@ -6,9 +6,28 @@ from __future__ import annotations
 def _demos(args) -> None:
     from ..data.record import record_demos
 
+    missing = [flag for flag, value in (("--task", args.task), ("--out", args.out)) if value is None]
+    if missing:
+        raise ValueError(f"recording demos needs {' and '.join(missing)} (or: rapolicy demos export|import ...)")
     s = record_demos(args.task, args.n, args.seed, args.out, noise=args.noise,
                      image_size=None if args.no_images else args.image_size, progress=not args.quiet)
     print(f"recorded {s.episodes} successful {s.task} episodes in {s.attempts} attempts -> {s.out}")
+
+
+def _demos_export(args) -> None:
+    from ..data.lerobot_export import export_lerobot
+
+    s = export_lerobot(args.demos, args.out)
+    print(f"exported {s['episodes']} episodes ({s['frames']} frames, {s['tasks']} tasks) as LeRobotDataset v3.0 "
+          f"-> {s['out']}")
+
+
+def _demos_import(args) -> None:
+    from ..data.lerobot_import import import_lerobot
+
+    s = import_lerobot(args.dataset, args.out, args.task)
+    print(f"imported {s['episodes']} episodes ({s['frames']} frames) of {args.task} -> {s['out']} "
+          f"(SFT: rapolicy sft --task {args.task} --demo-dir {s['out']})")
 
 
 def _render(args) -> None:
@@ -55,16 +74,28 @@ def _eval(args) -> None:
 
 def add_policy_commands(sub) -> None:
     """demos, render, pretrain-encoder, sft, eval: everything before the online phase."""
-    d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files")
-    d.add_argument("--task", required=True, help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
+    d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files; export or import "
+                                     "them as a LeRobotDataset (demos export|import)")
+    d.add_argument("--task", help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
     d.add_argument("--n", type=int, default=10, help="successful episodes per prompt (five-task: per prompt)")
     d.add_argument("--seed", type=int, default=0, help="reset seed of the first episode; episode k uses seed+k")
-    d.add_argument("--out", required=True, help="empty directory to write meta.json and episode_*.arrow into")
+    d.add_argument("--out", help="empty directory to write meta.json and episode_*.arrow into")
     d.add_argument("--noise", type=float, default=0.0, help="expert action noise std (normalised units)")
     d.add_argument("--image-size", type=int, default=96, help="camera image side (px)")
     d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demos)
+    formats = d.add_subparsers(dest="demos_action", metavar="{export,import}")
+    e = formats.add_parser("export", help="a demo directory as a LeRobotDataset v3.0 (docs/INTEROP.md)")
+    e.add_argument("--format", choices=["lerobot"], required=True, help="the dataset format written")
+    e.add_argument("--demos", required=True, help="the demo directory (rapolicy demos --out, or a run's demos)")
+    e.add_argument("--out", required=True, help="the dataset root to create (must not exist or be empty)")
+    e.set_defaults(func=_demos_export)
+    i = formats.add_parser("import", help="a LeRobotDataset v3.0 as a demo directory (SFT reads it: --demo-dir)")
+    i.add_argument("--dataset", required=True, help="the LeRobotDataset root (meta/info.json inside)")
+    i.add_argument("--task", required=True, help="the task whose action, state and prompts it must match")
+    i.add_argument("--out", required=True, help="the demo directory to create (must not exist or be empty)")
+    i.set_defaults(func=_demos_import)
 
     r = sub.add_parser("render", help="write a PNG of both cameras per task and a GIF of an expert episode")
     r.add_argument("--task", default="all", help="a task name or 'all'")
