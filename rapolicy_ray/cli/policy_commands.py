@@ -66,10 +66,21 @@ def _eval(args) -> None:
 
     task = resolve_task(args.task)
     build = Builder(TrainConfig(factories=Factories(env=args.env, policy=args.policy_class).check()))
-    policy = build.policy(args.checkpoint, task=task)
+    if (args.checkpoint is None) == (args.openpi is None):
+        raise ValueError("pass either --checkpoint DIR (a policy here) or --openpi HOST:PORT (a served one)")
+    if args.openpi is not None:
+        from ..envs import TASKS
+        from ..policy.openpi import OPENPI_PRESETS, OpenPIPolicy
+
+        policy = OpenPIPolicy(args.openpi, TASKS[task]().chunk_len, OPENPI_PRESETS[args.openpi_keys])
+    else:
+        policy = build.policy(args.checkpoint, task=task)
     seed = EVAL_SEED if args.seed is None else args.seed
-    print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet,
-                   make_env=build.env).table())
+    try:
+        print(evaluate(policy, task, args.trials, seed=seed, steps=args.flow_steps, progress=not args.quiet,
+                       make_env=build.env).table())
+    finally:
+        getattr(policy, "close", lambda: None)()  # a served policy's connection
 
 
 def add_policy_commands(sub) -> None:
@@ -125,7 +136,11 @@ def add_policy_commands(sub) -> None:
     s.set_defaults(func=_sft)
 
     v = sub.add_parser("eval", help="evaluate a checkpoint: seeded trials, no exploration noise")
-    v.add_argument("--checkpoint", required=True, help="policy checkpoint directory")
+    v.add_argument("--checkpoint", help="policy checkpoint directory")
+    v.add_argument("--openpi", default=None, metavar="HOST:PORT",
+                   help="evaluate a policy served by openpi's websocket server instead (docs/INTEROP.md)")
+    v.add_argument("--openpi-keys", choices=["libero", "droid"], default="libero",
+                   help="the served policy's observation keys (openpi's examples)")
     v.add_argument("--task", required=True, help="the task to evaluate on")
     v.add_argument("--trials", type=int, default=20, help="trials per prompt")
     v.add_argument("--seed", type=int, default=None, help="reset seed of the first trial; trial k uses seed+k "
