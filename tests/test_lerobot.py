@@ -142,3 +142,36 @@ def test_a_bad_dataset_is_refused_with_the_problem_and_nothing_is_written(tmp_pa
     with pytest.raises((ValueError, FileNotFoundError), match=message):
         import_lerobot(root, out, "plug-charger")
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_rollout_records_whole_episodes_that_export_like_demos(tmp_path):
+    """What online learning collected (the executed actions, the operator's steps, success) as a demo directory,
+    then a LeRobot dataset: the rollout's episode and the recorded one agree step for step."""
+    from rapolicy_ray.config.builder import Builder
+    from rapolicy_ray.config.train_config import TrainConfig
+    from rapolicy_ray.envs import make_env
+    from rapolicy_ray.experts.operator import SimulatedOperator
+    from rapolicy_ray.policy.config import preset
+    from rapolicy_ray.policy.policy import Policy
+    from rapolicy_ray.rollout.worker import RolloutConfig, RolloutWorker
+
+    env = make_env("plug-charger", render=True, image_size=32, max_steps=60)
+    policy = Policy.build("plug-charger", 5, preset("debug").policy)  # a (tiny, untrained) vision policy: frames
+    recorder = Builder(TrainConfig(record_episodes=True)).recorder(env, tmp_path / "run")
+    worker = RolloutWorker(env, policy, SimulatedOperator(env, seed=0), RolloutConfig(sigma=0.3), seed=0,
+                           recorder=recorder)
+    episodes = [worker.run_episode(seed)[0] for seed in (0, 1)]
+    out = tmp_path / "run" / "episodes" / "robot-0"
+    table = read_demos(out)
+    for k, ep in enumerate(episodes):
+        rows = column_numpy(table, "episode_id") == k
+        steps = int(ep.length)
+        executed = np.concatenate([a[: min(len(a), steps - int(s))] for a, s in zip(ep.actions, ep.step)])
+        mask = np.concatenate([m[: min(len(m), steps - int(s))] for m, s in zip(ep.intervened, ep.step)])
+        assert rows.sum() == steps and np.array_equal(column_numpy(table, "action")[rows], executed)
+        assert np.array_equal(column_numpy(table, "intervened")[rows], mask) and mask.any()
+        assert column_numpy(table, "success")[rows].all() == ep.success
+        assert column_numpy(table, "wrist_rgb")[rows].shape == (steps, 32, 32, 3)
+    export_lerobot(out, tmp_path / "lerobot")
+    import_lerobot(tmp_path / "lerobot", tmp_path / "back", "plug-charger")
+    same_demos(out, tmp_path / "back")

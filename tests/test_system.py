@@ -6,6 +6,7 @@ import mlflow
 import numpy as np
 import pytest
 
+from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.experiment.job import train
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.experiment.tracking import sqlite_uri
@@ -14,7 +15,7 @@ from rapolicy_ray.config.train_config import train_preset
 
 def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     # offline_demos: the SFT start's 2 demos initialise the replay (SPEC §2), as the five-task setting asks.
-    cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2, offline_demos=True)
+    cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2, offline_demos=True, record_episodes=True)
     t0 = time.time()
     lines = []
     s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lines.append)
@@ -61,9 +62,12 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     # Artefacts beside the sqlite file, not in ./mlruns of whatever the working directory is.
     assert runs.iloc[0]["artifact_uri"].startswith((tmp_path / "artifacts").resolve().as_uri())
     assert any((tmp_path / "artifacts").rglob("summary.json"))
-    # Every finished episode is in the Arrow replay on disk.
+    # Every finished episode is in the Arrow replay on disk, and whole (every step) in the rollout's recording.
     back = ReplayBuffer.recover(tmp_path / "run" / "replay")
     assert len(back._order) == s["episodes"] + cfg.sft_demos
+    recorded = read_demos(tmp_path / "run" / "episodes" / "robot-0")
+    assert len(set(recorded.column("episode_id").to_pylist())) == s["episodes"]
+    assert len(recorded) == sum(h["steps"] for h in s["episodes_history"])
     assert np.isfinite(back.store.cols["chunk_return"][: back.store.n]).all()
     # The offline demos came first and sit whole in the demo buffer; the first group already sampled them.
     offline = back.store.cols["policy_version"][: back.store.n] == -1

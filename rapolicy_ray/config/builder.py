@@ -74,6 +74,19 @@ class Builder:
 
         return SimulatedOperator(env, self.cfg.operator, seed=seed)
 
+    def recorder(self, env, run_dir, robot_id: int = 0):
+        """Whole episodes of robot ``robot_id`` into ``run_dir/episodes/robot-R`` (``record_episodes``), else None."""
+        if not self.cfg.record_episodes or run_dir is None:
+            return None
+        from pathlib import Path
+
+        from ..data.record import EpisodeRecorder
+
+        meta = {"control_hz": round(1.0 / env.config.control_period, 6), "chunk_len": env.task.chunk_len,
+                "prompts": list(env.task.prompts), "recorded_by": "rollout", "variant": self.cfg.variant}
+        return EpisodeRecorder(Path(run_dir) / "episodes" / f"robot-{robot_id}", env.task.name, env.task.state_dim,
+                               meta)
+
     def replay(self, dims, directory):
         """The online and demo buffers of this run, sharded under ``directory``."""
         from ..replay.buffer import ReplayBuffer

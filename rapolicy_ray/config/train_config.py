@@ -101,6 +101,9 @@ class TrainConfig:
     start_sft_steps: int | None = None
     #: Fastest successful episodes the demo buffer keeps beside the interventions (SPEC §2: 20; HIL-SERL: 0).
     fastest_successes: int = 20
+    #: Also keep every episode whole (each step's observation, frames if rendered, the executed action, the
+    #: operator's mask) in RUN_DIR/episodes/robot-R, a demo directory `rapolicy demos export` reads.
+    record_episodes: bool = False
     #: Seed of rollout episodes (episode k of robot r uses seed + 1000 r + k).
     seed: int = 0
     #: Seconds between progress lines and MLflow flushes.

@@ -108,17 +108,22 @@ class EpisodeBuffer:
 class DemoWriter:
     """Writes episodes of one task into a directory (see the module docstring)."""
 
-    def __init__(self, out: str | os.PathLike, task: str, state_dim: int, image_size: int | None, meta: dict):
+    def __init__(self, out: str | os.PathLike, task: str, state_dim: int, image_size: int | None, meta: dict,
+                 append: bool = False):
+        """``append``: continue after the episodes already there (a resumed or restarted rollout's recording),
+        which must be of this task and shape; else an empty directory is required."""
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         existing = sorted(self.out.glob(EPISODE_GLOB))
-        if existing:
+        if existing and not append:
             raise FileExistsError(
                 f"{self.out} already holds {len(existing)} recorded episodes; pass an empty --out "
                 "directory (nothing there was changed)")
+        if existing and (read_meta(self.out)["task"], read_meta(self.out)["image_size"]) != (task, image_size):
+            raise ValueError(f"{self.out} holds episodes of another task or image size; record elsewhere")
         self.task = task
         self.schema = step_schema(state_dim, image_size)
-        self.count = 0
+        self.count = len(existing)
         self.meta = {"schema_version": SCHEMA_VERSION, "task": task, "image_size": image_size,
                      "state_dim": state_dim, **meta}
         self._write_meta()

@@ -1,8 +1,10 @@
-"""Record scripted-expert demonstrations into a demo directory."""
+"""Record scripted-expert demonstrations into a demo directory, and whole online episodes as rollout runs them."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..core.progress import bar as progress_bar
 from ..envs import EnvConfig, make_env
@@ -64,3 +66,41 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
         bar.close()
         env.close()
     return RecordSummary(env.task.name, writer.count, attempts, str(out))
+
+
+
+class EpisodeRecorder:
+    """Every control step of the episodes a rollout runs (frames if the robot renders them, the executed
+    action, the operator's mask, reward and endings, success) into a demo directory, one file per episode,
+    so that what online learning collected exports as demos do (``rapolicy demos export``).
+
+    The rollout calls ``begin`` after a reset, ``step`` after each control step (``execute_chunk``'s
+    ``on_step``), then ``end`` or ``drop`` (an episode the budget cut short is not kept, as in replay)."""
+
+    def __init__(self, out, task: str, state_dim: int, meta: dict | None = None):
+        self.out, self.task, self.state_dim, self.meta = out, task, state_dim, dict(meta or {})
+        self.writer: DemoWriter | None = None
+        self.episode: EpisodeBuffer | None = None
+
+    def begin(self, seed: int, obs: dict, info: dict) -> None:
+        if self.writer is None:  # the image size is the robot's: known at the first observation
+            size = obs["wrist_rgb"].shape[0] if "wrist_rgb" in obs else None
+            self.writer = DemoWriter(self.out, self.task, self.state_dim, size, self.meta, append=True)
+        self.episode = EpisodeBuffer(seed, int(info.get("prompt", 0)), obs["instruction"])
+        self.last = (obs, info)
+
+    def step(self, action, reward: float, terminated: bool, truncated: bool, intervened: bool, obs: dict,
+             info: dict) -> None:
+        before, info_before = self.last
+        if "privileged" not in info_before:  # a robot without the simulator's privileged state
+            info_before = {**info_before, "privileged": np.zeros(self.state_dim, np.float32)}
+        self.episode.add(before, info_before, action, reward, terminated, truncated, intervened)
+        self.last = (obs, info)
+
+    def end(self, success: bool) -> None:
+        self.writer.write(self.episode, success)
+        self.episode = None
+
+    def drop(self) -> None:
+        self.episode = None
+

@@ -93,7 +93,7 @@ class OnlineRun:
         for r in range(cfg.rollout_actors):
             rcfg = RolloutConfig(**{**asdict(cfg.rollout), "robot_id": r})
             self.rollouts.append(rollout_cls.options(**opts).remote(
-                self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed))
+                self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed, str(self.run_dir)))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
         self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
                                             self.before["robot_s"])

@@ -30,7 +30,8 @@ class RolloutService:
     VLA and teleop device through its factories).
     """
 
-    def __init__(self, builder, task: str, policy_dir: str, rollout_config, services: ServiceNames, seed: int = 0):
+    def __init__(self, builder, task: str, policy_dir: str, rollout_config, services: ServiceNames, seed: int = 0,
+                 run_dir: str | None = None):
         import ray
 
         from ..rollout.worker import RolloutWorker
@@ -42,7 +43,8 @@ class RolloutService:
         self.robot_id = rollout_config.robot_id
         self.seed = seed + 1000 * self.robot_id
         self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self._weights,
-                                    seed=self.seed, pace=self._pace)
+                                    seed=self.seed, pace=self._pace,
+                                    recorder=builder.recorder(self.env, run_dir, self.robot_id))
         self._latencies: list[float] = []
         self._idle = 0.0
         self._pace_wait = 0.0

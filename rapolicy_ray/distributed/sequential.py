@@ -54,7 +54,7 @@ def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir,
     for ep in initial or ():  # offline demonstrations, as the concurrent run's replay starts with them
         replay.add_episode(ep)
     worker = RolloutWorker(env, policy, build.operator(env, cfg.seed), cfg.rollout, sink=replay.add_episode,
-                           seed=cfg.seed)
+                           seed=cfg.seed, recorder=build.recorder(env, run_dir))
     learner = build.learner(policy)
     evals = RoundEvaluation(cfg, policy_dir, log)
     per_group = cfg.robot_seconds_per_group

@@ -36,11 +36,13 @@ class ChunkResult:
 
 
 def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float = 0.99,
-                  horizon: int | None = None) -> ChunkResult:
+                  horizon: int | None = None, on_step=None) -> ChunkResult:
     """Run one decision on ``env``; ``operator`` (see experts.operator.Operator) may override steps.
 
     ``chunk`` is the proposed (H, A) array, or a closed-loop callable ``step -> action``
-    (the scripted expert recording demonstrations), run for ``horizon`` steps.
+    (the scripted expert recording demonstrations), run for ``horizon`` steps. ``on_step(action, reward,
+    terminated, truncated, intervened, obs, info)`` after every control step (recording whole episodes:
+    every step is observed then, not only the chunk's last).
     """
     a_dim = env.action_space.shape[0]
     if callable(chunk):
@@ -64,7 +66,7 @@ def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float 
     obs = info = None
     ret = 0.0
     # An env that can skip its observation (the sim: rendering) produces only the chunk's last one.
-    advance = getattr(env, "advance", None)
+    advance = getattr(env, "advance", None) if on_step is None else None
     for k in range(h):
         proposed = np.asarray(propose(k), dtype=np.float32)
         action, by_operator = operator.act(proposed) if operator is not None else (proposed, False)
@@ -75,6 +77,8 @@ def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float 
         actions[k] = np.clip(action, -1.0, 1.0)
         rewards[k], valid[k], intervened[k] = r, True, by_operator
         ret += gamma_step ** k * r
+        if on_step is not None:
+            on_step(actions[k], r, terminated, truncated, by_operator, obs, info)
         if terminated or truncated:
             break
     if advance is not None:

@@ -85,10 +85,11 @@ def takeover_reasons(operator) -> list[str]:
 class RolloutWorker:
     def __init__(self, env, policy, operator, config: RolloutConfig | None = None,
                  weights: WeightSource | None = None, sink: Callable[[Episode], None] | None = None,
-                 seed: int = 0, pace: Pace | None = None):
+                 seed: int = 0, pace: Pace | None = None, recorder=None):
+        """``recorder`` (data.record.EpisodeRecorder): every control step of each episode, frames included."""
         self.env, self.policy, self.operator = env, policy, operator
         self.config = config or RolloutConfig()
-        self.weights, self.sink, self.pace = weights, sink, pace
+        self.weights, self.sink, self.pace, self.recorder = weights, sink, pace, recorder
         self.rng = np.random.default_rng(seed)
         self.version = 0
         self.weight_updates = 0
@@ -128,13 +129,40 @@ class RolloutWorker:
         period = self.env.config.control_period
         rec = {k: [] for k in ("features", "proprio", "actions", "latents", "chunk_return", "done",
                                "next_features", "next_proprio", "intervened", "policy_version", "step")}
+        if self.recorder is not None:
+            self.recorder.begin(seed, obs, info)
+        try:
+            r, steps = self._decisions(seed, obs, rec)
+        except BudgetSpent:
+            if self.recorder is not None:
+                self.recorder.drop()  # as in replay: an episode the budget cut short is not kept
+            raise
+        if self.recorder is not None:
+            self.recorder.end(bool(r.info["success"]))
+        arrays = {k: np.asarray(v) for k, v in rec.items()}
+        ep = Episode(**arrays, task_id=cfg.task_id, robot_id=cfg.robot_id, success=bool(r.info["success"]),
+                     length=steps, seed=seed)
+        stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
+                             len(arrays["step"]), steps * period, time.perf_counter() - t0,
+                             sorted(set(int(v) for v in arrays["policy_version"])),
+                             int(arrays["intervened"].sum()), int(r.info.get("prompt", 0)),
+                             takeover_reasons(self.operator), int(getattr(self.operator, "let_pass", 0)))
+        if self.sink is not None:
+            self.sink(ep)
+        return ep, stats
+
+    def _decisions(self, seed: int, obs: dict, rec: dict):
+        """The episode's decisions from its first observation, each appended to ``rec``: (last chunk, steps)."""
+        cfg = self.config
+        period = self.env.config.control_period
         feats = self.policy.encode([obs])[0]
         steps = 0
         while True:
             self.maybe_update_weights()
             z, chunk = self.propose(feats, obs["proprio"])
             step_start = time.perf_counter()
-            r = execute_chunk(self.env, chunk, self.operator, cfg.gamma_step)
+            r = execute_chunk(self.env, chunk, self.operator, cfg.gamma_step,
+                              on_step=None if self.recorder is None else self.recorder.step)
             next_feats = self.policy.encode([r.obs])[0]
             for key, val in (("features", feats), ("proprio", obs["proprio"]), ("actions", r.actions),
                              ("latents", z), ("chunk_return", r.chunk_return), ("done", r.terminated),
@@ -152,15 +180,4 @@ class RolloutWorker:
             if self.pace is not None and self.pace(r.n_steps * period) and not ended:
                 raise BudgetSpent(f"robot-time budget spent at control step {steps} of the episode (seed {seed})")
             if ended:
-                break
-        arrays = {k: np.asarray(v) for k, v in rec.items()}
-        ep = Episode(**arrays, task_id=cfg.task_id, robot_id=cfg.robot_id, success=bool(r.info["success"]),
-                     length=steps, seed=seed)
-        stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
-                             len(arrays["step"]), steps * period, time.perf_counter() - t0,
-                             sorted(set(int(v) for v in arrays["policy_version"])),
-                             int(arrays["intervened"].sum()), int(r.info.get("prompt", 0)),
-                             takeover_reasons(self.operator), int(getattr(self.operator, "let_pass", 0)))
-        if self.sink is not None:
-            self.sink(ep)
-        return ep, stats
+                return r, steps
