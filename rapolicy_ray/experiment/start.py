@@ -40,7 +40,7 @@ def sft_start(cfg: TrainConfig, task: str, run: Path, checkpoint, encoder_dir, p
                                 make_env=build.env)
     log(f"SFT start: {sft_eval.successes}/{sft_eval.trials} successes")
     if wraps(cfg, policy):
-        checkpoint, policy = wrap_flow_start(cfg, policy, run / "start")  # EXPO-FT: the SFT policy is its base
+        checkpoint, policy = wrap_flow_start(cfg, policy, run / "start" / "policy")  # EXPO-FT: the SFT policy is its base
         log(f"{cfg.variant} start: the SFT flow policy as base, a fresh edit policy and selector; {checkpoint}")
     return checkpoint, policy, sft_eval
 
