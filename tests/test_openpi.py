@@ -104,3 +104,35 @@ def test_rapolicy_eval_runs_a_served_policy_on_the_task(server, capsys):
     out = capsys.readouterr().out
     assert rc == 0 and "| plug-charger | plug the charger into the socket | 0/1" in out
     assert len(server.seen) >= 5  # one request per decision of the episode
+
+
+def test_the_served_policy_records_episodes_with_the_operators_steps_marked(server, tmp_path):
+    from rapolicy_ray.data.demos import column_numpy, read_demos
+
+    rc = main(["demos", "--task", "plug-charger", "--n", "1", "--out", str(tmp_path / "rec"), "--openpi",
+               f"127.0.0.1:{server.port}", "--with-operator", "--quiet"])
+    assert rc == 0
+    table = read_demos(tmp_path / "rec")
+    served = np.clip(server.actions[:5, :5], -1, 1)
+    actions, mask = column_numpy(table, "action"), column_numpy(table, "intervened")
+    assert np.array_equal(actions[0], served[0]) and not mask[0]  # the served chunk acts first
+    assert mask.any() and len(server.seen) >= 1
+    assert column_numpy(table, "wrist_rgb").shape[1:] == (96, 96, 3)  # the served policy's camera size
+
+
+def test_an_operator_can_correct_with_the_served_policy(server):
+    from rapolicy_ray.config.builder import Builder
+    from rapolicy_ray.config.train_config import TrainConfig
+    from rapolicy_ray.envs import make_env
+    from rapolicy_ray.experts.operator import OperatorConfig
+
+    env = make_env("plug-charger", render=True, image_size=96)
+    env.reset(seed=3)
+    cfg = TrainConfig(operator=OperatorConfig(corrections_from=f"127.0.0.1:{server.port}"))
+    op = Builder(cfg).operator(env, seed=3)
+    op.reset(3)
+    op.begin_decision()
+    op._take_over("test", op.expert.observed_progress())  # the scripted rule decides when
+    served = np.clip(server.actions[:5, :5], -1, 1)
+    got = [op.act(np.zeros(5, np.float32)) for _ in range(3)]
+    assert all(by for _, by in got) and np.array_equal(np.stack([a for a, _ in got]), served[:3])

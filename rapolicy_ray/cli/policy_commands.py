@@ -9,9 +9,25 @@ def _demos(args) -> None:
     missing = [flag for flag, value in (("--task", args.task), ("--out", args.out)) if value is None]
     if missing:
         raise ValueError(f"recording demos needs {' and '.join(missing)} (or: rapolicy demos export|import ...)")
+    if args.openpi is not None:
+        _record_served(args)
+        return
     s = record_demos(args.task, args.n, args.seed, args.out, noise=args.noise,
                      image_size=None if args.no_images else args.image_size, progress=not args.quiet)
     print(f"recorded {s.episodes} successful {s.task} episodes in {s.attempts} attempts -> {s.out}")
+
+
+def _record_served(args) -> None:
+    from ..data.record import record_policy_episodes
+    from ..envs import TASKS, resolve_task
+    from ..experts.operator import OperatorConfig
+    from ..policy.openpi import OPENPI_PRESETS, OpenPIPolicy
+
+    task = resolve_task(args.task)
+    with OpenPIPolicy(args.openpi, TASKS[task]().chunk_len, OPENPI_PRESETS[args.openpi_keys]) as policy:
+        s = record_policy_episodes(task, policy, args.n, args.seed, args.out, progress=not args.quiet,
+                                   operator_config=OperatorConfig() if args.with_operator else None)
+    print(f"recorded {s.episodes} {s.task} episodes acted by the served policy -> {s.out}")
 
 
 def _demos_export(args) -> None:
@@ -95,6 +111,12 @@ def add_policy_commands(sub) -> None:
     d.add_argument("--image-size", type=int, default=96, help="camera image side (px)")
     d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--openpi", default=None, metavar="HOST:PORT",
+                   help="act with a policy served by openpi instead of the scripted expert (every episode kept)")
+    d.add_argument("--openpi-keys", choices=["libero", "droid"], default="libero",
+                   help="the served policy's observation keys")
+    d.add_argument("--with-operator", action="store_true",
+                   help="with --openpi: the simulated operator may take over; its steps are marked")
     d.set_defaults(func=_demos)
     formats = d.add_subparsers(dest="demos_action", metavar="{export,import}")
     e = formats.add_parser("export", help="a demo directory as a LeRobotDataset v3.0 (docs/INTEROP.md)")

@@ -72,7 +72,13 @@ class Builder:
             return resolve(self.cfg.factories.operator, "factories.operator")(env, seed)
         from ..experts.operator import SimulatedOperator
 
-        return SimulatedOperator(env, self.cfg.operator, seed=seed)
+        operator = SimulatedOperator(env, self.cfg.operator, seed=seed)
+        if self.cfg.operator.corrections_from is not None:  # a served VLA corrects, the scripted rule decides when
+            from ..policy.openpi import OpenPIPolicy, ServedCorrections
+
+            served = OpenPIPolicy(self.cfg.operator.corrections_from, env.task.chunk_len)
+            operator.expert = ServedCorrections(operator.expert, served, env)
+        return operator
 
     def recorder(self, env, run_dir, robot_id: int = 0):
         """Whole episodes of robot ``robot_id`` into ``run_dir/episodes/robot-R`` (``record_episodes``), else None."""

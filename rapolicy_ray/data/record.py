@@ -69,6 +69,49 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
 
 
 
+def record_policy_episodes(task: str, policy, n: int, seed: int, out, *, operator_config=None,
+                           progress: bool = True) -> RecordSummary:
+    """``n`` episodes per prompt acted by ``policy`` (``act(obs, z)``: a served one, or any VLAPolicy), each kept
+    whole whatever its outcome; with ``operator_config`` the simulated operator may take over and its steps
+    are marked (DAgger-style recording). Episode k resets with seed ``seed + k``."""
+    from ..envs.chunking import execute_chunk
+    from ..experts.operator import SimulatedOperator
+
+    if n <= 0:
+        raise ValueError(f"--n must be a positive number of episodes, got {n}")
+    size = getattr(policy, "camera_size", None)
+    env = make_env(task, EnvConfig(image_size=96, render=False) if size is None else EnvConfig(image_size=size))
+    operator = SimulatedOperator(env, operator_config, seed=seed) if operator_config is not None else None
+    recorder = EpisodeRecorder(out, env.task.name, env.task.state_dim, {
+        "first_seed": seed, "control_hz": env.config.control_hz, "pos_limit": env.config.pos_limit,
+        "yaw_limit": env.config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts),
+        "recorded_by": type(policy).__name__, "operator": operator_config is not None})
+    total = n * len(env.task.prompts)
+    rng = np.random.default_rng(seed)
+    bar = progress_bar(total=total, desc=f"record {env.task.name}", unit="ep", enabled=progress)
+    wins = 0
+    try:
+        for k in range(total):
+            obs, info = env.reset(seed=seed + k, options={"prompt": k % len(env.task.prompts)})
+            if operator is not None:
+                operator.reset(seed + k)
+            recorder.begin(seed + k, obs, info)
+            while True:
+                z = rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)
+                r = execute_chunk(env, np.clip(policy.act(obs, z), -1, 1), operator, on_step=recorder.step)
+                obs = r.obs
+                if r.terminated or r.truncated:
+                    break
+            recorder.end(bool(r.info["success"]))
+            wins += bool(r.info["success"])
+            bar.update(1)
+            bar.set_postfix(success=f"{wins}/{k + 1}")
+    finally:
+        bar.close()
+        env.close()
+    return RecordSummary(env.task.name, total, total, str(out))
+
+
 class EpisodeRecorder:
     """Every control step of the episodes a rollout runs (frames if the robot renders them, the executed
     action, the operator's mask, reward and endings, success) into a demo directory, one file per episode,

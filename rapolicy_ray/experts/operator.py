@@ -77,6 +77,10 @@ class OperatorConfig:
     #: teleop's grasp button down), so the correction lands on the decision that drops it (RESULTS §9.2).
     catch_release: bool = False
 
+    #: HOST:PORT of an openpi-served policy whose actions the operator's take-overs execute, the scripted rule
+    #: still deciding when (docs/INTEROP.md); None: the scripted expert's corrections.
+    corrections_from: str | None = None
+
     def __post_init__(self) -> None:
         if self.max_takeovers is not None and self.max_takeovers < 0:
             raise ValueError(f"OperatorConfig.max_takeovers must be >= 0 (or None: no limit), got {self.max_takeovers}")

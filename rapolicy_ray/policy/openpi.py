@@ -155,3 +155,34 @@ class OpenPIPolicy:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class ServedCorrections:
+    """An operator's expert whose actions come from a served policy: wraps the scripted expert, which still
+    says when a take-over is due (risk, progress, hand-back); ``act`` plays the served policy's chunk for the
+    current observation, asked anew at each take-over and when a chunk runs out."""
+
+    def __init__(self, expert, policy: OpenPIPolicy, env):
+        self._expert, self._policy, self._env = expert, policy, env
+        self._queue: list[np.ndarray] = []
+
+    def __getattr__(self, name):
+        return getattr(self._expert, name)
+
+    def resync(self) -> None:
+        self._expert.resync()
+        self._queue = []
+
+    def reset(self, seed=None) -> None:
+        self._expert.reset(seed)
+        self._queue = []
+
+    def act(self) -> np.ndarray:
+        if not self._queue:
+            obs = self._env.observe()
+            if "wrist_rgb" not in obs:
+                raise ValueError("corrections from a served policy need the cameras: run with a vision policy "
+                                 "preset (the robot renders then), or drop operator.corrections_from")
+            self._queue = list(self._policy.act(obs))
+        return self._queue.pop(0)
+
