@@ -175,3 +175,21 @@ def test_rollout_records_whole_episodes_that_export_like_demos(tmp_path):
     export_lerobot(out, tmp_path / "lerobot")
     import_lerobot(tmp_path / "lerobot", tmp_path / "back", "plug-charger")
     same_demos(out, tmp_path / "back")
+
+
+def test_a_real_robots_dataset_without_privileged_state_imports_with_its_cameras(tmp_path):
+    with_operator_episodes(tmp_path / "demos", "plug-charger", 16, np.random.default_rng(3))
+    root = tmp_path / "lerobot"
+    export_lerobot(tmp_path / "demos", root)
+    info = json.loads((root / "meta/info.json").read_text())
+    del info["features"]["observation.environment_state"]  # what a lab's dataset has: cameras, proprio, actions
+    stats = json.loads((root / "meta/stats.json").read_text())
+    del stats["observation.environment_state"]
+    (root / "meta/info.json").write_text(json.dumps(info))
+    (root / "meta/stats.json").write_text(json.dumps(stats))
+    rewrite_data(root, lambda t: t.drop_columns(["observation.environment_state"]))
+    import_lerobot(root, tmp_path / "back", "plug-charger")
+    back, orig = read_demos(tmp_path / "back"), read_demos(tmp_path / "demos")
+    assert not column_numpy(back, "state").any() and "absent" in read_meta(tmp_path / "back")["privileged_state"]
+    for c in ("wrist_rgb", "action", "intervened", "proprio"):
+        assert np.array_equal(column_numpy(back, c), column_numpy(orig, c)), c

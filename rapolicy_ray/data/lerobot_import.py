@@ -25,15 +25,18 @@ SIZES = {"proprio": PROPRIO_DIM, "state": None, "action": ACTION_DIM}
 def _check_shapes(info: dict, task) -> None:
     """The action and state sizes the task takes, and two cameras of one square RGB size (or none)."""
     feats = info["features"]
+    cams = [FEATURES[c] for c in ("wrist_rgb", "scene_rgb")]
     for col, size in SIZES.items():
         name, want = FEATURES[col], size or task.state_dim
+        if name not in feats and col == "state" and all(c in feats for c in cams):
+            continue  # a real robot's dataset: no privileged state, the cameras are what a vision policy reads
         if name not in feats:
-            raise ValueError(f"the dataset has no {name!r} feature; {task.name} needs it ({want} values)")
+            raise ValueError(f"the dataset has no {name!r} feature; {task.name} needs it ({want} values)"
+                             + (" or both cameras" if col == "state" else ""))
         got = list(feats[name]["shape"])
         if got != [want]:
             raise ValueError(f"the dataset's {name!r} has shape {got}, task {task.name!r} takes [{want}]: "
                              f"import a dataset recorded for {task.name!r}'s robot")
-    cams = [FEATURES[c] for c in ("wrist_rgb", "scene_rgb")]
     have = [c in feats for c in cams]
     if any(have) and not all(have):
         raise ValueError(f"the dataset has only one of the cameras {cams}; a vision policy needs both")
@@ -88,7 +91,10 @@ def import_lerobot(dataset, out, task: str) -> dict:
     data, eps = _frames(root, info)
     cams = FEATURES["wrist_rgb"] in info["features"]
     size = int(info["features"][FEATURES["wrist_rgb"]]["shape"][0]) if cams else None
-    cols = {c: _vectors(data, FEATURES[c]) for c in SIZES}
+    cols = {c: _vectors(data, FEATURES[c]) for c in SIZES if FEATURES[c] in info["features"]}
+    if "state" not in cols:  # recorded as zeros, and said so in meta.json
+        cols["state"] = np.zeros((data.num_rows, task_obj.state_dim), np.float32)
+        extra = {**extra, "privileged_state": "absent (zeros): the dataset has none"}
     if cams:
         cols["wrist_rgb"], cols["scene_rgb"] = (_images(data, FEATURES[c], size) for c in ("wrist_rgb", "scene_rgb"))
     tasks = read_parquet(root / "meta" / "tasks.parquet").column("task").to_pylist()
