@@ -213,6 +213,9 @@ def test_hil_serl_is_a_gaussian_single_step_policy_from_scratch_with_the_demos_i
     # Two critic updates per recorded transition: one transition per control step, 10 Hz, 2 robot s a group.
     assert cfg.learner.critic_updates / (cfg.robot_seconds_per_group * 10) == 2
     assert TrainConfig().start_preset() == policy_preset("default")  # the method's start is the preset's
+    # A sweep hands every cell its task's SFT start, but hil-serl's own (from scratch) is made in its run.
+    assert not cfg.starts_from_sft and TrainConfig().starts_from_sft
+    assert apply_variant(TrainConfig(), "expo-ft").starts_from_sft  # expo-ft wraps the SFT policy
 
 
 def test_hil_serl_refuses_a_flow_start_and_names_the_fix(tmp_path):

@@ -155,6 +155,12 @@ class TrainConfig:
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
 
+    @property
+    def starts_from_sft(self) -> bool:
+        """Whether the run starts from an SFT checkpoint of the flow actor: every method but one with a policy of
+        its own trained from scratch (HIL-SERL), which makes its start from the same demos in its run directory."""
+        return self.start_actor is None or self.start_actor.wraps_flow_base
+
     def start_preset(self) -> Preset:
         """The policy preset a start made here is built with: ``policy_preset``, its actor and SFT steps
         replaced by ``start_actor`` and ``start_sft_steps`` where set (a baseline's own policy)."""

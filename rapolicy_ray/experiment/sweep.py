@@ -202,7 +202,10 @@ def run_cell(cfg: SweepConfig, cell: Cell, run_id: str, checkpoint: Path | Excep
             raise checkpoint
         # The run id in the directory: a re-run of a failed cell gets a fresh one (replay refuses an old one).
         run_dir = cfg.run_root / cell.task / f"{cell.variant}-seed{cell.seed}-{run_id[:8]}"
-        s = train(cfg.cell_config(cell), run_dir, sft_checkpoint=checkpoint, encoder_dir=cfg.encoder_dir,
+        cell_cfg = cfg.cell_config(cell)
+        if not cell_cfg.starts_from_sft:
+            checkpoint = None  # hil-serl: its own policy from scratch, on the same demos, made in its run directory
+        s = train(cell_cfg, run_dir, sft_checkpoint=checkpoint, encoder_dir=cfg.encoder_dir,
                   mlflow_uri=cfg.uri, experiment=cfg.experiment, run_id=run_id, tags={"sweep_id": cfg.id},
                   progress=cfg.progress, log=log)
         return {"status": "FINISHED", "final_success": s["final_success"], "seconds": time.time() - t0}
