@@ -111,11 +111,14 @@ def table(runs: dict[str, dict]) -> str:
         first = np.nanmean([window_rate(r["episodes_history"], 0, 5) for r in rs])
         last = np.nanmean([window_rate(r["episodes_history"], robot - 5, robot + 1) for r in rs])
         trials = sum(r["final_success"][1] for r in rs)
-        takeovers = np.mean([sum(len(h["takeovers"]) for h in r["episodes_history"]) for r in rs])
+        # A sequential run's history has no per-episode take-overs (distributed/sequential.py): "—" there.
+        known = all("takeovers" in h for r in rs for h in r["episodes_history"])
+        takeovers = (f"{np.mean([sum(len(h['takeovers']) for h in r['episodes_history']) for r in rs]):.0f}"
+                     if known else "—")
         lines.append(f"| {row} | {rs[0]['task']} | {','.join(str(r['seed']) for r in rs)} | "
                      f"{', '.join(map(str, finals))} | {np.mean(finals):.1f} | {ci_text(sum(finals), trials)} | "
                      f"{rs[0]['sft_success'][0]} | {np.mean([r['groups'] for r in rs]):.0f} | {robot:.1f} | "
-                     f"{takeovers:.0f} | {first:.0%} | {last:.0%} |")
+                     f"{takeovers} | {first:.0%} | {last:.0%} |")
     return "\n".join(lines)
 
 
