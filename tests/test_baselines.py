@@ -314,3 +314,14 @@ def test_expo_start_wraps_the_sft_flow_policy_unchanged(tmp_path):
     assert back.config.selector == cfg.learner.critic and back.actor.config.kind == "expo"
     assert torch.equal(back.actor.edit.obs_mean[:10], flow.actor.obs_mean[:10])
     check_start_actor(cfg, back, ckpt)
+
+
+@pytest.mark.parametrize("variant", ["hil-serl", "expo-ft"])
+def test_objectives_without_weights_still_log_the_critic_against_the_returns(variant):
+    learner = expo_learner() if variant == "expo-ft" else learner_for(variant)
+    b = one(sample_like(np.random.default_rng(9), 1))
+    b["success"] = torch.arange(B) % 2 == 0  # some rows of successful episodes: a return to compare V with
+    b["length"] = torch.full((B,), 20, dtype=torch.int32)
+    b["step"] = torch.arange(B, dtype=torch.int32) % 20
+    _, metrics = learner.objective.loss(learner.models, b)
+    assert {"critic/v_mc_corr", "critic/v_mc_bias"} <= set(metrics)

@@ -23,6 +23,7 @@ from ..method.losses import bc_loss, sac_actor_loss, sac_temperature_loss
 from ..policy.actor import flow_matching_prediction
 from .base import Batch, Models
 from .sac import frozen
+from .weighted import critic_against_returns
 
 
 class EditedFlow:
@@ -54,7 +55,8 @@ class EditedFlow:
         temperature = sac_temperature_loss(log_alpha, log_edit, -0.5 * u[0].numel())
         return base + edit + temperature, {"actor/bc_loss": float(base.detach()), "actor/edit_q": float(q.detach().mean()),
                                            "actor/alpha": float(log_alpha.detach().exp()),
-                                           "actor/bc_rows": float(rows.float().mean())}
+                                           "actor/bc_rows": float(rows.float().mean()),
+                                           **critic_against_returns(m, b)}
 
     def policy_updated(self, m: Models) -> None:
         """The selector ranks candidates by the target critic as of this update (published with the actor)."""

@@ -14,6 +14,7 @@ import torch
 
 from ..method.losses import sac_actor_loss, sac_temperature_loss
 from .base import Batch, Models
+from .weighted import critic_against_returns
 
 
 @contextmanager
@@ -51,4 +52,4 @@ class SoftActorCritic:
         target_entropy = -0.5 * a[0].numel()  # HIL-SERL: minus half the action dimension
         loss = sac_actor_loss(log_alpha.exp(), log_p, q) + sac_temperature_loss(log_alpha, log_p, target_entropy)
         return loss, {"actor/alpha": float(log_alpha.detach().exp()), "actor/entropy": float(-log_p.detach().mean()),
-                      "actor/q_policy": float(q.detach().mean())}
+                      "actor/q_policy": float(q.detach().mean()), **critic_against_returns(m, b)}

@@ -32,6 +32,17 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
     return w, metrics
 
 
+def critic_against_returns(m: Models, b: Batch) -> dict[str, float]:
+    """V(s) against the Monte-Carlo return of the batch's online rows, for objectives without weights (the
+    critic's divergence shows here: V far above the largest return, 10)."""
+    if not all(k in b for k in BOOKKEEPING):
+        return {}
+    with torch.no_grad():
+        v = m.critic.v(b["features"], b["proprio"])
+        mc = monte_carlo_return(b["step"], b["length"], b["success"].bool(), m.losses.gamma_step)
+    return critic_instruments(v, mc, ~b["is_demo"].bool())
+
+
 class Weighted:
     """What the advantage-weighted actor objectives share: they need the critic, and every batch is usable."""
 
