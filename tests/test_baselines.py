@@ -246,3 +246,19 @@ def test_objectives_without_weights_still_log_the_critic_against_the_returns(var
     b["step"] = torch.arange(B, dtype=torch.int32) % 20
     _, metrics = learner.objective.loss(learner.models, b)
     assert {"critic/v_mc_corr", "critic/v_mc_bias"} <= set(metrics)
+
+
+def test_a_critic_can_normalise_every_layer_and_the_methods_keeps_its_keys():
+    from rapolicy_ray.analysis.checkpoints import critic_config
+
+    base = Critic(F, P, A, CriticConfig(hidden=32, chunk_hidden=16))
+    every = Critic(F, P, A, CriticConfig(hidden=32, chunk_hidden=16, layer_norm_every=True))
+    for module in (every.backbone, every.v_head, every.q1):
+        layers = list(module)
+        linear = [i for i, m in enumerate(layers) if isinstance(m, torch.nn.Linear)]
+        # every hidden Linear (all but a head's output layer) is followed by a LayerNorm
+        hidden = linear if module is every.backbone else linear[:-1]
+        assert all(isinstance(layers[i + 1], torch.nn.LayerNorm) for i in hidden), module
+    assert sum(isinstance(m, torch.nn.LayerNorm) for m in base.backbone) == 1
+    assert sorted(base.state_dict()) == sorted(Critic(F, P, A, CriticConfig(hidden=32, chunk_hidden=16)).state_dict())
+    assert not critic_config(base.state_dict()).layer_norm_every and critic_config(every.state_dict()).layer_norm_every

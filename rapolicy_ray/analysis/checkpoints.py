@@ -51,8 +51,10 @@ def load_state(pt: Path) -> dict:
 def critic_config(critic_state: dict) -> CriticConfig:
     """The sizes a critic state dict was built with, read off its tensor shapes."""
     heads = {k.split(".")[0] for k in critic_state if k.split(".")[0][1:].isdigit() and k.startswith("q")}
+    every = critic_state["backbone.4.weight"].dim() == 1 if "backbone.4.weight" in critic_state else False
     return CriticConfig(hidden=int(critic_state["backbone.0.weight"].shape[0]),
-                        chunk_hidden=int(critic_state["chunk.weight_hh_l0"].shape[1]), ensemble=len(heads))
+                        chunk_hidden=int(critic_state["chunk.weight_hh_l0"].shape[1]), ensemble=len(heads),
+                        layer_norm_every=every)
 
 
 def load_critic(state: dict, pt: Path, policy: Policy, policy_dir: Path) -> Critic:

@@ -60,6 +60,9 @@ class CriticConfig:
     aggregate: str = "min"
     #: k of "mean-minus-std": mean_i Q_i - k std_i Q_i (population std; with two heads and k = 1, the minimum).
     aggregate_k: float = 1.0
+    #: LayerNorm after every hidden layer of backbone and heads (RLPD's and HIL-SERL's critics) instead of after
+    #: the first only (the method's).
+    layer_norm_every: bool = False
 
     def __post_init__(self) -> None:
         if self.ensemble < 2:

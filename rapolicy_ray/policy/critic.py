@@ -20,8 +20,14 @@ from .config import AGGREGATES, CriticConfig
 
 __all__ = ["AGGREGATES", "Critic", "CriticConfig", "make_target"]
 
-def mlp(i: int, h: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, h), nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, o))
+def hidden(i: int, h: int, every: bool) -> list[nn.Module]:
+    """Two hidden layers, LayerNorm after the first (the method's) or after both (``every``)."""
+    second = [nn.Linear(h, h), nn.LayerNorm(h)] if every else [nn.Linear(h, h)]
+    return [nn.Linear(i, h), nn.LayerNorm(h), nn.SiLU(), *second, nn.SiLU()]
+
+
+def mlp(i: int, h: int, o: int, every: bool = False) -> nn.Sequential:
+    return nn.Sequential(*hidden(i, h, every), nn.Linear(h, o))
 
 
 class Critic(nn.Module):
@@ -32,15 +38,15 @@ class Critic(nn.Module):
         self.register_buffer("obs_mean", torch.zeros(feature_dim + proprio_dim))
         self.register_buffer("obs_std", torch.ones(feature_dim + proprio_dim))
         self.input_clip = float("inf")
-        self.backbone = nn.Sequential(nn.Linear(feature_dim + proprio_dim, h),
-                                      nn.LayerNorm(h), nn.SiLU(), nn.Linear(h, h), nn.SiLU())
+        every = config.layer_norm_every
+        self.backbone = nn.Sequential(*hidden(feature_dim + proprio_dim, h, every))
         self.chunk = nn.GRU(action_dim, config.chunk_hidden, batch_first=True)
         self.config = config
-        self.v_head = mlp(h, h, 1)
+        self.v_head = mlp(h, h, 1, every)
         # Heads named q1, q2, ... (attributes, not a ModuleList): the method's checkpoints keep their keys.
         self.heads = [f"q{i + 1}" for i in range(config.ensemble)]
         for name in self.heads:
-            setattr(self, name, mlp(h + config.chunk_hidden, h, 1))
+            setattr(self, name, mlp(h + config.chunk_hidden, h, 1, every))
 
     def state(self, features: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
         return self.backbone(standardise(torch.cat([features, proprio], dim=1), self.obs_mean, self.obs_std,
