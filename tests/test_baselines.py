@@ -260,5 +260,7 @@ def test_a_critic_can_normalise_every_layer_and_the_methods_keeps_its_keys():
         hidden = linear if module is every.backbone else linear[:-1]
         assert all(isinstance(layers[i + 1], torch.nn.LayerNorm) for i in hidden), module
     assert sum(isinstance(m, torch.nn.LayerNorm) for m in base.backbone) == 1
-    assert sorted(base.state_dict()) == sorted(Critic(F, P, A, CriticConfig(hidden=32, chunk_hidden=16)).state_dict())
+    # The method's checkpoints load as before: Linear, LayerNorm, SiLU, Linear, SiLU.
+    assert [k for k in base.state_dict() if k.startswith("backbone")] == [
+        f"backbone.{i}.{p}" for i in (0, 1, 3) for p in ("weight", "bias")]
     assert not critic_config(base.state_dict()).layer_norm_every and critic_config(every.state_dict()).layer_norm_every
