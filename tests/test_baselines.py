@@ -264,3 +264,9 @@ def test_a_critic_can_normalise_every_layer_and_the_methods_keeps_its_keys():
     assert [k for k in base.state_dict() if k.startswith("backbone")] == [
         f"backbone.{i}.{p}" for i in (0, 1, 3) for p in ("weight", "bias")]
     assert not critic_config(base.state_dict()).layer_norm_every and critic_config(every.state_dict()).layer_norm_every
+
+
+def test_a_learner_refuses_an_actor_its_objective_cannot_train():
+    cfg = apply_variant(TrainConfig(learner=LearnerConfig(**SMALL)), "hil-serl").learner
+    with pytest.raises(ValueError, match="trains a gaussian actor, not a flow one.*--variant hil-serl"):
+        Learner(make_actor(), F, P, cfg, seed=0)

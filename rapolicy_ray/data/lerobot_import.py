@@ -58,9 +58,10 @@ def _frames(root: Path, info: dict) -> tuple[pa.Table, pa.Table]:
 
 
 def _vectors(table: pa.Table, name: str) -> np.ndarray:
+    """A feature column as (N, D) numpy: fixed-size lists (ours) and lists (Hugging Face's) alike, no Python lists."""
     col = table.column(name).combine_chunks()
     if pa.types.is_fixed_size_list(col.type) or pa.types.is_list(col.type):
-        return np.asarray(col.to_pylist(), np.float32).reshape(len(col), -1)
+        return col.flatten().to_numpy(zero_copy_only=False).reshape(len(col), -1)
     return col.to_numpy(zero_copy_only=False).reshape(len(col), -1)
 
 

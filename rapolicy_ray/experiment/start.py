@@ -10,7 +10,7 @@ from pathlib import Path
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.stages import Stages
-from ..objectives import ACTOR_OBJECTIVES
+from ..objectives import actor_mismatch
 from ..policy.config import PolicyConfig
 from ..policy.policy import Policy
 from ..workflows.evaluate import evaluate
@@ -82,8 +82,6 @@ def check_start_actor(cfg: TrainConfig, policy, checkpoint: Path) -> None:
                          f"{cfg.variant} trains a {want.kind} actor (chunk length {want.chunk_len or 'the task H'}) from "
                          f"its own start: drop --sft-checkpoint (the demos are recorded and the start is built in the "
                          "run directory), or pass a start an earlier run of this variant made (RUN_DIR/sft/policy)")
-    need = getattr(ACTOR_OBJECTIVES[cfg.learner.actor_objective], "actor_kind", None)
-    if need is not None and got is not None and got.kind != need:
-        raise ValueError(f"actor objective {cfg.learner.actor_objective!r} trains a {need} actor and {checkpoint} "
-                         f"holds a {got.kind} one: use the variant that builds its actor (--variant "
-                         f"{'hil-serl' if need == 'gaussian' else 'expo-ft'})")
+    why = actor_mismatch(cfg.learner.actor_objective, got.kind) if got is not None else None
+    if why:
+        raise ValueError(f"{checkpoint}: {why}")

@@ -37,7 +37,7 @@ from ..core.choices import unknown
 from ..policy.critic import Critic, CriticConfig, make_target
 from ..method.instruments import latent_spread, valid_steps
 from ..method.losses import LossConfig, ema_update, q_loss, v_loss
-from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models
+from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models, actor_mismatch
 from ..policy.actor import FlowActor
 from .collective import allreduce_mean_, allreduce_sum, allreduce_sum_tensor, process_rank, to_torch
 
@@ -122,6 +122,9 @@ class Learner:
         self.models = Models(self.actor, self.critic, self.target, self.generator, config.losses, config.flow_steps,
                              self.device, self.discount)
         self.objective = ACTOR_OBJECTIVES[config.actor_objective]()
+        why = actor_mismatch(config.actor_objective, getattr(getattr(actor, "config", None), "kind", None))
+        if why:  # HIL-SERL's Gaussian, EXPO-FT's edited flow: checked once here, not in every step's loss
+            raise ValueError(why)
         self.critic_target = CRITIC_TARGETS[config.q_target](actor)
 
     def policy_updated(self) -> None:

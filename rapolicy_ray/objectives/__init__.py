@@ -22,4 +22,17 @@ ACTOR_OBJECTIVES: dict[str, type] = {"stored-latent": StoredLatent, "flow-matchi
 #: Critic targets by name: eq. 1, then the predicted-action variant.
 CRITIC_TARGETS: dict[str, type] = {"recorded-next-value": RecordedNextValue, "predicted-action": PredictedAction}
 
-__all__ = ["ACTOR_OBJECTIVES", "CRITIC_TARGETS", "ActorObjective", "CriticTarget", "Models"]
+#: The variant that builds each actor kind an objective may require (``actor_kind``).
+_BUILT_BY = {"gaussian": "hil-serl", "expo": "expo-ft"}
+
+
+def actor_mismatch(objective: str, kind: str | None) -> str | None:
+    """Why ``objective`` cannot train an actor of ``kind`` (``ActorConfig.kind``), or None when it can."""
+    need = getattr(ACTOR_OBJECTIVES[objective], "actor_kind", None)
+    if need is None or kind == need:
+        return None
+    return (f"actor objective {objective!r} trains a {need} actor, not a {kind or 'user'} one: use the variant "
+            f"that builds it (--variant {_BUILT_BY[need]})")
+
+
+__all__ = ["actor_mismatch", "ACTOR_OBJECTIVES", "CRITIC_TARGETS", "ActorObjective", "CriticTarget", "Models"]

@@ -53,6 +53,16 @@ class ActorObjective(Protocol):
     # and restore) before the critic target refreshes its copy of the actor (EXPO-FT's selector takes Q' here).
 
 
+class WithCritic:
+    """What the objectives that train a critic share (the weighted ones, SAC, EXPO): every batch is usable."""
+
+    trains_critic = True
+    no_critic_reason = ""
+
+    def usable_rows(self, b: Batch) -> float | None:
+        return None
+
+
 class CriticTarget(Protocol):
     """y_Q of eq. 1 (or a variant's), detached. Constructed from the actor (a target may query the policy)."""
 

@@ -21,25 +21,17 @@ import torch
 
 from ..method.losses import bc_loss, sac_actor_loss, sac_temperature_loss
 from ..policy.actor import flow_matching_prediction
-from .base import Batch, Models
+from .base import Batch, Models, WithCritic
 from .sac import frozen
 from .weighted import critic_against_returns
 
 
-class EditedFlow:
-    trains_critic = True
-    no_critic_reason = ""
-    #: The actor this objective trains (``ActorConfig.kind``): a start of another kind is refused before any rollout.
+class EditedFlow(WithCritic):
+    #: The actor this objective trains (``ActorConfig.kind``): the Learner and the run's start refuse another.
     actor_kind = "expo"
-
-    def usable_rows(self, b: Batch) -> float | None:
-        return None
 
     def loss(self, m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         actor = m.actor
-        if not hasattr(actor, "edit_sample"):
-            raise ValueError("the expo objective needs an expo actor (ActorConfig.kind='expo'); use "
-                             "--variant expo-ft, which wraps the SFT flow policy in one")
         f, p, a = b["features"], b["proprio"], b["actions"]
         rows = b["success"].bool() | b["is_demo"].bool()
         base = bc_loss(flow_matching_prediction(actor.base, f, p, a, m.generator), a, rows, b.get("valid"))

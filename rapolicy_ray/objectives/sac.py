@@ -13,7 +13,7 @@ from contextlib import contextmanager
 import torch
 
 from ..method.losses import sac_actor_loss, sac_temperature_loss
-from .base import Batch, Models
+from .base import Batch, Models, WithCritic
 from .weighted import critic_against_returns
 
 
@@ -30,19 +30,11 @@ def frozen(module: torch.nn.Module):
             p.requires_grad_(True)
 
 
-class SoftActorCritic:
-    trains_critic = True
-    no_critic_reason = ""
-    #: The actor this objective trains (``ActorConfig.kind``): a start of another kind is refused before any rollout.
+class SoftActorCritic(WithCritic):
+    #: The actor this objective trains (``ActorConfig.kind``): the Learner and the run's start refuse another.
     actor_kind = "gaussian"
 
-    def usable_rows(self, b: Batch) -> float | None:
-        return None
-
     def loss(self, m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
-        if not hasattr(m.actor, "sample_with_log_prob"):
-            raise ValueError("the sac objective needs a policy with a density (ActorConfig.kind='gaussian'); "
-                             "use --variant hil-serl, which builds one")
         f, p = b["features"], b["proprio"]
         z = torch.randn(b["actions"].shape, generator=m.generator, dtype=b["actions"].dtype).to(m.device)
         a, log_p = m.actor.sample_with_log_prob(f, p, z)

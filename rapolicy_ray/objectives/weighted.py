@@ -6,7 +6,7 @@ import torch
 
 from ..method.instruments import critic_instruments, monte_carlo_return, weight_instruments
 from ..method.losses import advantage_weights
-from .base import Batch, Models
+from .base import Batch, Models, WithCritic
 
 #: The replay's bookkeeping columns the instruments read; a hand-made batch without them logs none.
 BOOKKEEPING = ("is_demo", "intervened", "success", "step", "length")
@@ -43,11 +43,5 @@ def critic_against_returns(m: Models, b: Batch) -> dict[str, float]:
     return critic_instruments(v, mc, ~b["is_demo"].bool())
 
 
-class Weighted:
-    """What the advantage-weighted actor objectives share: they need the critic, and every batch is usable."""
-
-    trains_critic = True
-    no_critic_reason = ""
-
-    def usable_rows(self, b: Batch) -> float | None:
-        return None
+class Weighted(WithCritic):
+    """The advantage-weighted actor objectives (eq. 6's weights): the method's and ALOE's, and the variants'."""

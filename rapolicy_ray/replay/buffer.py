@@ -147,10 +147,10 @@ class ReplayBuffer:
             self._consider_fastest(eid, int(cols["length"][0]))
 
     def _consider_fastest(self, eid: int, length: int) -> None:
-        # Ties keep the earlier episode: the heap's top is the slowest, newest.
-        item = (-length, -eid)
         if self.top_k == 0:  # no fastest-success rows (HIL-SERL's demo buffer: demos and interventions only)
             return
+        # Ties keep the earlier episode: the heap's top is the slowest, newest.
+        item = (-length, -eid)
         if len(self._fastest) < self.top_k:
             heapq.heappush(self._fastest, item)
         elif item > self._fastest[0]:
