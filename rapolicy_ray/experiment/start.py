@@ -82,6 +82,6 @@ def check_start_actor(cfg: TrainConfig, policy, checkpoint: Path) -> None:
                          f"{cfg.variant} trains a {want.kind} actor (chunk length {want.chunk_len or 'the task H'}) from "
                          f"its own start: drop --sft-checkpoint (the demos are recorded and the start is built in the "
                          "run directory), or pass a start an earlier run of this variant made (RUN_DIR/sft/policy)")
-    why = actor_mismatch(cfg.learner.actor_objective, got.kind) if got is not None else None
+    why = actor_mismatch(cfg.learner.actor_objective, getattr(got, "kind", None))  # a user's actor config has none
     if why:
         raise ValueError(f"{checkpoint}: {why}")
