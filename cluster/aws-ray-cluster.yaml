@@ -70,8 +70,13 @@ docker:
 initialization_commands:
   # All nodes must see the same run root: the rollout and train workers load the SFT
   # checkpoint from the driver's path, the replay actor writes shards wherever it lands,
-  # and Ray Train needs shared storage_path on more than one node. Without a shared
-  # filesystem this is a local directory per node and a run only works on one node.
+  # and Ray Train needs shared storage_path on more than one node. Two ways:
+  # - an S3 run root (docs/CLUSTER.md "Run root on an object store"): submit with
+  #   RAPOLICY_RUN_ROOT=s3://YOUR-BUCKET/rapolicy-runs; every node then needs the bucket
+  #   through its instance profile (the launcher gives only the head one, ray-autoscaler-v1;
+  #   set IamInstanceProfile on the worker types below), never keys in this file;
+  # - a shared filesystem mounted at /mnt/shared on every node (EFS, below).
+  # With neither, the run root is a local directory per node and a run works on one node.
   - sudo mkdir -p /mnt/shared && sudo chmod 1777 /mnt/shared
   # Shared storage (EFS): create a file system in the cluster's VPC, allow NFS (2049) from
   # the Ray security group, then uncomment (fs-XXXXXXXX is yours):
@@ -172,6 +177,8 @@ available_node_types:
       - *no_torchvision
     node_config:
       InstanceType: g5.xlarge  # 4 vCPU, 16 GiB, 1 x NVIDIA A10G (24 GB)
+      # For an S3 run root: a profile whose role may read and write the bucket.
+      # IamInstanceProfile: {Arn: "arn:aws:iam::ACCOUNT-ID:instance-profile/rapolicy-runs"}
       # Ray's default AMI (Deep Learning AMI, Ubuntu 18.04, V71.0) carries an old NVIDIA
       # driver; set a current "Deep Learning Base GPU AMI (Ubuntu 22.04)" id for the region
       # whose driver supports the CUDA release torch 2.13's wheel is built for:
@@ -193,6 +200,8 @@ available_node_types:
     max_workers: 4
     node_config:
       InstanceType: c6i.4xlarge  # 16 vCPU, 32 GiB
+      # For an S3 run root: a profile whose role may read and write the bucket.
+      # IamInstanceProfile: {Arn: "arn:aws:iam::ACCOUNT-ID:instance-profile/rapolicy-runs"}
       BlockDeviceMappings:
         - DeviceName: /dev/sda1
           Ebs:

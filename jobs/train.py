@@ -3,7 +3,8 @@
 Inside a job RAY_ADDRESS is set, so ``init_ray`` joins the cluster; the working
 dir is a temporary copy, so the run directory and the MLflow URI default to
 absolute paths under ``$RAPOLICY_RUN_ROOT`` (or ~/rapolicy-runs); the MLflow
-URI is ``$MLFLOW_TRACKING_URI`` when set. ``--resume RUN_DIR`` goes on with a
+URI is ``$MLFLOW_TRACKING_URI`` when set. The root may be an object store
+(``RAPOLICY_RUN_ROOT=s3://bucket/prefix``, docs/CLUSTER.md). ``--resume RUN_DIR`` goes on with a
 stopped run (its config, replay, learner checkpoint and MLflow run).
 """
 
@@ -15,6 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rapolicy_ray.cli import USER_ERRORS, add_train_arguments, run_dir_name, train_config_from_args  # noqa: E402
+from rapolicy_ray.core.storage import is_uri  # noqa: E402
 from rapolicy_ray.experiment.job import train  # noqa: E402
 from rapolicy_ray.experiment.resume import config_for_resume  # noqa: E402
 from rapolicy_ray.experiment.tracking import default_uri  # noqa: E402
@@ -32,14 +34,21 @@ def main(argv=None) -> int:
         return 2
 
 
+def absolute(where: str):
+    """A local path made absolute (the job's working dir is a temporary copy); an object store's URI as it is."""
+    return where.rstrip("/") if is_uri(where) else Path(where).resolve()
+
+
 def run(args) -> int:
     if args.resume:  # the run's own config, MLflow run and URI (a given --mlflow-uri must match)
-        cfg, run_dir, uri = config_for_resume(args, train_config_from_args), Path(args.resume).resolve(), args.mlflow_uri
+        cfg, run_dir, uri = config_for_resume(args, train_config_from_args), absolute(args.resume), args.mlflow_uri
     else:
         cfg = train_config_from_args(args)
-        root = Path(os.environ.get("RAPOLICY_RUN_ROOT", Path.home() / "rapolicy-runs")).resolve()
-        run_dir = Path(args.run_dir).resolve() if args.run_dir else root / f"train-{args.preset}" / run_dir_name(cfg)
-        uri = args.mlflow_uri or default_uri(run_dir.parent)  # MLFLOW_TRACKING_URI, else sqlite under the root
+        root = absolute(os.environ.get("RAPOLICY_RUN_ROOT", str(Path.home() / "rapolicy-runs")))
+        name = f"train-{args.preset}/{run_dir_name(cfg)}"
+        run_dir = absolute(args.run_dir) if args.run_dir else (f"{root}/{name}" if is_uri(root) else root / name)
+        # MLFLOW_TRACKING_URI, else sqlite under the root (on a store: the run's own file, train() decides)
+        uri = args.mlflow_uri or (None if is_uri(run_dir) else default_uri(run_dir.parent))
     s = train(cfg, run_dir, sft_checkpoint=args.sft_checkpoint, encoder_dir=args.encoder, mlflow_uri=uri,
               experiment=args.experiment, resume=bool(args.resume), progress=not args.quiet)
     uri = s["mlflow_uri"]

@@ -61,7 +61,21 @@ def rng():
 
 
 @pytest.fixture(scope="session")
-def ray_local():
+def s3_server():
+    """A real S3 API server on 127.0.0.1 for the session (moto's standalone server, a process of its own).
+
+    Its endpoint and test credentials are in the environment before Ray starts (``ray_local`` asks for this), so
+    the actors and Ray Train reach it as a cluster's nodes reach their store; no test ever reaches AWS.
+    """
+    from tests.s3 import start_s3_server
+
+    server = start_s3_server()
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="session")
+def ray_local(s3_server):
     """One real local Ray for the whole session (RESEARCH.md: 3 s to start)."""
     import ray
 

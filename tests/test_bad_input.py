@@ -24,6 +24,7 @@ from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.workflows.pretrain import SHIPPED_ENCODER
 
 TRAIN = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "{tmp}/run"]
+TRAIN_S3 = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "s3://rapolicy-runs/run"]
 
 #: (what was tried, argv with {tmp} and {plug} placeholders, fragments the message must hold)
 CASES = [
@@ -113,6 +114,12 @@ ENV_CASES = [
                                                          "ray start --head"], {"RAY_ADDRESS": "127.0.0.1:9"}),
     ("a dashboard URL as the Ray address", TRAIN, ["dashboard (job API) address"],
      {"RAY_ADDRESS": "http://127.0.0.1:8265"}),
+    # A run root on an object store (docs/CLUSTER.md); a missing bucket needs a server: tests/test_storage.py.
+    ("a run root on an S3 endpoint that does not answer", TRAIN_S3, ["the store does not answer", "AWS_ENDPOINT_URL"],
+     {"AWS_ENDPOINT_URL": "http://127.0.0.1:9", "AWS_ACCESS_KEY_ID": "key", "AWS_SECRET_ACCESS_KEY": "secret"}),
+    ("a run root on S3 without credentials", TRAIN_S3, ["no AWS credentials found", "instance role"],
+     {"AWS_ACCESS_KEY_ID": "", "AWS_SECRET_ACCESS_KEY": "", "AWS_SESSION_TOKEN": "", "AWS_EC2_METADATA_DISABLED": "true",
+      "AWS_SHARED_CREDENTIALS_FILE": "/nonexistent/credentials", "AWS_CONFIG_FILE": "/nonexistent/config"}),
 ]
 
 

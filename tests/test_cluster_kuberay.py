@@ -294,8 +294,15 @@ def check_job_paths(spec: dict, path: str) -> list[str]:
     if root is None and run_dir is None:
         errors.append(f"{path}: set RAPOLICY_RUN_ROOT or --run-dir (default ~/rapolicy-runs is per pod)")
     for name, value in (("RAPOLICY_RUN_ROOT", root), ("--run-dir", run_dir)):
-        if value is not None and not any(value == r or value.startswith(r.rstrip("/") + "/") for r in shared):
-            errors.append(f"{path}: {name} {value} is not on a shared volume ({sorted(shared)})")
+        on_store = value is not None and str(value).startswith(("s3://", "gs://"))  # an object store: every pod's
+        if value is not None and not on_store and not any(value == r or value.startswith(r.rstrip("/") + "/")
+                                                          for r in shared):
+            errors.append(f"{path}: {name} {value} is neither on a shared volume ({sorted(shared)}) nor a store's URI")
+    # The store's credentials come from the pods' service account or node role, never from a file of the repo.
+    secrets = sorted(set(env.get("env_vars") or {}) & {"AWS_ACCESS_KEY_ID", "AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN"})
+    if secrets:
+        errors.append(f"{path}: credentials in the manifest ({', '.join(secrets)}); use the pods' service account "
+                      "(IRSA / workload identity) or the node's role")
     return errors
 
 
@@ -396,7 +403,10 @@ BROKEN = {
     "local working_dir": (lambda d: _set(d["spec"], "runtimeEnvYAML", d["spec"]["runtimeEnvYAML"] + "working_dir: .\n"),
                           "working_dir"),
     "run root not shared": (lambda d: _set(d["spec"], "runtimeEnvYAML", "env_vars: {RAPOLICY_RUN_ROOT: /tmp/runs}\n"),
-                            "not on a shared volume"),
+                            "neither on a shared volume"),
+    "credentials in the manifest": (lambda d: _set(d["spec"], "runtimeEnvYAML", "env_vars: {RAPOLICY_RUN_ROOT: "
+                                                   "s3://b/runs, AWS_SECRET_ACCESS_KEY: x}\n"),
+                                    "credentials in the manifest"),
     "robots not advertised": (lambda d: _group(d, "cpu-rollout")["rayStartParams"].pop("resources"),
                               "no CPU worker group advertises"),
     "robots on the GPU group": (lambda d: _set(_group(d, "gpu-learner")["rayStartParams"], "resources",

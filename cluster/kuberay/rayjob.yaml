@@ -32,10 +32,14 @@ spec:
     --experiment rapolicy-cluster --quiet
   runtimeEnvYAML: |
     env_vars:
-      # The run directory (and the encoder, made once) go under this shared mount.
-      # A second run of the same task needs its own --run-dir under it: the replay
-      # refuses a directory that already holds replay.
-      RAPOLICY_RUN_ROOT: /mnt/shared/rapolicy-runs
+      # The run root on an object store (docs/CLUSTER.md "Run root on an object store"): sealed
+      # replay shards, the run record, checkpoints and MLflow artefacts outlive any pod. Each
+      # node works in a local copy under ~/.cache/rapolicy/staging. The pods reach the bucket
+      # through their service account's role (IRSA on EKS, workload identity on GKE), never
+      # keys in this file. A second run of the same task needs its own --run-dir under it: a
+      # run root that already holds replay is refused. (A shared volume, /mnt/shared/...,
+      # works as well.)
+      RAPOLICY_RUN_ROOT: s3://YOUR-BUCKET/rapolicy-runs
   submissionMode: K8sJobMode
   # Delete the RayCluster when the job ends, after 10 minutes for `kubectl logs`.
   # The results stay on the shared volume and in MLflow.

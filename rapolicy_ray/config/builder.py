@@ -16,6 +16,7 @@ from ..core.factories import check_reference, resolve
 from ..core.spaces import PROPRIO_DIM
 
 if TYPE_CHECKING:
+    from ..core.storage import RunRoot
     from .train_config import TrainConfig
 
 
@@ -52,9 +53,13 @@ class Builder:
     cfg: "TrainConfig"
     #: An operator factory object instead of ``cfg.factories.operator`` (a device handed in from Python).
     operator_factory: Callable | None = None
+    #: The run's root when it is on an object store: a checkpoint of the run that this node lacks is fetched first.
+    root: "RunRoot | None" = None
 
     def policy(self, directory, task: str | None = None):
         """The policy saved in ``directory`` (a checkpoint of the configured policy class); ``task`` is checked."""
+        if self.root is not None:  # a rollout actor or train worker on a node without the driver's disk
+            directory = self.root.ensure_local(directory)
         return resolve(self.cfg.factories.policy, "factories.policy").load(directory, task=task)
 
     def env(self, task: str, policy=None, **env_changes):

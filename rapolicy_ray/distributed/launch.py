@@ -19,6 +19,7 @@ import numpy as np
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import RobotClock, simulated_wall_s
+from ..core.storage import RunRoot
 from ..core.metrics import EPISODES, INTERVENTION_RATE, SUCCESS_RATE, Window, log_learner_group, log_on_clocks
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
@@ -28,6 +29,8 @@ from .run_files import read_progress, write_json, write_progress
 
 #: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
 PERIODIC_POLL_S = 0.5
+#: Seconds between the driver's writes of the run record, clocks and MLflow file to a run root on a store.
+SYNC_EVERY_S = 30.0
 
 
 class OnlineRun:
@@ -38,14 +41,19 @@ class OnlineRun:
     rollout after the last recorded seeds and the clocks where they stopped.
     ``operator``: a callable ``(env, seed) -> Operator`` instead of the simulated
     operator of ``cfg.operator`` (a person's device on a robot).
+    ``root``: the run root when it is on an object store (``run_dir`` its local copy): the replay's sealed shards
+    and the learner's checkpoints go there, the clocks every ``SYNC_EVERY_S``.
     """
 
     def __init__(self, cfg: TrainConfig, run_dir, policy_dir, tracker=None, resume: bool = False, log=print,
-                 operator=None):
+                 operator=None, root: RunRoot | None = None):
         # Absolute: Ray Train workers and actors do not share the driver's working directory.
         self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir).resolve(), Path(policy_dir).resolve()
         self.tracker, self.resume, self.log = tracker, resume, log
-        self.builder = Builder(cfg, operator_factory=operator)
+        self.root = root or RunRoot.of(self.run_dir)
+        self._next_sync = time.time() + SYNC_EVERY_S
+        # Actors and train workers on other nodes fetch the run's checkpoints from a store's root (Builder.policy).
+        self.builder = Builder(cfg, operator_factory=operator, root=self.root if self.root.remote else None)
         self.history: list[dict] = []
         self.learner_history: list[dict] = []
         #: One entry per train worker start: rank, pid, device, restored_from (None: a fresh learner).
@@ -70,7 +78,7 @@ class OnlineRun:
             name=names.replay, max_restarts=cfg.replay_max_restarts,
             max_task_retries=-1 if cfg.replay_max_restarts else 0,
         ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume,
-                 cfg.fastest_successes)
+                 cfg.fastest_successes, self.root.mirror("replay"))
         first = {}
         if self.resume:
             self.before.update(read_progress(self.run_dir))
@@ -111,12 +119,14 @@ class OnlineRun:
                        "slowdown_s": cfg.learner_slowdown_s,
                        "mlflow_run_id": self.tracker.run_id if self.tracker else None}
         # The same name and storage path on every job of a run: fit() then restores the last checkpoint
-        # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig).
+        # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig). On a store's
+        # root the checkpoints are written there by Ray Train itself: a fresh node restores them.
+        storage_path, storage_fs = self.root.train_storage()
         return TorchTrainer(
             train_loop_per_worker, train_loop_config=loop_config,
             scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
                                          resources_per_worker=cfg.learner_placement.per_worker()),
-            run_config=RunConfig(name="learner", storage_path=str((self.run_dir / "ray_results").resolve()),
+            run_config=RunConfig(name="learner", storage_path=storage_path, storage_filesystem=storage_fs,
                                  failure_config=FailureConfig(max_failures=cfg.learner_max_failures)))
 
     def run(self) -> dict:
@@ -154,6 +164,8 @@ class OnlineRun:
         ray.get(self.coordinator.stop.remote())
         self._join_rollout()
         self._drain(t_start, totals)
+        if self.root.remote:  # every recorded episode on the store, not only the sealed shards
+            ray.get(self.replay.seal.remote())
         if "error" in fit_result:
             raise fit_result["error"]
         totals["online_s"] = time.time() - t_start
@@ -212,6 +224,9 @@ class OnlineRun:
             self.learner_history.append({**m, "online_s": m["time"] - t_start})
         self._log_window(now, totals, win, learner)
         write_progress(self.run_dir, now, totals["robot_s"])
+        if self.root.remote and time.time() >= self._next_sync:
+            self.root.sync()
+            self._next_sync = time.time() + SYNC_EVERY_S
         recent = Window.of(self.history[-20:])
         rates = recent.rates() if recent.episodes else {SUCCESS_RATE: np.nan, INTERVENTION_RATE: np.nan}
         sr, ir = rates[SUCCESS_RATE], rates[INTERVENTION_RATE]

@@ -57,8 +57,9 @@ def restarted_actor() -> bool:
 
 class ReplayService:
     def __init__(self, dims: Dims, directory, shard_rows: int, capacity: int | None, seed: int = 0,
-                 recover: bool = False, top_k: int = 20):
-        kwargs = {"shard_rows": shard_rows, "capacity": capacity, "top_k": top_k, "seed": seed}
+                 recover: bool = False, top_k: int = 20, mirror=None):
+        # mirror: the run root's replay folder on an object store (sealed shards written through, fetched back).
+        kwargs = {"shard_rows": shard_rows, "capacity": capacity, "top_k": top_k, "seed": seed, "mirror": mirror}
         # Restarted by Ray (max_restarts) after a crash: what it held is in the shards on disk.
         if recover or restarted_actor():
             self.buffer = ReplayBuffer.recover(directory, dims, **kwargs)
@@ -67,6 +68,9 @@ class ReplayService:
 
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)
+
+    def seal(self) -> None:
+        self.buffer.seal()
 
     def begin_group(self) -> dict:
         return asdict(self.buffer.begin_group())

@@ -10,6 +10,7 @@ MLflow runs of all variants read alike.
 
 from __future__ import annotations
 
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -21,6 +22,7 @@ from ..config.train_config import TrainConfig
 from ..core.clock import robot_utilisation
 from ..core.stages import Stages
 from ..core.stats import wilson
+from ..core.storage import RunRoot
 from ..distributed.cluster import init_ray
 from ..distributed.launch import OnlineRun, write_json
 from ..envs import PROPRIO_DIM, resolve_task
@@ -54,6 +56,8 @@ class Start:
     resume: bool = False
     #: The job's stages so far, timed (the job ends with their table).
     stages: Stages = field(default_factory=Stages)
+    #: Where the run lives: ``run`` itself, or an object store that ``run`` is the local copy of.
+    root: RunRoot | None = None
 
 
 @dataclass
@@ -77,18 +81,22 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
           tags: dict | None = None, resume: bool = False, progress: bool = True, log=print) -> dict:
     """Run the whole job; returns the summary also written to ``run_dir/summary.json``.
 
+    ``run_dir``: a local path or a URI (``s3://bucket/prefix``; rapolicy_ray.core.storage): the store is checked
+    before any work, the run worked in a local copy and written through to it.
+
     ``run_id``: log into this existing MLflow run (a sweep creates its cells' runs); ``tags`` are added to it.
     ``resume``: go on with the stopped run in ``run_dir`` (its recorded config, SFT start, MLflow run, replay
     and last learner checkpoint); ``cfg`` may extend the budget, any other change is refused (rapolicy_ray.experiment.resume).
     """
     cfg.check()
+    root = open_root(run_dir, resume, log)
+    run = root.local
     record = None
     if resume:
-        cfg, record = resume_job(run_dir, cfg, mlflow_uri, sft_checkpoint)
+        cfg, record = resume_job(run, cfg, mlflow_uri, sft_checkpoint)
         sft_checkpoint, mlflow_uri, experiment, run_id = (record.sft_checkpoint, record.mlflow_uri, record.experiment,
                                                           record.mlflow_run_id)
     task = resolve_task(cfg.task)
-    run = Path(run_dir).resolve()
     if cfg.mode == "concurrent":
         from ..distributed.ray_address import probe_environment
 
@@ -97,9 +105,6 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
     if sft_checkpoint is not None:
         # A bad checkpoint, or one of another kind of actor than the run trains, fails before anything is written.
         check_start_actor(cfg, build.policy(sft_checkpoint, task=task), Path(sft_checkpoint))
-    if not resume and any((run / "replay").glob("**/*.arrow")):
-        raise FileExistsError(f"{run} already holds a run's replay: go on with it (--resume {run}) or pick a new "
-                              "--run-dir; nothing was changed")
     run.mkdir(parents=True, exist_ok=True)
     # SFT made here (encoder, demos, SFT, its evaluation) or given (its evaluation), then online and final.
     stages = Stages(log, total=(0 if record else SFT_STAGES if sft_checkpoint is None else 1) + 2)
@@ -107,13 +112,17 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         checkpoint, policy, sft_eval = Path(sft_checkpoint), build.policy(sft_checkpoint, task=task), record.sft_eval
     else:
         checkpoint, policy, sft_eval = sft_start(cfg, task, run, sft_checkpoint, encoder_dir, progress, log, stages)
-    tracker = Tracker(mlflow_uri or default_uri(run.parent), experiment,
-                      run_name or f"{task}-{cfg.variant}-{int(time.time())}", run_id=run_id)
-    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume, stages=stages)
+    # On a store's root the sqlite file is the run's own (written through with it) and the artefacts on the store.
+    tracker = Tracker(mlflow_uri or default_uri(run if root.remote else run.parent), experiment,
+                      run_name or f"{task}-{cfg.variant}-{int(time.time())}", run_id=run_id,
+                      artifacts=f"{root.uri}/mlflow-artifacts" if root.remote else None)
+    start = Start(cfg, task, run, checkpoint, policy, sft_eval, tracker, progress, log, resume=resume, stages=stages,
+                  root=root)
     try:
         if record is None:
             _record_start(start, tags)
             write_run_record(run, RunRecord(cfg, str(checkpoint), sft_eval, tracker.uri, experiment, tracker.run_id))
+            root.sync()
         else:
             tracker.reopen()  # params and tags are the run's already (MLflow refuses a changed param)
         with stages.stage(f"online learning ({cfg.variant}, {cfg.mode}; {cfg.budget.text()})"):
@@ -124,6 +133,24 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         tracker.tag("error", error_text(e))
         tracker.finish("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
         raise
+
+
+def open_root(run_dir, resume: bool, log=print) -> RunRoot:
+    """The run's root, checked before any work: a store that cannot be used, or a new run onto a recorded
+    one, fails here with nothing written. Resumed from a store: its run copied here first (a fresh node)."""
+    root = RunRoot.of(run_dir)
+    root.check()
+    if resume:
+        if root.remote:
+            log(f"resuming from {root.uri}: {root.pull()} files copied to {root.local}")
+        return root
+    if root.has_files("replay", ".arrow") or (root.remote and any((root.local / "replay").glob("*.arrow"))):
+        raise FileExistsError(f"{root.uri} already holds a run's replay: go on with it (--resume {root.uri}) or "
+                              "pick a new --run-dir; nothing was changed")
+    if root.remote and root.local.exists():  # a start that failed before its first shard: nothing to keep
+        log(f"{root.local}: the local copy of an unfinished start of {root.uri} is replaced")
+        shutil.rmtree(root.local)
+    return root
 
 
 def error_text(e: BaseException, limit: int = 4000) -> str:
@@ -153,7 +180,7 @@ def _run_concurrent(s: Start) -> Outcome:
     """RAPolicy: rollout and learning at once on Ray (launch.OnlineRun logs its metrics live)."""
     init_ray()
     p = s.policy
-    online = OnlineRun(s.cfg, s.run, s.checkpoint, tracker=s.tracker, resume=s.resume, log=s.log)
+    online = OnlineRun(s.cfg, s.run, s.checkpoint, tracker=s.tracker, resume=s.resume, log=s.log, root=s.root)
     initial = offline_start(s)
     try:
         online.start(Dims(p.feature_dim, PROPRIO_DIM, p.chunk_len, p.action_dim), initial)
@@ -219,6 +246,7 @@ def _finish(s: Start, o: Outcome) -> dict:
         artefacts.insert(0, rollout_curves(o.history, run / "rollout_curves.png", title))
     (run / "eval.md").write_text(f"SFT start\n\n{s.sft_eval.table()}\n\nAfter {cfg.variant}\n\n{result.table()}\n")
     summary = {"task": s.task, "variant": cfg.variant, "mode": cfg.mode, "seed": cfg.seed, "run_dir": str(run),
+               "run_root": s.root.uri if s.root is not None else str(run),
                "mlflow_run_id": t.run_id, "mlflow_uri": t.uri,
                "sft_success": [s.sft_eval.successes, s.sft_eval.trials],
                "final_success": [result.successes, result.trials], "final_policy": str(final_dir),
@@ -240,6 +268,8 @@ def _finish(s: Start, o: Outcome) -> dict:
     for path in artefacts:
         t.artifact(path)
     t.finish()
+    if s.root is not None and s.root.remote:  # the concurrent run's replay is on the store already (sealed)
+        s.root.sync(skip=("replay", "ray_results") if cfg.mode == "concurrent" else ("ray_results",))
     s.log(f"\n{run / 'eval.md'}:\n" + (run / "eval.md").read_text())
     s.log(f"stage times:\n{s.stages.table()}")
     return summary

@@ -20,12 +20,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config.train_config import TrainConfig
+from ..core.storage import RunRoot
 from ..workflows.evaluate import EvalResult
 
 CONFIG_FILE = "train_config.json"
 RUN_FILE = "run.json"
 #: Written into run.json; a run directory of another format version is refused, not half-read.
 RUN_FORMAT, RUN_FORMAT_VERSION = "rapolicy-run", 1
+SQLITE = "sqlite:///"
 #: TrainConfig fields a resumed job may change: how long and where it runs, not what it learns.
 MUTABLE = ("budget", "use_gpu", "rollout_placement", "learner_placement", "rollout_max_restarts",
            "learner_max_failures", "log_every_s")
@@ -50,9 +52,16 @@ class RunRecord:
 
 
 def write_run_record(run_dir, record: RunRecord) -> None:
-    """``train_config.json`` and ``run.json`` in ``run_dir`` (each replaced atomically)."""
+    """``train_config.json`` and ``run.json`` in ``run_dir`` (each replaced atomically).
+
+    The SFT start and an sqlite tracking file inside the run are written relative to it, so the run resumes
+    wherever its directory is copied (a run root on an object store resumed on a fresh node)."""
     run = Path(run_dir)
     info = {k: v for k, v in dataclasses.asdict(record).items() if k not in ("config", "sft_eval")}
+    info["sft_checkpoint"] = _inside(run, record.sft_checkpoint) or record.sft_checkpoint
+    inside = record.mlflow_uri.startswith(SQLITE) and _inside(run, record.mlflow_uri[len(SQLITE):])
+    if inside:
+        info["mlflow_uri"] = SQLITE + inside  # three slashes and a relative path: the run directory's file
     info["sft_eval"] = dataclasses.asdict(record.sft_eval)
     info.update(format=RUN_FORMAT, format_version=RUN_FORMAT_VERSION)
     for name, data in ((CONFIG_FILE, dataclasses.asdict(record.config)), (RUN_FILE, info)):
@@ -80,10 +89,21 @@ def read_run_record(run_dir) -> RunRecord:
         cfg = config_from_dict(TrainConfig, json.loads((run / CONFIG_FILE).read_text()))
         ev = info["sft_eval"]
         sft_eval = EvalResult(ev["task"], [tuple(r) for r in ev["rows"]], list(ev["episode_lengths"]))
-        return RunRecord(cfg, info["sft_checkpoint"], sft_eval, info["mlflow_uri"], info["experiment"],
+        uri = info["mlflow_uri"]
+        if uri.startswith(SQLITE) and not uri[len(SQLITE):].startswith("/"):
+            uri = SQLITE + str((run / uri[len(SQLITE):]).resolve())
+        return RunRecord(cfg, str((run / info["sft_checkpoint"]).resolve()), sft_eval, uri, info["experiment"],
                          info["mlflow_run_id"])
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"cannot resume {run}: its {CONFIG_FILE} / {RUN_FILE} are unreadable ({e!r})") from None
+
+
+def _inside(run: Path, path: str) -> str | None:
+    """``path`` relative to the run directory, or None when it lies outside it."""
+    try:
+        return Path(path).resolve().relative_to(run.resolve()).as_posix()
+    except ValueError:
+        return None
 
 
 def check_resume(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
@@ -130,9 +150,13 @@ def config_for_resume(args: argparse.Namespace, from_args: Callable[..., TrainCo
     that preset, so the original command line plus ``--resume`` gives back the
     saved config; check_resume refuses what the flags change beyond MUTABLE.
     """
-    if args.run_dir is not None and Path(args.run_dir).resolve() != Path(args.resume).resolve():
+    if args.run_dir is not None and RunRoot.of(args.run_dir).uri != RunRoot.of(args.resume).uri:
         raise ValueError(f"--run-dir {args.run_dir} and --resume {args.resume} name different runs; give --resume only")
-    saved = read_run_record(args.resume).config
+    root = RunRoot.of(args.resume)
+    if root.remote:  # a run on an object store: its record read from the local copy, made now
+        root.check()
+        root.pull()
+    saved = read_run_record(root.local).config
     values = dict(vars(args))
     if values.get("task") is None:
         values["task"] = saved.task

@@ -40,14 +40,17 @@ def artifact_location(uri: str) -> str | None:
 class Tracker:
     """One MLflow run; metrics are buffered and flushed with ``log_batch``."""
 
-    def __init__(self, uri: str, experiment: str, run_name: str, run_id: str | None = None, tags: dict | None = None):
+    def __init__(self, uri: str, experiment: str, run_name: str, run_id: str | None = None, tags: dict | None = None,
+                 artifacts: str | None = None):
+        """``artifacts``: where a new experiment keeps its artefacts (a run root's store) instead of the default."""
         import mlflow
         from mlflow.tracking import MlflowClient
 
         mlflow.set_tracking_uri(uri)
         self.client = MlflowClient(uri)
         exp = self.client.get_experiment_by_name(experiment)
-        exp_id = exp.experiment_id if exp else self.client.create_experiment(experiment, artifact_location(uri))
+        exp_id = exp.experiment_id if exp else self.client.create_experiment(
+            experiment, artifacts or artifact_location(uri))
         if run_id is None:
             run_id = self.client.create_run(exp_id, run_name=run_name, tags=tags or {}).info.run_id
         else:

@@ -11,7 +11,10 @@
   IPC file before ``add_episode`` returns; once ``shard_rows`` rows have
   gathered they are sealed into one shard file and the episode files removed.
   ``ReplayBuffer.recover(dir)`` reads shards and unsealed episodes back and
-  rebuilds both buffers exactly.
+  rebuilds both buffers exactly. With a ``mirror`` (a run root on an object
+  store, rapolicy_ray.core.storage) each sealed shard is written through to the
+  store before its episode files go, and ``recover`` first fetches the shards
+  the local folder lacks (a fresh node): a lost disk costs only unsealed episodes.
 * Optional ``capacity`` (rows): the oldest episodes are evicted first (FIFO).
 
 Transitions live in contiguous numpy columns, so a batch is one fancy index
@@ -89,7 +92,7 @@ class ColumnStore:
 
 class ReplayBuffer:
     def __init__(self, dims: Dims, directory=None, *, shard_rows: int = 8192, capacity: int | None = None,
-                 top_k: int = 20, seed: int = 0, _recovering: bool = False):
+                 top_k: int = 20, seed: int = 0, mirror=None, _recovering: bool = False):
         if capacity is not None and capacity <= 0:
             raise ValueError(f"replay capacity must be a positive number of transitions or None, got {capacity}")
         self.dims, self.shard_rows, self.capacity, self.top_k = dims, shard_rows, capacity, top_k
@@ -97,6 +100,7 @@ class ReplayBuffer:
         self.schema = arrow_schema(dims)
         self.rng = np.random.default_rng(seed)
         self.dir = Path(directory) if directory is not None else None
+        self.mirror = mirror  # put(path): where sealed shards are written through (None: the local disk only)
         self._episodes: dict[int, tuple[int, int]] = {}   # episode id -> (first global row, rows)
         self._order: list[int] = []                       # episode ids, oldest first
         self._intervention_rows: list[np.ndarray] = []
@@ -165,9 +169,17 @@ class ReplayBuffer:
             os.fsync(sink.fileno())
         os.replace(tmp, path)
 
+    def seal(self) -> None:
+        """Seal the unsealed episodes now (a run's end on an object store: every episode reaches the store)."""
+        if self.dir is not None and self._unsealed:
+            self._seal()
+
     def _seal(self) -> None:
         rows = np.concatenate([np.arange(s, s + n) for s, n in (self._episodes[e] for e in self._unsealed)])
-        self._write(self.store.take(rows), self.dir / f"shard_{self._shards:06d}.arrow")
+        shard = self.dir / f"shard_{self._shards:06d}.arrow"
+        self._write(self.store.take(rows), shard)
+        if self.mirror is not None:  # on the store before the episode files go: a failed write keeps them
+            self.mirror.put(shard)
         self._shards += 1
         for e in self._unsealed:
             (self.dir / "open" / f"episode_{e:09d}.arrow").unlink(missing_ok=True)
@@ -237,13 +249,17 @@ class ReplayBuffer:
 
     # -- recovery ---------------------------------------------------------------
     @classmethod
-    def recover(cls, directory, dims: Dims | None = None, **kwargs) -> "ReplayBuffer":
+    def recover(cls, directory, dims: Dims | None = None, mirror=None, **kwargs) -> "ReplayBuffer":
         """Rebuild a buffer from the shards and unsealed episodes in ``directory``.
 
         A shard or episode file that fails to read is named in a warning and
-        skipped; the rest loads.
+        skipped; the rest loads. ``mirror``: the store's shards the folder lacks are fetched first.
         """
         d = Path(directory)
+        if mirror is not None:
+            fetched = mirror.pull_missing(d, "shard_")
+            if fetched:
+                log.warning("replay: %d sealed shards fetched from the run root's store into %s", fetched, d)
         files = sorted(d.glob("shard_*.arrow")) + sorted((d / "open").glob("episode_*.arrow"))
         tables = []
         for f in files:
@@ -259,7 +275,7 @@ class ReplayBuffer:
                 log.warning("replay: skipping unreadable %s (%s)", f, e)
         if dims is None:
             raise FileNotFoundError(f"no readable replay shards or episodes in {d}")
-        buf = cls(dims, d, _recovering=True, **kwargs)
+        buf = cls(dims, d, mirror=mirror, _recovering=True, **kwargs)
         buf._shards = len(list(d.glob("shard_*.arrow")))
         for f, t in tables:
             cols = from_table(t, dims)
