@@ -71,6 +71,21 @@ def test_sealed_shards_are_written_through_and_a_lost_disk_costs_only_unsealed_e
     assert mirror.names("shard_")[-1] == "shard_000005.arrow"
 
 
+def test_a_start_on_the_store_is_copied_whole_or_refused(s3_server, tmp_path):
+    from rapolicy_ray.core.storage import fetch_tree
+
+    root = RunRoot.of(s3_server.bucket("starts-bucket") + "/sft", staging=tmp_path / "node")
+    (root.local / "policy").mkdir(parents=True)
+    (root.local / "policy" / "policy.json").write_text("{}")
+    (root.local / "policy" / "actor.safetensors").write_bytes(b"weights")
+    root.sync()
+    got = fetch_tree(f"{root.uri}/policy", tmp_path / "run" / "sft-start")
+    assert sorted(p.name for p in got.iterdir()) == ["actor.safetensors", "policy.json"]
+    with pytest.raises(StorageError, match="no files there"):
+        fetch_tree(f"{root.uri}/polcy", tmp_path / "run" / "other")
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["sft-start"]
+
+
 def test_an_unusable_store_fails_in_seconds_naming_the_fix(s3_server, tmp_path, monkeypatch):
     monkeypatch.setenv("RAPOLICY_STAGING", str(tmp_path / "staging"))
     for uri, env, fragment in [
@@ -159,13 +174,17 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
 
     from rapolicy_ray.config.train_config import Budget, train_preset
     from rapolicy_ray.experiment.job import train
-    from tests.test_faults import wait_for
+    from tests.test_faults import sft_start, wait_for
 
     uri = s3_server.bucket("driver-kill") + "/run"
+    # The SFT start on the store too (an untrained policy: the faults are under test, not learning).
+    start, _ = sft_start(tmp_path, "pick-banana")
+    pafs.copy_files(str(start), "driver-kill/starts/sft", destination_filesystem=RunRoot.of(uri).fs)
     env = {**os.environ, "RAPOLICY_STAGING": str(tmp_path / "node-1"),
            "RAY_ADDRESS": ray_local.get_runtime_context().gcs_address}
     cmd = [sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "pick-banana", "--preset", "debug",
-           "--run-dir", uri, "--groups", "400", "--set", "shard_rows=16", "--quiet"]
+           "--run-dir", uri, "--sft-checkpoint", "s3://driver-kill/starts/sft", "--groups", "400",
+           "--set", "shard_rows=16", "--quiet"]
     driver = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: len(_store_shards(s3_server, "driver-kill", "run/")) >= 2
@@ -199,7 +218,7 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
     rel = [k[len("run/"):] for k in s3_server.keys("driver-kill", "run/")]
     for name in ("run.json", "train_config.json", "summary.json", "eval.md", "mlflow.db", "online_progress.json"):
         assert name in rel, name
-    for folder in ("final_policy/", "sft/policy/", "ray_results/learner/", "mlflow-artifacts/"):
+    for folder in ("final_policy/", "sft-start/", "ray_results/learner/", "mlflow-artifacts/"):
         assert any(r.startswith(folder) for r in rel), folder
     assert any(r.startswith("mlflow-artifacts/") and r.endswith("summary.json") for r in rel)
     assert s["run_root"] == uri and len(after._order) == len(before) + s["episodes"]

@@ -81,7 +81,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--rollout-actors", type=int, default=None, help="rollout actors (robots)")
     t.add_argument("--seed", type=int, default=None, help="rollout seed")
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
-    t.add_argument("--sft-checkpoint", default=None, help="start from this policy instead of running SFT")
+    t.add_argument("--sft-checkpoint", default=None, help="start from this policy (its folder, or the folder's s3:// URI: copied into the run) "
+                   "instead of running SFT")
     t.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
                    "(default: the one shipped with the package, docs/ENCODER.md)")
     t.add_argument("--mlflow-uri", default=None, help="tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///<run root>/mlflow.db)")

@@ -235,6 +235,25 @@ class RunRoot:
         return n
 
 
+def fetch_tree(uri: str, dest: Path) -> Path:
+    """Copy the folder at ``uri`` (a checkpoint on a store) to ``dest``, whole or not at all; returns ``dest``."""
+    fs, path = open_filesystem(uri)
+    try:
+        infos = [i for i in fs.get_file_info(pafs.FileSelector(path, allow_not_found=True, recursive=True))
+                 if i.type == pafs.FileType.File]
+    except OSError as e:
+        raise StorageError(f"{uri}: the store does not answer ({_first_line(e)})") from None
+    if not infos:
+        raise StorageError(f"{uri}: no files there; give the folder a run saved its policy in (RUN/sft/policy)")
+    part = dest.with_name(dest.name + ".part")
+    shutil.rmtree(part, ignore_errors=True)
+    for info in infos:
+        _download(fs, info.path, part / info.path[len(path) + 1:])
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(part, dest)
+    return dest
+
+
 def _check_credentials(uri: str) -> None:
     """boto3's credential chain (environment, shared files, instance role) finds some, or a clear error."""
     import boto3

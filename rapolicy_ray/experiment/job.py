@@ -22,7 +22,7 @@ from ..config.train_config import TrainConfig
 from ..core.clock import robot_utilisation
 from ..core.stages import Stages
 from ..core.stats import wilson
-from ..core.storage import RunRoot
+from ..core.storage import RunRoot, fetch_tree, is_uri
 from ..distributed.cluster import init_ray
 from ..distributed.launch import OnlineRun, write_json
 from ..envs import PROPRIO_DIM, resolve_task
@@ -91,6 +91,10 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
     cfg.check()
     root = open_root(run_dir, resume, log)
     run = root.local
+    if sft_checkpoint is not None and is_uri(sft_checkpoint) and not resume:
+        # A start on a store: copied into the run, which then holds it (and every node fetches it from there).
+        log(f"SFT start {sft_checkpoint}: copied to {fetch_tree(str(sft_checkpoint), run / 'sft-start')}")
+        sft_checkpoint = run / "sft-start"
     record = None
     if resume:
         cfg, record = resume_job(run, cfg, mlflow_uri, sft_checkpoint)
