@@ -19,7 +19,7 @@ from rapolicy_ray.policy.config import ActorConfig
 from rapolicy_ray.policy.config import preset as policy_preset
 from rapolicy_ray.policy.gaussian import GaussianActor
 from rapolicy_ray.policy.policy import evaluation_latent
-from tests.test_variants import (A, B, CFG, F, H, P, SMALL, count_calls, learner_for, make_actor, one,
+from tests.variant_parts import (A, B, CFG, F, H, P, SMALL, count_calls, learner_for, make_actor, one,
                                  sample_like)
 
 

@@ -7,7 +7,7 @@ import torch
 from rapolicy_ray.config.train_config import TrainConfig
 from rapolicy_ray.config.variants import apply_variant
 from rapolicy_ray.policy.config import preset as policy_preset
-from tests.test_variants import B, F, H, P, A, learner_for, one, sample_like
+from tests.variant_parts import B, F, H, P, A, learner_for, one, sample_like
 
 
 def expo_learner():
