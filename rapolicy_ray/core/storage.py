@@ -46,18 +46,22 @@ def s3_endpoint() -> str | None:
     return os.environ.get("AWS_ENDPOINT_URL_S3") or os.environ.get("AWS_ENDPOINT_URL") or None
 
 
-def open_filesystem(uri: str) -> tuple[pafs.FileSystem, str]:
-    """(filesystem, path inside it) for a URI; S3 with short timeouts and the environment's endpoint."""
+def open_filesystem(uri: str, region: str | None = None) -> tuple[pafs.FileSystem, str]:
+    """(filesystem, path inside it) for a URI; S3 with short timeouts, the environment's endpoint and region."""
     if uri.startswith("s3://"):
         path = uri[len("s3://"):].strip("/")
-        fs = pafs.S3FileSystem(endpoint_override=s3_endpoint(), connect_timeout=CONNECT_TIMEOUT_S,
-                               request_timeout=REQUEST_TIMEOUT_S,
+        fs = pafs.S3FileSystem(endpoint_override=s3_endpoint(), region=region or _env_region(),
+                               connect_timeout=CONNECT_TIMEOUT_S, request_timeout=REQUEST_TIMEOUT_S,
                                retry_strategy=pafs.AwsStandardS3RetryStrategy(max_attempts=2))
         return fs, path
     try:
         return pafs.FileSystem.from_uri(uri)
     except (ValueError, OSError, NotImplementedError) as e:  # pyarrow's ArrowInvalid is a ValueError
         raise StorageError(f"{uri}: not a run root pyarrow.fs can open ({e}); use a local path or s3://BUCKET/PREFIX")
+
+
+def _env_region() -> str | None:
+    return os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION") or None
 
 
 @dataclass
@@ -139,9 +143,11 @@ class RunRoot:
         """Reach the store, find its bucket, write and delete a probe: a clear error within seconds, or nothing."""
         if not self.remote:
             return
+        bucket = self.path.split("/", 1)[0]
         if self.uri.startswith("s3://"):
             _check_credentials(self.uri)
-        bucket = self.path.split("/", 1)[0]
+            if not (_env_region() or s3_endpoint()):  # AWS itself: sign for the bucket's own region
+                self.fs = open_filesystem(self.uri, _bucket_region(self.uri, bucket))[0]
         try:
             found = self.fs.get_file_info(bucket).type
         except OSError as e:
@@ -252,6 +258,14 @@ def fetch_tree(uri: str, dest: Path) -> Path:
     shutil.rmtree(dest, ignore_errors=True)
     os.replace(part, dest)
     return dest
+
+
+def _bucket_region(uri: str, bucket: str) -> str:
+    try:
+        return pafs.resolve_s3_region(bucket)
+    except OSError as e:
+        raise StorageError(f"{uri}: cannot find bucket {bucket!r}'s region ({_first_line(e)}); check that it exists "
+                           "and the network, or set AWS_REGION") from None
 
 
 def _check_credentials(uri: str) -> None:
