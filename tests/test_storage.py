@@ -180,8 +180,9 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
     # The SFT start on the store too (an untrained policy: the faults are under test, not learning).
     start, _ = sft_start(tmp_path, "pick-banana")
     pafs.copy_files(str(start), "driver-kill/starts/sft", destination_filesystem=RunRoot.of(uri).fs)
-    env = {**os.environ, "RAPOLICY_STAGING": str(tmp_path / "node-1"),
-           "RAY_ADDRESS": ray_local.get_runtime_context().gcs_address}
+    # Not the MLFLOW_TRACKING_URI an earlier test's mlflow.set_tracking_uri left in this process: the run's own file.
+    env = {**{k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"},
+           "RAPOLICY_STAGING": str(tmp_path / "node-1"), "RAY_ADDRESS": ray_local.get_runtime_context().gcs_address}
     cmd = [sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "pick-banana", "--preset", "debug",
            "--run-dir", uri, "--sft-checkpoint", "s3://driver-kill/starts/sft", "--groups", "400",
            "--set", "shard_rows=16", "--quiet"]
