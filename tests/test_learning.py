@@ -5,9 +5,10 @@ demonstrations, then online RAPolicy with the simulated operator on a real local
 Ray, on the paced robot clock (SPEC §8: 2 robot seconds per update group, so a
 slower machine runs the same learning, only slower); both evaluated on the same
 50 unseen seeds. The seed fixes the data, not the interleaving of rollout and
-learner, so the result moves between runs: seed 0 of this check has read 30, 38,
-26 and 32 in 50 from the 11/50 start (docs/RESULTS.md §6.5, §8), and 18 once in a
-fresh-clone CI run (mean 28.8, std 7.4). The margin asked for (6 more successes
+learner, so the result moves between runs as well as seeds: this setting has read
+30, 38 and 26 in 50 from the 11/50 start (seeds 0, 1, 2; docs/RESULTS.md §8), and
+seed 0 of this check 32 here and 18 once in a fresh-clone CI run (all five: mean
+28.8, std 7.4; docs/RESULTS.md §6.5). The margin asked for (6 more successes
 in 50: 12 points) is 1.6 of those standard deviations below their mean and 1.8
 standard deviations of the 50-trial evaluation above the start: a run that learnt
 nothing passes it about one time in 25; a run like these fails it about one time in

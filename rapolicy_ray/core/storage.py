@@ -71,9 +71,9 @@ class Mirror:
     fs: pafs.FileSystem
     path: str
 
-    def put(self, local: Path, name: str | None = None) -> None:
-        """Copy one local file to ``path/name`` (whole, then visible: an object store writes an object at close)."""
-        dest = f"{self.path}/{name or Path(local).name}"
+    def put(self, local: Path) -> None:
+        """Copy one local file into ``path`` (whole, then visible: an object store writes an object at close)."""
+        dest = f"{self.path}/{Path(local).name}"
         try:
             pafs.copy_files(str(local), dest, source_filesystem=pafs.LocalFileSystem(), destination_filesystem=self.fs)
         except OSError as e:
@@ -95,6 +95,13 @@ class Mirror:
                 _download(self.fs, f"{self.path}/{name}", local_dir / name)
                 n += 1
         return n
+
+
+def _files(fs: pafs.FileSystem, path: str):
+    """(path relative to ``path``, FileInfo) of every file under ``path`` on the store."""
+    for info in fs.get_file_info(pafs.FileSelector(path, allow_not_found=True, recursive=True)):
+        if info.type == pafs.FileType.File:
+            yield info.path[len(path) + 1:], info
 
 
 def _download(fs: pafs.FileSystem, src: str, dest: Path) -> None:
@@ -164,11 +171,6 @@ class RunRoot:
             raise StorageError(f"{self.uri}: the store refuses a write ({_first_line(e)}); check the credentials' "
                                "permissions on the bucket") from None
 
-    def exists(self, rel: str) -> bool:
-        if not self.remote:
-            return (self.local / rel).exists()
-        return self.fs.get_file_info(f"{self.path}/{rel}").type != pafs.FileType.NotFound
-
     def has_files(self, rel: str, suffix: str) -> bool:
         """Whether the store holds any ``*suffix`` file under ``rel`` (a run's sealed replay, say)."""
         if not self.remote:
@@ -216,21 +218,17 @@ class RunRoot:
             rel = path.resolve().relative_to(self.local).as_posix()
         except ValueError:
             return path  # not the run's: the caller's error names it
-        sel = pafs.FileSelector(f"{self.path}/{rel}", allow_not_found=True, recursive=True)
-        for info in self.fs.get_file_info(sel):
-            if info.type == pafs.FileType.File:
-                _download(self.fs, info.path, self.local / info.path[len(self.path) + 1:])
+        for sub, info in _files(self.fs, f"{self.path}/{rel}"):
+            _download(self.fs, info.path, path / sub)
         return path
 
     def pull(self, skip: tuple[str, ...] = ("ray_results",)) -> int:
         """Copy the store's run into the local copy (a fresh node resuming); returns how many files."""
         if not self.remote:
             return 0
-        sel = pafs.FileSelector(self.path, allow_not_found=True, recursive=True)
         n = 0
-        for info in self.fs.get_file_info(sel):
-            rel = info.path[len(self.path) + 1:]
-            if info.type != pafs.FileType.File or rel.split("/", 1)[0] in skip:
+        for rel, info in _files(self.fs, self.path):
+            if rel.split("/", 1)[0] in skip:
                 continue
             dest = self.local / rel
             if not dest.exists() or dest.stat().st_size != info.size:
@@ -245,16 +243,15 @@ def fetch_tree(uri: str, dest: Path) -> Path:
     """Copy the folder at ``uri`` (a checkpoint on a store) to ``dest``, whole or not at all; returns ``dest``."""
     fs, path = open_filesystem(uri)
     try:
-        infos = [i for i in fs.get_file_info(pafs.FileSelector(path, allow_not_found=True, recursive=True))
-                 if i.type == pafs.FileType.File]
+        files = list(_files(fs, path))
     except OSError as e:
         raise StorageError(f"{uri}: the store does not answer ({_first_line(e)})") from None
-    if not infos:
+    if not files:
         raise StorageError(f"{uri}: no files there; give the folder a run saved its policy in (RUN/sft/policy)")
     part = dest.with_name(dest.name + ".part")
     shutil.rmtree(part, ignore_errors=True)
-    for info in infos:
-        _download(fs, info.path, part / info.path[len(path) + 1:])
+    for rel, info in files:
+        _download(fs, info.path, part / rel)
     shutil.rmtree(dest, ignore_errors=True)
     os.replace(part, dest)
     return dest
