@@ -14,12 +14,13 @@ reaches it.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from rapolicy_ray.core.clock import robot_utilisation, simulated_wall_s
+
+import records
 
 ROOT = Path(__file__).resolve().parents[2]
 RUNS = ROOT / "runs" / "i11b"
@@ -36,9 +37,8 @@ SEEDS = (0, 1, 2)
 def runs_of(cell: str) -> list[dict]:
     out = []
     for seed in SEEDS:
-        path = RUNS / f"{cell}-s{seed}" / "run" / "summary.json"
-        if path.exists():
-            s = json.loads(path.read_text())
+        s = records.load_run("clip", f"{cell}-s{seed}", RUNS / f"{cell}-s{seed}" / "run")  # paced.py's cells
+        if s is not None:
             pace = s.get("pace") or {}
             s["wall_s"] = simulated_wall_s(s["mode"], s["robot_s"], s["groups"], pace.get("robot_seconds_per_group",
                                                                                            2.0), pace.get("origin_s") or 0)
@@ -133,7 +133,13 @@ def main() -> None:
     args = ap.parse_args()
     table = "\n".join(rows() + [""] + ratios())
     print(table)
+    missing = [f"{cell}-s{seed}" for _, *cells in PAIRS for cell in cells for seed in SEEDS
+               if not any(r["seed"] == seed for r in runs_of(cell))]
     if args.print:
+        return
+    if missing:  # a partial table would replace the block's three seeds: keep it, say what is absent
+        print(f"kept RESULTS.md's block: no run or record of {', '.join(missing)} (paced.py --experiment clip runs "
+              "them)")
         return
     IMAGES.mkdir(parents=True, exist_ok=True)
     fig = figure(IMAGES / "eval_vs_clocks.png")

@@ -34,7 +34,8 @@ def run_instruments(summary: dict, run_dir: Path) -> dict[str, float]:
 def instrument_table(runs: dict[str, dict], root: Path) -> str:
     rows: dict[str, list[dict]] = {}
     for name, r in runs.items():
-        rows.setdefault(r["row"], []).append(run_instruments(r, root / name / "run"))
+        got = r.get("instruments") or run_instruments(r, root / name / "run")  # a record carries its own
+        rows.setdefault(r["row"], []).append(got)
     lines = ["| cell | seeds | " + " | ".join(c for c, _ in COLUMNS) + " |", "|" + " --- |" * (len(COLUMNS) + 2)]
     for row, got in rows.items():
         means = [np.mean(v) if (v := [g[k] for g in got if np.isfinite(g[k])]) else None for _, k in COLUMNS]

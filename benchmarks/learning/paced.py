@@ -15,7 +15,6 @@ cell's name minus its "-sN" suffix is its row in the table.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import dataclass
 import os
 import re
@@ -26,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from rapolicy_ray.core.stats import ci_text
+
+import records
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -83,12 +84,19 @@ def run_missing(exp: Experiment) -> None:
                    env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft})
 
 
+def row_of(name: str) -> str:
+    return re.sub(r"-s\d+$", "", name)
+
+
 def load(exp: Experiment) -> dict[str, dict]:
+    """The finished cells of ``exp``: from their run directories, else from their records (records.py)."""
+    from instrument_table import run_instruments
+
     out = {}
     for name, task, seed in jobs(exp):
-        path = ROOT / exp.runs / name / "run" / "summary.json"
-        if path.exists():
-            out[name] = {**json.loads(path.read_text()), "row": re.sub(r"-s\d+$", "", name), "task": task}
+        got = records.load_run(exp.name, name, ROOT / exp.runs / name / "run", run_instruments)
+        if got is not None:
+            out[name] = {**got, "row": row_of(name), "task": task}
     return out
 
 
@@ -185,6 +193,35 @@ def eval_curves(runs: dict[str, dict], path: Path) -> Path | None:
 
 
 def render(exp: Experiment, runs: dict[str, dict]) -> None:
+    """The generated block of ``exp`` from ``runs``; rows of cells with neither a run nor a record are kept as
+    last rendered (and then so are the figures, which need every cell's episodes), and the block says which."""
+    from instrument_table import instrument_table
+
+    text = RESULTS.read_text()
+    old = text[text.index(exp.begin):text.index(exp.end)] if exp.begin in text else ""
+    old_tables = records.table_rows(old) + [{}, {}]
+    order = list(dict.fromkeys(row_of(name) for name, _, _ in jobs(exp)))
+    main_table, kept = records.merge(table(runs), old_tables[0], order)
+    inst_table, _ = records.merge(instrument_table(runs, ROOT / exp.runs), old_tables[1], order)
+    block = [exp.begin, "", main_table, "", "Instruments (mean over each cell's seeds of the last third of the run; "
+             "w: mean advantage weight on rows of that kind; spread z: std of F(s, z) over z):", "", inst_table, ""]
+    if kept:
+        block += [f"Rows kept as last rendered (their runs are neither on this machine nor in "
+                  f"benchmarks/learning/records/{exp.name}/): {', '.join(kept)}. The figures are that rendering's.",
+                  ""]
+        block += [line for line in old.splitlines() if line.startswith("![")]
+    else:
+        block += [f"![{p.stem}](images/results/{exp.name}/{p.name})" for p in figures(exp, runs)]
+    block += ["", exp.end]
+    if exp.begin in text:
+        text = text[:text.index(exp.begin)] + "\n".join(block) + text[text.index(exp.end) + len(exp.end):]
+    else:
+        text += "\n" + "\n".join(block) + "\n"
+    RESULTS.write_text(text)
+    print(main_table)
+
+
+def figures(exp: Experiment, runs: dict[str, dict]) -> list[Path]:
     images = exp.images
     images.mkdir(parents=True, exist_ok=True)
     figs = [curves(runs, images / "intervention_curves.png"),
@@ -194,20 +231,9 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
         src = ROOT / exp.runs / name / "run" / "instruments.png"
         if src.exists():
             figs.append(Path(shutil.copy(src, images / f"{name}-instruments.png")))
-    from instrument_table import instrument_table
-
-    block = [exp.begin, "", table(runs), "", "Instruments (mean over each cell's seeds of the last third of the run; "
-             "w: mean advantage weight on rows of that kind; spread z: std of F(s, z) over z):", "",
-             instrument_table(runs, ROOT / exp.runs), ""]
-    block += [f"![{p.stem}](images/results/{exp.name}/{p.name})" for p in figs]
-    block += ["", exp.end]
-    text = RESULTS.read_text()
-    if exp.begin in text:
-        text = text[:text.index(exp.begin)] + "\n".join(block) + text[text.index(exp.end) + len(exp.end):]
-    else:
-        text += "\n" + "\n".join(block) + "\n"
-    RESULTS.write_text(text)
-    print(table(runs))
+        elif (images / f"{name}-instruments.png").exists():  # the copy of an earlier rendering
+            figs.append(images / f"{name}-instruments.png")
+    return figs
 
 
 def main() -> None:

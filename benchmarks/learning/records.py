@@ -1,0 +1,80 @@
+"""Committed records of finished learning runs: what the generated blocks of RESULTS.md are rendered from.
+
+A run's directory (runs/, ignored by git) does not outlive the machine it ran on; a fresh checkout had none of
+section 8's runs, so its tables could not be re-rendered. Every time a renderer reads a finished run it writes
+the run's record here (records/<experiment>/<cell>.json: the summary's fields the tables and figures use, one
+compact line per episode, the instruments of its last third), and a cell whose run directory is absent is read
+from its record. Records are written by the renderers, never by hand.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RECORDS = HERE / "records"
+
+#: The summary's fields the renderers read (paced.py, async_table.py, instrument_table.py).
+FIELDS = ("seed", "mode", "final_success", "sft_success", "groups", "robot_s", "sim_wall_s", "robot_utilisation",
+          "pace", "periodic_eval")
+#: Per episode: what the intervention and success curves and the take-over counts need.
+EPISODE_FIELDS = ("robot_total_s", "sim_wall_s", "intervened", "autonomous", "takeovers")
+
+
+def compact(summary: dict, instruments: dict | None) -> dict:
+    """The record of one run: ``summary``'s fields of FIELDS, its episodes cut to EPISODE_FIELDS."""
+    out = {k: summary[k] for k in FIELDS if k in summary}
+    out["episodes_history"] = [{k: h[k] for k in EPISODE_FIELDS if k in h} for h in summary["episodes_history"]]
+    if instruments is not None:
+        out["instruments"] = instruments
+    return out
+
+
+def path_of(experiment: str, cell: str) -> Path:
+    return RECORDS / experiment / f"{cell}.json"
+
+
+def load_run(experiment: str, cell: str, run_dir: Path, instruments=None) -> dict | None:
+    """The finished run ``cell``: from ``run_dir`` when it is here (its record written or refreshed), else from
+    its record, else None. ``instruments(summary, run_dir)`` reads a run's instruments (only when it is here)."""
+    summary_file = run_dir / "summary.json"
+    record = path_of(experiment, cell)
+    if summary_file.exists():
+        summary = json.loads(summary_file.read_text())
+        got = compact(summary, instruments(summary, run_dir) if instruments else None)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(got, separators=(",", ":"))
+        if not record.exists() or record.read_text() != text:
+            record.write_text(text)
+        return {**summary, **({"instruments": got["instruments"]} if "instruments" in got else {})}
+    if record.exists():
+        return {**json.loads(record.read_text()), "from_record": True}
+    return None
+
+
+def table_rows(block: str) -> list[dict[str, str]]:
+    """The data rows of each markdown table in a rendered ``block``, keyed by their first cell, in order."""
+    tables: list[dict[str, str]] = []
+    in_table = False
+    for line in block.splitlines():
+        if not line.startswith("|"):
+            in_table = False
+        elif not in_table:  # a header line opens a table; its separator and data rows follow
+            tables.append({})
+            in_table = True
+        elif not line.startswith("| ---"):
+            tables[-1][line.split("|")[1].strip()] = line
+    return tables
+
+
+def merge(table: str, old: dict[str, str], order: list[str]) -> tuple[str, list[str]]:
+    """``table`` (header, separator, rows) with the rows of ``old`` it lacks put back, all in ``order``.
+
+    Returns the table and the names of the rows kept from ``old``: cells whose runs are neither on this
+    machine nor recorded keep the figures they were last rendered with rather than vanish."""
+    lines = table.splitlines()
+    new = table_rows(table)[0] if len(lines) > 2 else {}
+    kept = [name for name in order if name not in new and name in old]
+    body = [new.get(name) or old[name] for name in order if name in new or name in old]
+    return "\n".join(lines[:2] + body + [line for name, line in new.items() if name not in order]), kept

@@ -1,0 +1,58 @@
+"""RESULTS.md's generated blocks survive a machine without the runs (benchmarks/learning/records.py)."""
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "learning"))
+import records  # noqa: E402
+
+BLOCK = """<!-- BEGIN x -->
+
+| cell | task | mean |
+| --- | --- | --- |
+| plug-a | plug-charger | 31.3 |
+| plug-b | plug-charger | 12.0 |
+
+| cell | seeds | ESS |
+| --- | --- | --- |
+| plug-a | 3 | 0.87 |
+
+![fig](images/x.png)
+<!-- END x -->"""
+
+
+def test_rows_without_runs_are_kept_in_the_job_order_and_new_ones_replace_old():
+    old = records.table_rows(BLOCK)
+    assert [list(t) for t in old] == [["plug-a", "plug-b"], ["plug-a"]]
+    fresh = "| cell | task | mean |\n| --- | --- | --- |\n| plug-b | plug-charger | 20.0 |\n| plug-c | plug-charger | 5.0 |"
+    table, kept = records.merge(fresh, old[0], ["plug-a", "plug-b", "plug-c"])
+    assert kept == ["plug-a"]
+    assert table.splitlines()[2:] == ["| plug-a | plug-charger | 31.3 |", "| plug-b | plug-charger | 20.0 |",
+                                      "| plug-c | plug-charger | 5.0 |"]
+    header_only = "| cell | task | mean |\n| --- | --- | --- |"
+    assert records.merge(header_only, {}, ["plug-a"]) == (header_only, [])
+
+
+def test_a_run_read_once_is_read_again_from_its_record_after_its_directory_is_gone(tmp_path, monkeypatch):
+    monkeypatch.setattr(records, "RECORDS", tmp_path / "records")
+    run = tmp_path / "runs" / "cell-s0" / "run"
+    run.mkdir(parents=True)
+    history = [{"robot_total_s": 10.0 * i, "intervened": i % 2 == 0, "autonomous": i % 2 == 1, "takeovers": ["far"],
+                "online_s": 1.0, "steps": 40} for i in range(5)]
+    summary = {"seed": 0, "mode": "concurrent", "final_success": [30, 50], "sft_success": [11, 50], "groups": 900,
+               "robot_s": 1800.0, "periodic_eval": [{"robot_s": 60.0, "successes": 4, "trials": 20}],
+               "episodes_history": history, "mlflow_run_id": "abc", "config": {"big": list(range(100))}}
+    (run / "summary.json").write_text(json.dumps(summary))
+    calls = []
+    got = records.load_run("clip", "cell-s0", run, lambda s, d: calls.append(d) or {"actor/weight_ess": 0.87})
+    assert got["final_success"] == [30, 50] and got["instruments"] == {"actor/weight_ess": 0.87} and calls == [run]
+    shutil.rmtree(tmp_path / "runs")
+    again = records.load_run("clip", "cell-s0", run, lambda s, d: 1 / 0)  # instruments come from the record
+    assert again["from_record"] and again["instruments"] == {"actor/weight_ess": 0.87}
+    for key in ("seed", "final_success", "sft_success", "groups", "robot_s", "periodic_eval"):
+        assert again[key] == summary[key], key
+    assert again["episodes_history"] == [{k: h[k] for k in ("robot_total_s", "intervened", "autonomous", "takeovers")}
+                                         for h in history]
+    assert "config" not in again and records.load_run("clip", "other-s0", run) is None
