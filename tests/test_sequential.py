@@ -44,6 +44,9 @@ def test_a_sequential_runs_wall_is_its_robot_time_plus_its_groups(tmp_path):
     # Matched rounds: about one group per robot_seconds_per_group collected (the last round may be cut short).
     assert s["groups"] <= s["robot_s"] / per_group + 1 and s["groups"] >= 0.5 * s["robot_s"] / per_group
     walls = [h["sim_wall_s"] for h in s["episodes_history"]]
+    # Each episode's whole report, as a concurrent run keeps it: take-overs and their reasons, operator steps.
+    assert all({"takeovers", "operator_steps", "steps", "robot_seconds"} <= set(h) for h in s["episodes_history"])
+    assert all(len(h["takeovers"]) > 0 for h in s["episodes_history"] if h["intervened"])
     assert walls == sorted(walls) and walls[-1] < s["sim_wall_s"]
     assert s["periodic_eval"] and all(e["sim_wall_s"] >= e["robot_s"] for e in s["periodic_eval"])
     client = mlflow.tracking.MlflowClient(uri)

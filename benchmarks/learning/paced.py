@@ -119,7 +119,7 @@ def table(runs: dict[str, dict]) -> str:
         first = np.nanmean([window_rate(r["episodes_history"], 0, 5) for r in rs])
         last = np.nanmean([window_rate(r["episodes_history"], robot - 5, robot + 1) for r in rs])
         trials = sum(r["final_success"][1] for r in rs)
-        # A sequential run's history has no per-episode take-overs (distributed/sequential.py): "—" there.
+        # Sequential runs before session 12 kept no per-episode take-overs in their history: "—" there.
         known = all("takeovers" in h for r in rs for h in r["episodes_history"])
         takeovers = (f"{np.mean([sum(len(h['takeovers']) for h in r['episodes_history']) for r in rs]):.0f}"
                      if known else "—")

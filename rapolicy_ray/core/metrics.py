@@ -46,7 +46,7 @@ class Window:
         return w
 
     def add(self, s: dict) -> None:
-        """One episode's report (``EpisodeStats`` as a dict; a sequential run's history has the rates' keys only)."""
+        """One episode's report (``EpisodeStats`` as a dict, as both modes keep it in their history)."""
         self.episodes += 1
         self.autonomous += bool(s["autonomous"])
         self.intervened += bool(s["intervened"])

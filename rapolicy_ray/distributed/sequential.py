@@ -12,7 +12,7 @@ clock its simulated wall time is robot time plus every group's
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
@@ -81,9 +81,9 @@ def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir,
             episodes += 1
             robot_s += stats.robot_seconds
             round_s += stats.robot_seconds
-            history.append({"online_s": time.time() - t0, "robot_total_s": robot_s, "sim_wall_s": wall(),
-                            "autonomous": stats.autonomous_success, "intervened": stats.intervened,
-                            "policy_versions": stats.policy_versions})
+            # The episode's whole report, as a concurrent run's history keeps it (take-over reasons included).
+            history.append({**asdict(stats), "online_s": time.time() - t0, "robot_total_s": robot_s,
+                            "sim_wall_s": wall(), "autonomous": stats.autonomous_success})
         for _ in range(seq.groups_for(round_s, per_group)):
             if replay.online_size < cfg.learner.batch_size or training_over():
                 break
