@@ -139,3 +139,33 @@ def test_foreign_arrow_file_is_named_and_skipped_and_the_rest_loads(tmp_path, ca
         back = ReplayBuffer.recover(tmp_path, DIMS)
     assert foreign.name in caplog.text
     assert back.online_size == buf.online_size and len(back._order) == 6
+
+
+def test_a_stop_between_sealing_and_removing_the_episode_files_recovers_each_episode_once(tmp_path):
+    buf = ReplayBuffer(DIMS, tmp_path, shard_rows=20)
+    for i in range(3):
+        buf.add_episode(episode(6, seed=i))
+    kept = {f.name: f.read_bytes() for f in (tmp_path / "open").glob("episode_*.arrow")}
+    buf.add_episode(episode(6, seed=3))  # 24 rows: sealed, the episode files removed
+    assert list(tmp_path.glob("shard_*.arrow")) and not list((tmp_path / "open").glob("episode_*.arrow"))
+    for name, data in kept.items():  # as if stopped before the removal
+        (tmp_path / "open" / name).write_bytes(data)
+    back = ReplayBuffer.recover(tmp_path)
+    assert back.online_size == buf.online_size == 24 and back._unsealed == []
+    assert np.array_equal(back.store.cols["episode_id"][:24], buf.store.cols["episode_id"][:24])
+    assert not list((tmp_path / "open").glob("episode_*.arrow"))  # the shard holds them
+
+
+def test_shards_the_store_refused_are_sent_when_the_buffer_recovers(tmp_path):
+    import pyarrow.fs as pafs
+
+    from rapolicy_ray.core.storage import Mirror
+
+    buf = ReplayBuffer(DIMS, tmp_path / "replay", shard_rows=10)  # the store unreachable the whole run
+    for i in range(5):
+        buf.add_episode(episode(5, seed=i))
+    (tmp_path / "store").mkdir()
+    mirror = Mirror(pafs.LocalFileSystem(), str(tmp_path / "store"))
+    back = ReplayBuffer.recover(tmp_path / "replay", mirror=mirror, shard_rows=10)
+    assert mirror.names("shard_") == sorted(p.name for p in (tmp_path / "replay").glob("shard_*.arrow")) != []
+    assert back.online_size == buf.online_size

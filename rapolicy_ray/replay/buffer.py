@@ -277,12 +277,23 @@ class ReplayBuffer:
             raise FileNotFoundError(f"no readable replay shards or episodes in {d}")
         buf = cls(dims, d, mirror=mirror, _recovering=True, **kwargs)
         buf._shards = len(list(d.glob("shard_*.arrow")))
+        stale = []
         for f, t in tables:
             cols = from_table(t, dims)
             for eid in np.unique(cols["episode_id"]):
+                if int(eid) in buf._episodes:
+                    # Sealed into a shard before its episode file went (a stop between the two, or a store that
+                    # refused the shard): the shard holds it once.
+                    stale += [f] if f.parent.name == "open" else []
+                    continue
                 sel = cols["episode_id"] == eid
                 buf._index({k: v[sel] for k, v in cols.items()})
                 if f.parent.name == "open":
                     buf._unsealed.append(int(eid))
+        if mirror is not None:  # shards the store refused before the stop go now, before their episode files
+            for name in sorted(set(p.name for p in d.glob("shard_*.arrow")) - set(mirror.names("shard_"))):
+                mirror.put(d / name)
+        for f in stale:
+            f.unlink(missing_ok=True)
         buf._evict()
         return buf
