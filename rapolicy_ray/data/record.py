@@ -74,7 +74,7 @@ def record_policy_episodes(task: str, policy, n: int, seed: int, out, *, operato
     """``n`` episodes per prompt acted by ``policy`` (``act(obs, z)``: a served one, or any VLAPolicy), each kept
     whole whatever its outcome; with ``operator_config`` the simulated operator may take over and its steps
     are marked (DAgger-style recording). Episode k resets with seed ``seed + k``."""
-    from ..envs.chunking import execute_chunk
+    from ..envs.chunking import play_episode
     from ..experts.operator import SimulatedOperator
 
     if n <= 0:
@@ -96,12 +96,9 @@ def record_policy_episodes(task: str, policy, n: int, seed: int, out, *, operato
             if operator is not None:
                 operator.reset(seed + k)
             recorder.begin(seed + k, obs, info)
-            while True:
-                z = rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)
-                r = execute_chunk(env, np.clip(policy.act(obs, z), -1, 1), operator, on_step=recorder.step)
-                obs = r.obs
-                if r.terminated or r.truncated:
-                    break
+            r = play_episode(env, obs, lambda o: policy.act(
+                o, rng.standard_normal((policy.chunk_len, policy.action_dim)).astype(np.float32)), operator,
+                on_step=recorder.step)
             recorder.end(bool(r.info["success"]))
             wins += bool(r.info["success"])
             bar.update(1)

@@ -85,3 +85,13 @@ def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float 
         obs = env.observe()
     return ChunkResult(actions, rewards, valid, intervened, float(ret), bool(terminated), bool(truncated),
                        int(valid.sum()), obs, info)
+
+
+def play_episode(env: ManipulationEnv, obs: dict, act, operator=None, on_step=None) -> ChunkResult:
+    """Decisions from ``obs`` until the episode ends, each chunk ``act(obs)`` clipped to the action box; the last
+    decision's result (its info holds the episode's success and length)."""
+    while True:
+        r = execute_chunk(env, np.clip(act(obs), -1, 1), operator, on_step=on_step)
+        if r.terminated or r.truncated:
+            return r
+        obs = r.obs

@@ -10,7 +10,7 @@ from ..core.progress import bar as progress_bar
 from ..core.stats import rate_text
 from ..envs import EnvConfig
 from ..envs import make_env as make_sim
-from ..envs.chunking import execute_chunk
+from ..envs.chunking import play_episode
 from ..policy.policy import VLAPolicy, evaluation_latent, expected_chunk_len
 
 #: Evaluation reset seeds start here: apart from demo (0..) and corpus (100000..) seeds.
@@ -77,12 +77,7 @@ def evaluate(policy: VLAPolicy, task: str, trials: int, *, seed: int = EVAL_SEED
                 s = seed + 1000 * p + i
                 rng = np.random.default_rng(s)
                 obs, _ = env.reset(seed=s, options={"prompt": p})
-                while True:
-                    z = evaluation_latent(policy, rng)
-                    r = execute_chunk(env, np.clip(policy.act(obs, z, steps), -1, 1))
-                    obs = r.obs
-                    if r.terminated or r.truncated:
-                        break
+                r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng), steps))
                 wins += bool(r.info["success"])
                 result.episode_lengths.append(r.info["step"])
                 bar.update(1)
