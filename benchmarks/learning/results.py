@@ -227,6 +227,10 @@ def main() -> None:
     os.chdir(ROOT)  # the sweeps' paths (run roots, SFT checkpoints) are relative to the repository
     if not p.parse_args().render_only:
         run_sweeps()
+    absent = sorted({e for e, _ in SWEEPS if not (ROOT / "runs" / f"sweep-{e}" / "mlflow.db").exists()})
+    if absent:  # section 5's runs did not outlive their machine: its block stays as last rendered
+        raise SystemExit(f"no sweep store for {', '.join(absent)} under runs/: section 5 is left as it is; "
+                         "`python benchmarks/learning/results.py` runs the sweeps (about 2.5 hours) and renders")
     RESULTS.write_text(splice(RESULTS.read_text(), render()))
     print(f"wrote {RESULTS}")
 
