@@ -56,3 +56,18 @@ def test_a_run_read_once_is_read_again_from_its_record_after_its_directory_is_go
     assert again["episodes_history"] == [{k: h[k] for k in ("robot_total_s", "intervened", "autonomous", "takeovers")}
                                          for h in history]
     assert "config" not in again and records.load_run("clip", "other-s0", run) is None
+
+
+def test_a_row_re_rendered_from_other_seeds_keeps_its_earlier_line_until_those_seeds_are_back():
+    head = "| cell | task | seeds | mean |\n| --- | --- | --- | --- |\n"
+    before = records.table_rows(head + "| plug-a | plug-charger | 0,1 | 0.0 |")[0]
+    fresh = records.table_rows(head + "| plug-a | plug-charger | 2 | 1.0 |")[0]
+    earlier = records.earlier_rows(fresh, before)
+    table, kept = records.merge(head + fresh["plug-a"], before, ["plug-a"], earlier)
+    assert earlier == {"plug-a"} and kept == []
+    assert table.splitlines()[2:] == ["| plug-a | plug-charger | 2 | 1.0 |",
+                                      "| plug-a (earlier seeds, runs not kept) | plug-charger | 0,1 | 0.0 |"]
+    again = records.table_rows(table)[0]  # rendered again from the same runs: the same table
+    assert records.merge(head + fresh["plug-a"], again, ["plug-a"], records.earlier_rows(fresh, again))[0] == table
+    all_back = records.table_rows(head + "| plug-a | plug-charger | 0,1,2 | 0.3 |")[0]
+    assert records.earlier_rows(all_back, again) == set()

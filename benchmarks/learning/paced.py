@@ -201,8 +201,11 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
     old = text[text.index(exp.begin):text.index(exp.end)] if exp.begin in text else ""
     old_tables = records.table_rows(old) + [{}, {}]
     order = list(dict.fromkeys(row_of(name) for name, _, _ in jobs(exp)))
-    main_table, kept = records.merge(table(runs), old_tables[0], order)
-    inst_table, _ = records.merge(instrument_table(runs, ROOT / exp.runs), old_tables[1], order)
+    fresh = table(runs)
+    # A row re-rendered from other seeds than it was (its earlier runs gone) keeps its earlier line beside it.
+    earlier = records.earlier_rows(records.table_rows(fresh)[0], old_tables[0]) if runs else set()
+    main_table, kept = records.merge(fresh, old_tables[0], order, earlier)
+    inst_table, _ = records.merge(instrument_table(runs, ROOT / exp.runs), old_tables[1], order, earlier)
     block = [exp.begin, "", main_table, "", "Instruments (mean over each cell's seeds of the last third of the run; "
              "w: mean advantage weight on rows of that kind; spread z: std of F(s, z) over z):", "", inst_table, ""]
     if kept:

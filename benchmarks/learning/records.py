@@ -68,13 +68,43 @@ def table_rows(block: str) -> list[dict[str, str]]:
     return tables
 
 
-def merge(table: str, old: dict[str, str], order: list[str]) -> tuple[str, list[str]]:
+#: How a row re-rendered from other seeds keeps its earlier line (their runs gone).
+EARLIER = "{} (earlier seeds, runs not kept)"
+
+
+def merge(table: str, old: dict[str, str], order: list[str], earlier: set[str] = frozenset()) -> tuple[str, list[str]]:
     """``table`` (header, separator, rows) with the rows of ``old`` it lacks put back, all in ``order``.
 
     Returns the table and the names of the rows kept from ``old``: cells whose runs are neither on this
-    machine nor recorded keep the figures they were last rendered with rather than vanish."""
+    machine nor recorded keep the figures they were last rendered with rather than vanish. A row named in
+    ``earlier`` (re-rendered from other seeds than it was: ``earlier_rows``) keeps its old line too, just below,
+    marked as such."""
     lines = table.splitlines()
     new = table_rows(table)[0] if len(lines) > 2 else {}
     kept = [name for name in order if name not in new and name in old]
-    body = [new.get(name) or old[name] for name in order if name in new or name in old]
+    body = []
+    for name in order:
+        if name in new:
+            body.append(new[name])
+            marked = EARLIER.format(name)
+            if name in earlier and (marked in old or name in old):
+                body.append(old.get(marked) or old[name].replace(f"| {name} |", f"| {marked} |", 1))
+        elif name in old:
+            body.append(old[name])
     return "\n".join(lines[:2] + body + [line for name, line in new.items() if name not in order]), kept
+
+
+def seeds_of(line: str, column: int = 3) -> set[str]:
+    """The seeds a rendered row names (its ``column``-th cell: "0,1,2")."""
+    return set(line.split("|")[column].strip().split(","))
+
+
+def earlier_rows(fresh: dict[str, str], old: dict[str, str]) -> set[str]:
+    """Rows of the ``fresh`` main table (seeds in its third column) whose earlier rendering (marked, or as it
+    was) names seeds the fresh one lacks: their earlier line stays until those seeds' runs are here again."""
+    out = set()
+    for name, line in fresh.items():
+        prev = old.get(EARLIER.format(name)) or old.get(name)
+        if prev is not None and not seeds_of(prev) <= seeds_of(line):
+            out.add(name)
+    return out
