@@ -55,7 +55,7 @@ def test_a_run_read_once_is_read_again_from_its_record_after_its_directory_is_go
         assert again[key] == summary[key], key
     assert again["episodes_history"] == [{k: h[k] for k in ("robot_total_s", "intervened", "autonomous", "takeovers")}
                                          for h in history]
-    assert "config" not in again and records.load_run("clip", "other-s0", run) is None
+    assert "config" not in again and records.load_run("clip", "other-s0", run, lambda s, d: {}) is None
 
 
 def test_a_row_re_rendered_from_other_seeds_keeps_its_earlier_line_until_those_seeds_are_back():

@@ -14,6 +14,7 @@ reaches it.
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ import numpy as np
 from rapolicy_ray.core.clock import robot_utilisation, simulated_wall_s
 
 import records
+from instrument_table import run_instruments
 
 ROOT = Path(__file__).resolve().parents[2]
 RUNS = ROOT / "runs" / "i11b"
@@ -34,10 +36,11 @@ PAIRS = (("plug-charger", "plug-rapolicy", "plug-sequential"),
 SEEDS = (0, 1, 2)
 
 
+@functools.cache  # rows, ratios, the figure and the check of what is missing read each cell once
 def runs_of(cell: str) -> list[dict]:
     out = []
     for seed in SEEDS:
-        s = records.load_run("clip", f"{cell}-s{seed}", RUNS / f"{cell}-s{seed}" / "run")  # paced.py's cells
+        s = records.load_run("clip", f"{cell}-s{seed}", RUNS / f"{cell}-s{seed}" / "run", run_instruments)  # paced.py's
         if s is not None:
             pace = s.get("pace") or {}
             s["wall_s"] = simulated_wall_s(s["mode"], s["robot_s"], s["groups"], pace.get("robot_seconds_per_group",
@@ -133,8 +136,8 @@ def main() -> None:
     args = ap.parse_args()
     table = "\n".join(rows() + [""] + ratios())
     print(table)
-    missing = [f"{cell}-s{seed}" for _, *cells in PAIRS for cell in cells for seed in SEEDS
-               if not any(r["seed"] == seed for r in runs_of(cell))]
+    missing = [f"{cell}-s{seed}" for _, *cells in PAIRS for cell in cells
+               for seed in sorted(set(SEEDS) - {r["seed"] for r in runs_of(cell)})]
     if args.print:
         return
     if missing:  # a partial table would replace the block's three seeds: keep it, say what is absent

@@ -203,7 +203,7 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
     order = list(dict.fromkeys(row_of(name) for name, _, _ in jobs(exp)))
     fresh = table(runs)
     # A row re-rendered from other seeds than it was (its earlier runs gone) keeps its earlier line beside it.
-    earlier = records.earlier_rows(records.table_rows(fresh)[0], old_tables[0]) if runs else set()
+    earlier = records.earlier_rows(records.table_rows(fresh)[0], old_tables[0])
     main_table, kept = records.merge(fresh, old_tables[0], order, earlier)
     inst_table, _ = records.merge(instrument_table(runs, ROOT / exp.runs), old_tables[1], order, earlier)
     block = [exp.begin, "", main_table, "", "Instruments (mean over each cell's seeds of the last third of the run; "

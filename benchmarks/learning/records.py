@@ -22,12 +22,11 @@ FIELDS = ("seed", "mode", "final_success", "sft_success", "groups", "robot_s", "
 EPISODE_FIELDS = ("robot_total_s", "sim_wall_s", "intervened", "autonomous", "takeovers")
 
 
-def compact(summary: dict, instruments: dict | None) -> dict:
+def compact(summary: dict, instruments: dict) -> dict:
     """The record of one run: ``summary``'s fields of FIELDS, its episodes cut to EPISODE_FIELDS."""
     out = {k: summary[k] for k in FIELDS if k in summary}
     out["episodes_history"] = [{k: h[k] for k in EPISODE_FIELDS if k in h} for h in summary["episodes_history"]]
-    if instruments is not None:
-        out["instruments"] = instruments
+    out["instruments"] = instruments
     return out
 
 
@@ -35,19 +34,20 @@ def path_of(experiment: str, cell: str) -> Path:
     return RECORDS / experiment / f"{cell}.json"
 
 
-def load_run(experiment: str, cell: str, run_dir: Path, instruments=None) -> dict | None:
+def load_run(experiment: str, cell: str, run_dir: Path, instruments) -> dict | None:
     """The finished run ``cell``: from ``run_dir`` when it is here (its record written or refreshed), else from
-    its record, else None. ``instruments(summary, run_dir)`` reads a run's instruments (only when it is here)."""
+    its record, else None. ``instruments(summary, run_dir)`` reads a run's instruments (only when it is here;
+    every caller passes it, so no reader rewrites a record without them)."""
     summary_file = run_dir / "summary.json"
     record = path_of(experiment, cell)
     if summary_file.exists():
         summary = json.loads(summary_file.read_text())
-        got = compact(summary, instruments(summary, run_dir) if instruments else None)
+        got = compact(summary, instruments(summary, run_dir))
         record.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(got, separators=(",", ":"))
         if not record.exists() or record.read_text() != text:
             record.write_text(text)
-        return {**summary, **({"instruments": got["instruments"]} if "instruments" in got else {})}
+        return {**summary, "instruments": got["instruments"]}
     if record.exists():
         return {**json.loads(record.read_text()), "from_record": True}
     return None
@@ -80,7 +80,7 @@ def merge(table: str, old: dict[str, str], order: list[str], earlier: set[str] =
     ``earlier`` (re-rendered from other seeds than it was: ``earlier_rows``) keeps its old line too, just below,
     marked as such."""
     lines = table.splitlines()
-    new = table_rows(table)[0] if len(lines) > 2 else {}
+    new = table_rows(table)[0]
     kept = [name for name in order if name not in new and name in old]
     body = []
     for name in order:

@@ -284,7 +284,8 @@ class ReplayBuffer:
                 if int(eid) in buf._episodes:
                     # Sealed into a shard before its episode file went (a stop between the two, or a store that
                     # refused the shard): the shard holds it once.
-                    stale += [f] if f.parent.name == "open" else []
+                    if f.parent.name == "open":
+                        stale.append(f)
                     continue
                 sel = cols["episode_id"] == eid
                 buf._index({k: v[sel] for k, v in cols.items()})
