@@ -43,6 +43,8 @@ class Experiment:
     sft: str
     #: The runs whose instrument figures the block shows (every run writes one: <runs>/<name>/run/instruments.png).
     instrument_figures: tuple[str, ...]
+    #: The policy preset the SFT starts are made with (`rapolicy sft --preset`).
+    sft_preset: str = "state"
 
     @property
     def begin(self) -> str:
@@ -63,6 +65,8 @@ EXPERIMENTS = {
                          "banana-rapolicy-s0")),
     "clip": Experiment("clip", "clip_jobs.txt", "runs/i11b", "runs/sft-clip",
                        ("plug-rapolicy-s0", "plug-w1-s0", "banana-rapolicy-s0")),
+    "rel": Experiment("rel", "rel_jobs.txt", "runs/i11c", "runs/sft-rel",
+                      ("plug-rapolicy-rel-s0", "plug-w1-rel-s0"), sft_preset="state-rel"),
 }
 
 
@@ -78,7 +82,7 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
 def run_missing(exp: Experiment) -> None:
     for task in sorted({t for _, t, _ in jobs(exp)}):
         if not (ROOT / exp.sft / task / "policy").exists():
-            subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", "state",
+            subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", exp.sft_preset,
                             "--run-dir", f"{exp.sft}/{task}", "--trials", "50", "--quiet"], cwd=ROOT, check=True)
     subprocess.run(["bash", str(HERE / "queue.sh"), str(HERE / exp.jobs)], cwd=ROOT, check=True,
                    env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft})

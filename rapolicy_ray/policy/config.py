@@ -28,10 +28,15 @@ class EncoderConfig:
     language_dim: int = 64
     #: Separate CNN per camera (True) or one shared CNN with a camera embedding (False).
     separate_cameras: bool = True
+    #: "state" only: append the task's goal-relative geometry and tanh(position / this, m); None: the state alone.
+    relative_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in ("vision", "state"):
             raise ValueError(f"EncoderConfig.kind must be 'vision' or 'state', got {self.kind!r}")
+        if self.relative_scale is not None and (self.kind != "state" or not self.relative_scale > 0):
+            raise ValueError(f"EncoderConfig.relative_scale {self.relative_scale} needs kind 'state' and a scale "
+                             "above 0 (metres, e.g. 0.005); the vision encoder learns its own geometry")
         if self.strides is not None and len(self.strides) != len(self.channels):
             raise ValueError(f"EncoderConfig.strides {self.strides} needs one stride per channel entry "
                              f"{self.channels}; e.g. strides={(2,) * len(self.channels)}")
@@ -227,6 +232,12 @@ PRESETS: dict[str, Preset] = {
     # perception is perfect (the upper bound the vision encoder is measured against).
     "state": Preset(
         PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=256, blocks=2, time_dim=16)),
+        SFTConfig(steps=1500, batch_size=128, lr=1e-3),
+        PretrainConfig(episodes_per_task=0),
+    ),
+    # The state preset with the goal-relative geometry a wrist camera gives (policy/state_features.py), at 5 mm.
+    "state-rel": Preset(
+        PolicyConfig(EncoderConfig(kind="state", relative_scale=0.005), ActorConfig(hidden=256, blocks=2, time_dim=16)),
         SFTConfig(steps=1500, batch_size=128, lr=1e-3),
         PretrainConfig(episodes_per_task=0),
     ),

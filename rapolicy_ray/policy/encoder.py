@@ -17,8 +17,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..core.spaces import PROPRIO_DIM
 from .config import EncoderConfig
 from .language import AttentionPool, PromptBank
+from .state_features import feature_dim, state_features
 
 
 class Encoder(Protocol):
@@ -103,14 +105,21 @@ class VisionLanguageEncoder(nn.Module):
 
 
 class StateEncoder(nn.Module):
-    """The privileged state as features (no rendering): same interface, for tests and debugging."""
+    """The privileged state as features (no rendering), with the task's goal-relative geometry appended when
+    ``relative_scale`` is set (``state_features``): the state preset's fixed "encoder"."""
 
-    def __init__(self, state_dim: int):
+    def __init__(self, state_dim: int, task: str = "", relative_scale: float | None = None):
         super().__init__()
-        self.feature_dim = state_dim
+        self.task, self.relative_scale = task, relative_scale
+        self.feature_dim = feature_dim(task, relative_scale, state_dim, PROPRIO_DIM)
+
+    def features(self, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+        """(N, state_dim) privileged states and (N, proprio) -> (N, feature_dim)."""
+        return state_features(self.task, self.relative_scale, state, proprio)
 
     def encode(self, observations: list[dict]) -> np.ndarray:
-        return np.stack([np.asarray(o["state"], np.float32) for o in observations])
+        return self.features(np.stack([np.asarray(o["state"], np.float32) for o in observations]),
+                             np.stack([np.asarray(o["proprio"], np.float32) for o in observations]))
 
 
 def freeze(module: nn.Module) -> nn.Module:

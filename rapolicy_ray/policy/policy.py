@@ -84,7 +84,8 @@ class Policy:
               seed: int = 0) -> "Policy":
         torch.manual_seed(seed)
         if encoder is None:
-            encoder = StateEncoder(state_dim) if config.encoder.kind == "state" else VisionLanguageEncoder(config.encoder)
+            encoder = (StateEncoder(state_dim, task, config.encoder.relative_scale) if config.encoder.kind == "state"
+                       else VisionLanguageEncoder(config.encoder))
         dims = (encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM, config.actor)
         if config.actor.kind == "expo":
             if config.selector is None:

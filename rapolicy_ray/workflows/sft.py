@@ -46,7 +46,7 @@ def chunks_of(actions: np.ndarray, episode: np.ndarray, horizon: int) -> np.ndar
 def encode_demo_frames(table: pa.Table, policy: Policy) -> np.ndarray:
     """Every demo step's observation through the frozen encoder: (N, F) float32."""
     if policy.config.encoder.kind == "state":
-        return column_numpy(table, "state").astype(np.float32)
+        return policy.encoder.features(column_numpy(table, "state"), column_numpy(table, "proprio"))
     if "wrist_rgb" not in table.column_names:
         raise ValueError("these demos were recorded without frames (--no-images); the vision encoder "
                          "needs them: record with --image-size "
