@@ -81,3 +81,12 @@ def test_a_scale_on_the_vision_encoder_or_below_zero_is_refused():
         EncoderConfig(kind="vision", relative_scale=0.005)
     with pytest.raises(ValueError, match="above 0"):
         EncoderConfig(kind="state", relative_scale=0.0)
+
+
+def test_the_state_rel_train_preset_is_the_state_learner_on_the_relative_features():
+    from rapolicy_ray.config.train_config import train_preset
+
+    rel, state = train_preset("state-rel"), train_preset("state")
+    assert rel.start_preset().policy.encoder.relative_scale == 0.005
+    assert state.start_preset().policy.encoder.relative_scale is None
+    assert rel.learner == state.learner and rel.budget == state.budget

@@ -205,6 +205,8 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         shard_rows=2048, eval_trials=50, sft_demos=10, periodic_eval=PeriodicEval(every_robot_minutes=3.0)),
     "default": TrainConfig(),
 }
+# The state preset's learner on the goal-relative state features (policy preset "state-rel", RESULTS §16).
+TRAIN_PRESETS["state-rel"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="state-rel")
 
 
 def train_preset(name: str) -> TrainConfig:
