@@ -213,6 +213,14 @@ class Preset:
     pretrain: PretrainConfig
 
 
+# The privileged state as features with a real-sized actor: what the policy learns when
+# perception is perfect (the upper bound the vision encoder is measured against).
+_STATE = Preset(
+    PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=256, blocks=2, time_dim=16)),
+    SFTConfig(steps=1500, batch_size=128, lr=1e-3),
+    PretrainConfig(episodes_per_task=0),
+)
+
 PRESETS: dict[str, Preset] = {
     # Seconds: tiny images and networks; drives the end-to-end tests.
     "debug": Preset(
@@ -228,19 +236,10 @@ PRESETS: dict[str, Preset] = {
         SFTConfig(steps=150, batch_size=64, lr=1e-3),
         PretrainConfig(episodes_per_task=0),
     ),
-    # The privileged state as features with a real-sized actor: what the policy learns when
-    # perception is perfect (the upper bound the vision encoder is measured against).
-    "state": Preset(
-        PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=256, blocks=2, time_dim=16)),
-        SFTConfig(steps=1500, batch_size=128, lr=1e-3),
-        PretrainConfig(episodes_per_task=0),
-    ),
+    "state": _STATE,
     # The state preset with the goal-relative geometry a wrist camera gives (policy/state_features.py), at 5 mm.
-    "state-rel": Preset(
-        PolicyConfig(EncoderConfig(kind="state", relative_scale=0.005), ActorConfig(hidden=256, blocks=2, time_dim=16)),
-        SFTConfig(steps=1500, batch_size=128, lr=1e-3),
-        PretrainConfig(episodes_per_task=0),
-    ),
+    "state-rel": dataclasses.replace(_STATE, policy=dataclasses.replace(
+        _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005))),
     "default": Preset(PolicyConfig(), SFTConfig(), PretrainConfig()),
 }
 

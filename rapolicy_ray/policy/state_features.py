@@ -9,7 +9,7 @@ from 11/50 to 39/50 at 5 mm). The map is fixed, like the vision encoder once pre
 
 Indices are into the task's privileged state (``Task.privileged_state``, laid out by ``Task.pose_features``:
 x, y, z, sin yaw, cos yaw, tilt per object); ``HAND`` is the TCP (proprio 0:3, its heading at proprio 3:5).
-``tests/test_policy.py`` checks every task's layout against the simulator.
+``tests/test_state_features.py`` checks every task's layout against the simulator.
 """
 
 from __future__ import annotations
@@ -24,15 +24,15 @@ HAND = -1
 
 @dataclass(frozen=True)
 class Geometry:
-    """A task's goal-relative geometry: position pairs (a, b, dims) give v_b - v_a; heading pairs (a, b) (the index of each sin, cos) give
-    sin and cos of yaw_b - yaw_a, each yaw stored as (sin, cos) at that index."""
+    """A task's goal-relative geometry: position pairs (a, b, dims) give v_b - v_a; heading pairs (a, b), each the
+    index of a yaw stored as (sin, cos), give sin and cos of yaw_b - yaw_a."""
 
     positions: tuple[tuple[int, int, int], ...]
     headings: tuple[tuple[int, int], ...] = ()
 
 
 GEOMETRY: dict[str, Geometry] = {
-    # charger at 0 (heading at 3), socket xy at 6 (heading at 8): hand -> charger, charger -> socket, heading to the socket.
+    # charger at 0 (heading at 3), socket xy at 6 (heading at 8): hand -> charger, charger -> socket, headings.
     "plug-charger": Geometry(((HAND, 0, 3), (0, 6, 2)), ((3, 8),)),
     # banana at 0, basket at 6: hand -> banana, banana -> basket, the banana's heading against the hand's.
     "pick-banana": Geometry(((HAND, 0, 3), (0, 6, 3)), ((HAND, 3),)),
