@@ -1,0 +1,143 @@
+"""Where stack-blocks and wipe-whiteboard policies fail: the stages each episode reaches (RESULTS §17).
+
+    python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
+
+Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noise, no operator, as
+`rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
+if the stage held at any step. Prints one row per policy and, for stack-blocks, how close the yellow block
+came to a stack (the smallest centre distance and yaw error while it hung one block height above the green
+one); for wipe-whiteboard, the erased fraction. ``expert`` runs the scripted expert. The PNG draws the funnel.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from rapolicy_ray.envs import EnvConfig, make_env
+from rapolicy_ray.envs.chunking import execute_chunk, play_episode
+from rapolicy_ray.envs.sim import wrap_angle
+from rapolicy_ray.envs.tasks.stack import BLOCK
+from rapolicy_ray.experts import make_expert
+from rapolicy_ray.policy.policy import Policy, evaluation_latent
+from rapolicy_ray.workflows.evaluate import EVAL_SEED
+
+
+def stack_probe(sim, task) -> dict:
+    """Stages and closeness of stack-blocks at this step (base.stacked: 1 cm, 12 deg, 6 mm of height)."""
+    y, g = sim.pos("yellow_block"), sim.pos("green_block")
+    held = sim.grasped("yellow_block")
+    high = y[2] - g[2] > BLOCK - 0.006  # the yellow block's bottom at or above the green one's top
+    xy = float(np.linalg.norm(y[:2] - g[:2]))
+    yaw = abs(math.degrees(wrap_angle(sim.yaw("yellow_block") - sim.yaw("green_block"), math.pi / 2)))
+    return {"stages": {"grasped": held, "lifted": held and y[2] > 1.5 * BLOCK,
+                       "over green (2 cm)": high and xy < 0.02, "centred (1 cm)": high and xy < 0.01,
+                       "centred and square": high and xy < 0.01 and yaw < 12},
+            "near": (xy if high else math.inf, yaw if high and xy < 0.02 else math.inf)}
+
+
+def wipe_probe(sim, task) -> dict:
+    f = task.erased_fraction
+    return {"stages": {"grasped": sim.grasped("eraser"), "wiping": task.wiping(sim),
+                       "erased 30%": f >= 0.3, "erased 60%": f >= 0.6}, "near": (1.0 - f, 0.0)}
+
+
+PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe}
+
+
+class Tracker:
+    """The stages that held at some step of the episode, and the closest approach (an ``on_step`` hook)."""
+
+    def __init__(self, env, probe):
+        self.env, self.probe, self.reached, self.near = env, probe, {}, [math.inf, math.inf]
+
+    def __call__(self, *_):
+        p = self.probe(self.env.sim, self.env.task)
+        for k, v in p["stages"].items():
+            self.reached[k] = self.reached.get(k, False) or bool(v)
+        self.near = [min(a, b) for a, b in zip(self.near, p["near"])]
+
+
+def run(task: str, policy_dir: str, trials: int) -> dict:
+    """Stage counts, closest approaches and successes of one policy (or the expert) over ``trials`` seeds."""
+    policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
+    env = make_env(task, EnvConfig(render=False))
+    expert = make_expert(env)
+    counts, nears, wins = {}, [], 0
+    for i in range(trials):
+        seed = EVAL_SEED + i
+        rng = np.random.default_rng(seed)
+        obs, _ = env.reset(seed=seed)
+        track = Tracker(env, PROBES[task])
+        if policy is None:
+            expert.reset(seed)
+            r = execute_chunk(env, lambda k: expert.act(), horizon=env.task.chunk_len, on_step=track)
+            while not (r.terminated or r.truncated):
+                r = execute_chunk(env, lambda k: expert.act(), horizon=env.task.chunk_len, on_step=track)
+        else:
+            r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng)), on_step=track)
+        wins += bool(r.info["success"])
+        for k, v in track.reached.items():
+            counts[k] = counts.get(k, 0) + v
+        nears.append(track.near)
+    env.close()
+    return {"policy": policy_dir, "counts": counts, "near": np.array(nears), "success": wins, "trials": trials}
+
+
+def report(task: str, rows: list[dict]) -> None:
+    stages = list(rows[0]["counts"])
+    print("| policy | " + " | ".join(stages) + " | success |")
+    print("| --- " * (len(stages) + 2) + "|")
+    for r in rows:
+        print(f"| {r['policy']} | " + " | ".join(f"{r['counts'][s]}/{r['trials']}" for s in stages)
+              + f" | {r['success']}/{r['trials']} |")
+    for r in rows:
+        near = r["near"]
+        if task == "stack-blocks":
+            xy = near[np.isfinite(near[:, 0]), 0] * 1000
+            yaw = near[np.isfinite(near[:, 1]), 1]
+            print(f"{r['policy']}: closest centre distance held above the green block, median "
+                  f"{np.median(xy) if len(xy) else float('nan'):.1f} mm over {len(xy)} episodes; "
+                  f"yaw error within 2 cm, median {np.median(yaw) if len(yaw) else float('nan'):.1f} deg "
+                  f"over {len(yaw)}")
+        else:
+            print(f"{r['policy']}: erased fraction, median {np.median(1 - near[:, 0]):.2f}, "
+                  f"mean {np.mean(1 - near[:, 0]):.2f}")
+
+
+def draw(task: str, rows: list[dict], path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stages = list(rows[0]["counts"]) + ["success"]
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    width = 0.8 / len(rows)
+    for j, r in enumerate(rows):
+        vals = [r["counts"][s] for s in stages[:-1]] + [r["success"]]
+        ax.bar(np.arange(len(stages)) + j * width, np.array(vals) / r["trials"], width, label=r["policy"])
+    ax.set_xticks(np.arange(len(stages)) + 0.4 - width / 2, stages, fontsize=8)
+    ax.set_ylabel("share of episodes reaching the stage")
+    ax.set_title(f"{task}: the stages each episode reaches ({rows[0]['trials']} evaluation seeds)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("task", choices=sorted(PROBES))
+    ap.add_argument("policies", nargs="+", help="policy directories, or 'expert'")
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--png", default=None, help="where to draw the funnel")
+    args = ap.parse_args()
+    rows = [run(args.task, p, args.trials) for p in args.policies]
+    report(args.task, rows)
+    if args.png:
+        draw(args.task, rows, args.png)
+
+
+if __name__ == "__main__":
+    main()
