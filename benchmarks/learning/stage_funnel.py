@@ -6,7 +6,7 @@ Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noi
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
 if the stage held at any step. Prints one row per policy and, for stack-blocks, how close the yellow block
 came to a stack (the smallest centre distance and yaw error while it hung one block height above the green
-one); for wipe-whiteboard, the erased fraction. ``expert`` runs the scripted expert. The PNG draws the funnel.
+one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp. ``expert`` runs the scripted expert. The PNG draws the funnel.
 """
 from __future__ import annotations
 
@@ -24,6 +24,17 @@ from rapolicy_ray.policy.policy import Policy, evaluation_latent
 from rapolicy_ray.workflows.evaluate import EVAL_SEED
 
 
+def hand_to(sim, body: str, period: float) -> dict:
+    """The hand's xy distance (mm) to ``body`` while the fingertips are low enough to grasp it, and the yaw error
+    (deg, modulo the grasp's symmetry) while also within 1 cm: what a grasp needs."""
+    d = sim.tcp - sim.pos(body)
+    low = d[2] < 0.02
+    xy = float(np.linalg.norm(d[:2])) * 1000
+    yaw = abs(math.degrees(wrap_angle(sim.tcp_yaw - sim.yaw(body), period)))
+    return {"hand xy to object, low (mm)": xy if low else math.inf,
+            "hand yaw error, low within 1 cm (deg)": yaw if low and xy < 10 else math.inf}
+
+
 def stack_probe(sim, task) -> dict:
     """Stages and closeness of stack-blocks at this step (base.stacked: 1 cm, 12 deg, 6 mm of height)."""
     y, g = sim.pos("yellow_block"), sim.pos("green_block")
@@ -34,13 +45,16 @@ def stack_probe(sim, task) -> dict:
     return {"stages": {"grasped": held, "lifted": held and y[2] > 1.5 * BLOCK,
                        "over green (2 cm)": high and xy < 0.02, "centred (1 cm)": high and xy < 0.01,
                        "centred and square": high and xy < 0.01 and yaw < 12},
-            "near": (xy if high else math.inf, yaw if high and xy < 0.02 else math.inf)}
+            "near": {**hand_to(sim, "yellow_block", math.pi / 2),
+                     "block over green, centre distance (mm)": xy * 1000 if high else math.inf,
+                     "block over green within 2 cm, yaw error (deg)": yaw if high and xy < 0.02 else math.inf}}
 
 
 def wipe_probe(sim, task) -> dict:
     f = task.erased_fraction
     return {"stages": {"grasped": sim.grasped("eraser"), "wiping": task.wiping(sim),
-                       "erased 30%": f >= 0.3, "erased 60%": f >= 0.6}, "near": (1.0 - f, 0.0)}
+                       "erased 30%": f >= 0.3, "erased 60%": f >= 0.6},
+            "near": {**hand_to(sim, "eraser", math.pi), "marks left (share)": 1.0 - f}}
 
 
 PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe}
@@ -50,13 +64,14 @@ class Tracker:
     """The stages that held at some step of the episode, and the closest approach (an ``on_step`` hook)."""
 
     def __init__(self, env, probe):
-        self.env, self.probe, self.reached, self.near = env, probe, {}, [math.inf, math.inf]
+        self.env, self.probe, self.reached, self.near = env, probe, {}, {}
 
     def __call__(self, *_):
         p = self.probe(self.env.sim, self.env.task)
         for k, v in p["stages"].items():
             self.reached[k] = self.reached.get(k, False) or bool(v)
-        self.near = [min(a, b) for a, b in zip(self.near, p["near"])]
+        for k, v in p["near"].items():
+            self.near[k] = min(self.near.get(k, math.inf), v)
 
 
 def run(task: str, policy_dir: str, trials: int) -> dict:
@@ -82,7 +97,7 @@ def run(task: str, policy_dir: str, trials: int) -> dict:
             counts[k] = counts.get(k, 0) + v
         nears.append(track.near)
     env.close()
-    return {"policy": policy_dir, "counts": counts, "near": np.array(nears), "success": wins, "trials": trials}
+    return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials}
 
 
 def report(task: str, rows: list[dict]) -> None:
@@ -92,18 +107,14 @@ def report(task: str, rows: list[dict]) -> None:
     for r in rows:
         print(f"| {r['policy']} | " + " | ".join(f"{r['counts'][s]}/{r['trials']}" for s in stages)
               + f" | {r['success']}/{r['trials']} |")
+    print("Closest approach per episode (median over the episodes where it occurred; n of them):")
     for r in rows:
-        near = r["near"]
-        if task == "stack-blocks":
-            xy = near[np.isfinite(near[:, 0]), 0] * 1000
-            yaw = near[np.isfinite(near[:, 1]), 1]
-            print(f"{r['policy']}: closest centre distance held above the green block, median "
-                  f"{np.median(xy) if len(xy) else float('nan'):.1f} mm over {len(xy)} episodes; "
-                  f"yaw error within 2 cm, median {np.median(yaw) if len(yaw) else float('nan'):.1f} deg "
-                  f"over {len(yaw)}")
-        else:
-            print(f"{r['policy']}: erased fraction, median {np.median(1 - near[:, 0]):.2f}, "
-                  f"mean {np.mean(1 - near[:, 0]):.2f}")
+        parts = []
+        for k in r["near"][0]:
+            v = np.array([n[k] for n in r["near"]])
+            v = v[np.isfinite(v)]
+            parts.append(f"{k} {np.median(v):.1f} (n={len(v)})" if len(v) else f"{k} - (n=0)")
+        print(f"- {r['policy']}: " + "; ".join(parts))
 
 
 def draw(task: str, rows: list[dict], path: str) -> None:
