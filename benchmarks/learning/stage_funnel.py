@@ -6,7 +6,8 @@ Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noi
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
 if the stage held at any step. Prints one row per policy and, for stack-blocks, how close the yellow block
 came to a stack (the smallest centre distance and yaw error while it hung one block height above the green
-one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp. ``expert`` runs the scripted expert. The PNG draws the funnel.
+one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp.
+``expert`` runs the scripted expert. The PNG draws the funnel.
 """
 from __future__ import annotations
 
@@ -15,13 +16,13 @@ import math
 
 import numpy as np
 
-from rapolicy_ray.envs import EnvConfig, make_env
+from rapolicy_ray.envs import make_env
 from rapolicy_ray.envs.chunking import execute_chunk, play_episode
 from rapolicy_ray.envs.sim import wrap_angle
 from rapolicy_ray.envs.tasks.stack import BLOCK
 from rapolicy_ray.experts import make_expert
 from rapolicy_ray.policy.policy import Policy, evaluation_latent
-from rapolicy_ray.workflows.evaluate import EVAL_SEED
+from rapolicy_ray.workflows.evaluate import EVAL_SEED, env_config
 
 
 def hand_to(sim, body: str, period: float) -> dict:
@@ -77,7 +78,7 @@ class Tracker:
 def run(task: str, policy_dir: str, trials: int) -> dict:
     """Stage counts, closest approaches and successes of one policy (or the expert) over ``trials`` seeds."""
     policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
-    env = make_env(task, EnvConfig(render=False))
+    env = make_env(task, env_config(policy))  # cameras only for a policy that reads them
     expert = make_expert(env)
     counts, nears, wins = {}, [], 0
     for i in range(trials):
