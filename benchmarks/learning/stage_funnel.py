@@ -88,9 +88,10 @@ def run(task: str, policy_dir: str, trials: int) -> dict:
         track = Tracker(env, PROBES[task])
         if policy is None:
             expert.reset(seed)
-            r = execute_chunk(env, lambda k: expert.act(), horizon=env.task.chunk_len, on_step=track)
-            while not (r.terminated or r.truncated):
+            while True:
                 r = execute_chunk(env, lambda k: expert.act(), horizon=env.task.chunk_len, on_step=track)
+                if r.terminated or r.truncated:
+                    break
         else:
             r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng)), on_step=track)
         wins += bool(r.info["success"])
@@ -101,7 +102,7 @@ def run(task: str, policy_dir: str, trials: int) -> dict:
     return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials}
 
 
-def report(task: str, rows: list[dict]) -> None:
+def report(rows: list[dict]) -> None:
     stages = list(rows[0]["counts"])
     print("| policy | " + " | ".join(stages) + " | success |")
     print("| --- " * (len(stages) + 2) + "|")
@@ -146,7 +147,7 @@ def main() -> None:
     ap.add_argument("--png", default=None, help="where to draw the funnel")
     args = ap.parse_args()
     rows = [run(args.task, p, args.trials) for p in args.policies]
-    report(args.task, rows)
+    report(rows)
     if args.png:
         draw(args.task, rows, args.png)
 
