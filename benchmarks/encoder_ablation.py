@@ -6,6 +6,7 @@ CNNs and a linear head over [features, proprio] are trained on the task's corpus
 ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300,000+).
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
+        [--targets state|rel]
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from encoder_error import errors, ridge
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
+from rapolicy_ray.policy.state_features import state_features
 from rapolicy_ray.workflows.pretrain import gather_corpus
 
 #: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
@@ -41,10 +43,20 @@ def features(enc: TwoCameras, c) -> np.ndarray:
     return np.c_[f, c.targets[:, -PROPRIO_DIM:]]
 
 
-def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0) -> TwoCameras:
+def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
+    """What the CNNs learn to predict: the privileged state + proprio ("state", as pretrain-encoder), or that
+    with the task's goal-relative geometry and tanh(position / 5 mm) before the proprio ("rel": the state-rel
+    preset's features, which weigh a millimetre near contact as much as centimetres far away)."""
+    if kind == "state":
+        return targets
+    state, proprio = targets[:, :-PROPRIO_DIM], targets[:, -PROPRIO_DIM:]
+    return np.c_[state_features(task, 0.005, state, proprio), proprio].astype(np.float32)
+
+
+def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state") -> TwoCameras:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    enc, y = TwoCameras(*ARCHS[arch]), corpus.targets
+    enc, y = TwoCameras(*ARCHS[arch]), regression_targets(corpus.task, corpus.targets, targets)
     mu, sd = y.mean(0), y.std(0) + 1e-3
     head = torch.nn.Linear(256 + PROPRIO_DIM, y.shape[1])
     opt = torch.optim.AdamW(list(enc.parameters()) + list(head.parameters()), lr=1e-3, weight_decay=1e-4)
@@ -69,15 +81,18 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=2, help="keep every k-th frame of each episode")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arch", default="new", choices=sorted(ARCHS))
+    ap.add_argument("--targets", default="state", choices=("state", "rel"), help="what the CNNs regress")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
+    t0 = time.time()
     corpus = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.episodes, seed=100_000,
                                                           frame_stride=args.stride), 96, 0)
+    print(f"corpus gathered in {time.time() - t0:.0f} s", flush=True)
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), 96, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
-    enc = train(corpus, args.arch, args.steps)
+    enc = train(corpus, args.arch, args.steps, targets=args.targets)
     pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
     for name, (med, p90, near, n) in errors(args.task, pred, test.targets).items():
         print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))

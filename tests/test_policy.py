@@ -190,3 +190,33 @@ def test_colour_jitter_keeps_the_image_and_changes_only_its_colours():
         order = np.argsort(x, kind="stable")
         assert (np.diff(y[order]) >= 0).all()
         assert abs(np.corrcoef(x, y)[0, 1]) > 0.99
+
+
+def test_the_corpus_renders_only_its_kept_frames_and_they_are_the_episodes_frames():
+    """gather_corpus steps without rendering between kept frames: what it keeps must be the frames a fully
+    rendered run of the same seeded expert shows (wipe-whiteboard: the marks are a texture that changes)."""
+    import dataclasses
+
+    from rapolicy_ray.experts import make_expert
+    from rapolicy_ray.policy.config import PretrainConfig
+    from rapolicy_ray.workflows.pretrain import gather_corpus
+
+    task, index, stride = "wipe-whiteboard", 3, 7
+    cfg = dataclasses.replace(PretrainConfig(), episodes_per_task=1, frame_stride=stride, noises=(0.3,))
+    corpus = gather_corpus(task, cfg, 32, index)
+    env = make_env(task, EnvConfig(image_size=32))
+    expert, seed = make_expert(env, seed=cfg.seed + index), cfg.seed + 10_000 * index
+    expert.noise = 0.3
+    obs, info = env.reset(seed=seed, options={"prompt": 0})
+    expert.reset(seed)
+    frames, term, trunc = [], False, False
+    while not (term or trunc):
+        frames.append((obs["wrist_rgb"], obs["scene_rgb"], np.concatenate([info["privileged"], obs["proprio"]])))
+        obs, _, term, trunc, info = env.step(expert.act())
+    env.close()
+    kept = frames[::stride]
+    assert len(corpus.targets) == len(kept) > 3
+    for k, (wrist, scene, target) in enumerate(kept):
+        assert np.array_equal(corpus.wrist[k], wrist) and np.array_equal(corpus.scene[k], scene)
+        assert np.allclose(corpus.targets[k], target)
+    assert not np.array_equal(corpus.scene[0], corpus.scene[-1])

@@ -52,11 +52,13 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
             t = 0
             while True:
                 if t % cfg.frame_stride == 0:
+                    obs = obs if t == 0 else env.observe()
                     wrist.append(obs["wrist_rgb"])
                     scene.append(obs["scene_rgb"])
                     instr.append(obs["instruction"])
                     targets.append(np.concatenate([info["privileged"], obs["proprio"]]))
-                obs, _, term, trunc, info = env.step(expert.act())
+                # Rendering is most of a step's cost: only the kept frames are rendered (the expert reads the sim).
+                _, term, trunc, info = env.advance(expert.act())
                 t += 1
                 if term or trunc:
                     break
