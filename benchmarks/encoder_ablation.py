@@ -6,7 +6,7 @@ CNNs and a linear head over [features, proprio] are trained on the task's corpus
 ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300,000+).
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
-        [--targets state|rel]
+        [--targets state|rel] [--seed 0]
 """
 from __future__ import annotations
 
@@ -82,6 +82,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arch", default="new", choices=sorted(ARCHS))
     ap.add_argument("--targets", default="state", choices=("state", "rel"), help="what the CNNs regress")
+    ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
@@ -92,7 +93,7 @@ def main() -> None:
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), 96, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
-    enc = train(corpus, args.arch, args.steps, targets=args.targets)
+    enc = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets)
     pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
     for name, (med, p90, near, n) in errors(args.task, pred, test.targets).items():
         print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))

@@ -67,6 +67,8 @@ EXPERIMENTS = {
                        ("plug-rapolicy-s0", "plug-w1-s0", "banana-rapolicy-s0")),
     "rel": Experiment("rel", "rel_jobs.txt", "runs/i11c", "runs/sft-rel",
                       ("plug-rapolicy-rel-s0", "plug-w1-rel-s0"), sft_preset="state-rel"),
+    "operator": Experiment("operator", "operator_jobs.txt", "runs/i15", "runs/sft-rel",
+                           ("plug-rapolicy-person-s0", "plug-rapolicy-poor-s0"), sft_preset="state-rel"),
 }
 
 
@@ -136,7 +138,7 @@ def table(runs: dict[str, dict]) -> str:
 
 #: The panels of the intervention figure: a title and which rows (cell names) it draws.
 PANELS = (("three seeds each", lambda row, n: n >= 3 and "person" not in row),
-          ("person-like operator", lambda row, n: "person" in row),
+          ("person-like and poor operators", lambda row, n: "person" in row or "poor" in row),
           ("exploration noise, one seed", lambda row, n: n == 1 and row.startswith("plug") and "sigma" in row),
           ("operator rule, one seed", lambda row, n: n == 1 and any(k in row for k in ("mt1", "slowop", "-rh"))))
 
