@@ -39,6 +39,7 @@ results: venv
 	$(BIN)/python benchmarks/learning/results.py
 	$(BIN)/python benchmarks/learning/paced.py
 	$(BIN)/python benchmarks/learning/async_table.py
+	$(BIN)/python benchmarks/learning/operator_quality.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
