@@ -7,6 +7,7 @@ ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
         [--targets state|rel] [--seed 0]
+        [--near-goal-mm 30 --near-stride 1]
 """
 from __future__ import annotations
 
@@ -82,13 +83,16 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arch", default="new", choices=sorted(ARCHS))
     ap.add_argument("--targets", default="state", choices=("state", "rel"), help="what the CNNs regress")
+    ap.add_argument("--near-goal-mm", type=float, default=0.0, help="within this of the goal keep --near-stride")
+    ap.add_argument("--near-stride", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
     t0 = time.time()
     corpus = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.episodes, seed=100_000,
-                                                          frame_stride=args.stride), 96, 0)
+                                                          frame_stride=args.stride, near_goal_m=args.near_goal_mm / 1000,
+                                                          near_goal_stride=args.near_stride), 96, 0)
     print(f"corpus gathered in {time.time() - t0:.0f} s", flush=True)
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), 96, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)

@@ -220,3 +220,19 @@ def test_the_corpus_renders_only_its_kept_frames_and_they_are_the_episodes_frame
         assert np.array_equal(corpus.wrist[k], wrist) and np.array_equal(corpus.scene[k], scene)
         assert np.allclose(corpus.targets[k], target)
     assert not np.array_equal(corpus.scene[0], corpus.scene[-1])
+
+
+def test_the_corpus_keeps_the_frames_near_the_goal_at_their_own_stride():
+    import dataclasses
+
+    from rapolicy_ray.policy.config import PretrainConfig
+    from rapolicy_ray.workflows.pretrain import gather_corpus, goal_distance
+
+    base = dataclasses.replace(PretrainConfig(), episodes_per_task=2, frame_stride=50, noises=(0.0,))
+    sparse = gather_corpus("plug-charger", base, 32, 0)
+    dense = gather_corpus("plug-charger", dataclasses.replace(base, near_goal_m=0.01, near_goal_stride=1), 32, 0)
+    assert len(dense.targets) > len(sparse.targets) + 5
+    kept = {row.tobytes() for row in sparse.targets}
+    added = [row for row in dense.targets if row.tobytes() not in kept]
+    assert len(added) == len(dense.targets) - len(sparse.targets)  # the uniform stride's frames are all still there
+    assert all(goal_distance("plug-charger", row) < 0.01 for row in added)

@@ -150,6 +150,12 @@ class PretrainConfig:
     noises: tuple[float, ...] = (0.0, 0.3, 0.6)
     #: Keep every k-th frame (neighbouring frames are near duplicates).
     frame_stride: int = 2
+    #: Within this xy distance of its goal (an object against its socket, basket, block or board; m), keep every
+    #: ``near_goal_stride``-th frame instead: where millimetres decide, and what a uniform stride samples least.
+    #: 0: off.
+    near_goal_m: float = 0.0
+    #: The stride of the frames within ``near_goal_m`` of the goal.
+    near_goal_stride: int = 1
     #: Gradient steps (at most: the held-out stopping rule keeps the best checkpoint seen).
     steps: int = 4000
     #: Frames per batch.

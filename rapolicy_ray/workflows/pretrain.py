@@ -26,6 +26,7 @@ from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig, encoder
 from ..policy.encoder import VisionLanguageEncoder
 from ..policy.language import PromptBank
 from ..policy.policy import load_encoder, read_json, save_encoder
+from ..policy.state_features import HAND, geometry_of
 
 
 @dataclass
@@ -51,7 +52,8 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
             expert.reset(seed)
             t = 0
             while True:
-                if t % cfg.frame_stride == 0:
+                near = cfg.near_goal_m > 0 and goal_distance(task, info["privileged"]) < cfg.near_goal_m
+                if t % (cfg.near_goal_stride if near else cfg.frame_stride) == 0:
                     obs = obs if t == 0 else env.observe()
                     wrist.append(obs["wrist_rgb"])
                     scene.append(obs["scene_rgb"])
@@ -67,6 +69,13 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
     finally:
         env.close()
     return Corpus(task, np.stack(wrist), np.stack(scene), instr, np.stack(targets).astype(np.float32))
+
+
+def goal_distance(task: str, state: np.ndarray) -> float:
+    """The smallest xy distance (m) of an object to its goal in the privileged ``state`` (the task's
+    object-to-goal pairs of the goal-relative geometry, state_features.GEOMETRY)."""
+    pairs = [(a, b) for a, b, _ in geometry_of(task).positions if a != HAND]
+    return float(min(np.linalg.norm(state[b:b + 2] - state[a:a + 2]) for a, b in pairs))
 
 
 class PretrainHeads(nn.Module):
