@@ -8,6 +8,7 @@ error of each object's position (with the gripper's pose known, the error of whe
 to the gripper), of the object relative to its goal (xy), and of its heading.
 
     python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15] [--no-proprio]
+        [--probe ridge|mlp]
 """
 from __future__ import annotations
 
@@ -68,6 +69,30 @@ def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
     return lambda q: np.c_[(q - mu) / sd, np.ones(len(q))] @ w
 
 
+def mlp_probe(x: np.ndarray, y: np.ndarray, steps: int = 2000, seed: int = 0):
+    """A two-layer MLP (256 wide) on standardised inputs and targets, AdamW 1e-3, batch 256: what the policy's
+    MLP could read off the features, where the ridge probe reads only what is linear in them. Returns predict(x)."""
+    torch.manual_seed(seed)
+    mu, sd, ym, ys = x.mean(0), x.std(0) + 1e-6, y.mean(0), y.std(0) + 1e-6
+    xt, yt = torch.from_numpy(((x - mu) / sd).astype(np.float32)), torch.from_numpy(((y - ym) / ys).astype(np.float32))
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], 256), torch.nn.SiLU(), torch.nn.Linear(256, 256),
+                              torch.nn.SiLU(), torch.nn.Linear(256, y.shape[1]))
+    opt = torch.optim.AdamW(net.parameters(), lr=1e-3, weight_decay=1e-4)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        idx = torch.from_numpy(rng.integers(0, len(x), 256))
+        loss = ((net(xt[idx]) - yt[idx]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    net.eval()
+
+    def predict(q: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return net(torch.from_numpy(((q - mu) / sd).astype(np.float32))).numpy() * ys + ym
+    return predict
+
+
 #: "Near the goal": frames whose true object-to-goal distance (xy) is under this (mm): where insertion, placing and
 #: stacking are decided and millimetres count.
 NEAR_MM = 30.0
@@ -98,11 +123,13 @@ def main() -> None:
     ap.add_argument("--train-episodes", type=int, default=30)
     ap.add_argument("--test-episodes", type=int, default=15)
     ap.add_argument("--no-proprio", action="store_true", help="the probe reads the features alone")
+    ap.add_argument("--probe", default="ridge", choices=("ridge", "mlp"), help="linear (ridge) or a two-layer MLP")
     args = ap.parse_args()
     encoder = load_pretrained_encoder(args.encoder)
     size = encoder.config.image_size
     reads = "features" if args.no_proprio else "features + proprio"
-    print(f"encoder {args.encoder}: linear probe ({reads}) fitted on {args.train_episodes} episodes per task, "
+    kind = "linear probe" if args.probe == "ridge" else "MLP probe"
+    print(f"encoder {args.encoder}: {kind} ({reads}) fitted on {args.train_episodes} episodes per task, "
           f"scored on {args.test_episodes} others (held-out seeds)")
     print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
           "| --- | --- | --- | --- | --- |")
@@ -110,7 +137,8 @@ def main() -> None:
         base = PretrainConfig()
         train = gather_corpus(task, replace(base, episodes_per_task=args.train_episodes, seed=TRAIN_SEED), size, i)
         test = gather_corpus(task, replace(base, episodes_per_task=args.test_episodes, seed=TEST_SEED), size, i)
-        predict = ridge(features(encoder, train, not args.no_proprio), train.targets)
+        predict = (ridge if args.probe == "ridge" else mlp_probe)(features(encoder, train, not args.no_proprio),
+                                                                   train.targets)
         for name, (med, p90, near, n) in errors(task, predict(features(encoder, test, not args.no_proprio)),
                                                 test.targets).items():
             unit = "deg" if "(deg" in name else "mm"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..policy.config import PRESETS
+
 
 def _demos(args) -> None:
     from ..data.record import record_demos
@@ -139,7 +141,7 @@ def add_policy_commands(sub) -> None:
     r.set_defaults(func=_render)
 
     e = sub.add_parser("pretrain-encoder", help="pretrain the frozen vision encoder on frames of all five scenes")
-    e.add_argument("--preset", default="default", help="debug, debug-state or default")
+    e.add_argument("--preset", default="default", help=f"one of {', '.join(PRESETS)}")
     e.add_argument("--out", required=True, help="directory for encoder.json + encoder.safetensors")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_pretrain)
@@ -147,7 +149,7 @@ def add_policy_commands(sub) -> None:
     s = sub.add_parser("sft", help="fine-tune the actor on demonstrations, save, evaluate")
     s.add_argument("--task", required=True, help="the task to fine-tune on")
     s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
-    s.add_argument("--preset", default="default", help="debug, debug-state or default")
+    s.add_argument("--preset", default="default", help=f"one of {', '.join(PRESETS)}")
     s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
     s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
                    "(default: the one shipped with the package, docs/ENCODER.md)")

@@ -55,7 +55,7 @@ class TrainConfig:
 
     #: Task name.
     task: str = "plug-charger"
-    #: Policy preset (rapolicy_ray.policy.config): debug, debug-state or default.
+    #: Policy preset (rapolicy_ray.policy.config.PRESETS): debug, debug-state, state, state-rel or default.
     policy_preset: str = "default"
     #: When to stop.
     budget: Budget = field(default_factory=Budget)
