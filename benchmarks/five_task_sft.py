@@ -1,6 +1,7 @@
 """Issue 15: the five-task SFT start (one policy, five prompts, 30 demos each) against the actor's size and steps.
 
-    python benchmarks/five_task_sft.py --demo-dir runs/i15/sft-five-state/demos --steps 6000 --hidden 256 --blocks 2
+    python benchmarks/five_task_sft.py --demo-dir runs/i15/sft-five-state/demos --steps 6000 --hidden 256 --blocks 2 \
+        [--preset state-rel]
 
 The state preset (privileged state with the prompt's one-hot, no encoder to blame) with the actor and SFT steps
 given; the same demos (record them once with `rapolicy sft --task five-task --preset state --demos 30`); 10 unseen
@@ -24,15 +25,17 @@ def main() -> None:
     p.add_argument("--blocks", type=int, default=2, help="actor residual blocks (the state preset: 2)")
     p.add_argument("--lr", type=float, default=None, help="SFT learning rate (default: the preset's)")
     p.add_argument("--trials", type=int, default=10, help="trials per prompt")
+    p.add_argument("--preset", default="state", choices=("state", "state-rel"),
+                   help="state, or state-rel: the state with its goal-relative geometry (RESULTS §16)")
     p.add_argument("--out", default=None, help="run directory (default runs/i15/five-sft-<steps>-<hidden>x<blocks>)")
     a = p.parse_args()
-    base = preset("state")
+    base = preset(a.preset)
     actor = dataclasses.replace(base.policy.actor, hidden=a.hidden, blocks=a.blocks)
     sft = dataclasses.replace(base.sft, steps=a.steps, **({"lr": a.lr} if a.lr is not None else {}))
     chosen = dataclasses.replace(base, policy=dataclasses.replace(base.policy, actor=actor), sft=sft)
-    out = a.out or f"runs/i15/five-sft-{a.steps}-{a.hidden}x{a.blocks}"
+    out = a.out or f"runs/i15/five-sft-{a.preset}-{a.steps}-{a.hidden}x{a.blocks}"
     _, result = run_sft("five-task", chosen, out, demo_dir=a.demo_dir, trials=a.trials, progress=False)
-    print(f"steps {a.steps}, actor {a.hidden}x{a.blocks}:")
+    print(f"preset {a.preset}, steps {a.steps}, actor {a.hidden}x{a.blocks}:")
     print(result.table())
 
 
