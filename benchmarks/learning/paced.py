@@ -149,12 +149,13 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
     from rapolicy_ray.analysis.plots import pyplot
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(5.2 * len(PANELS), 4.0), squeeze=False)
     bins = np.arange(0, 32, 2.0)
-    rows = sorted({r["row"] for r in runs.values()})
-    for ax, (title, keep) in zip(axes[0], PANELS):
-        for row in rows:
-            rs = [r for r in runs.values() if r["row"] == row]
+    by_row = {row: [r for r in runs.values() if r["row"] == row] for row in sorted({r["row"] for r in runs.values()})}
+    # Only the panels some cell of this experiment falls in.
+    panels = [(t, keep) for t, keep in PANELS if any(keep(row, len(rs)) for row, rs in by_row.items())] or PANELS[:1]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.0), squeeze=False)
+    for ax, (title, keep) in zip(axes[0], panels):
+        for row, rs in by_row.items():
             if not keep(row, len(rs)):
                 continue
             ys = [[window_rate(r["episodes_history"], lo, lo + 2, key) for lo in bins[:-1]] for r in rs]
