@@ -139,10 +139,15 @@ def test_the_replay_actor_killed_with_its_disk_rebuilds_from_the_store(ray_local
     open_dir = root.local / "replay" / "open"
 
     def lose_the_node(o):
-        wait_for(lambda: _store_shards(s3_server, "replay-kill", "run/") and any(open_dir.glob("episode_*.arrow")),
-                 120, "a sealed shard on the store and an unsealed episode on the disk")
-        ray.kill(o.replay, no_restart=False)  # the actor dies, and with it its node's disk:
-        on_disk = ReplayBuffer.recover(root.local / "replay")  # (what the store holds, and what only the disk did)
+        for _ in range(cfg.replay_max_restarts):
+            wait_for(lambda: _store_shards(s3_server, "replay-kill", "run/") and any(open_dir.glob("episode_*.arrow")),
+                     120, "a sealed shard on the store and an unsealed episode on the disk")
+            ray.kill(o.replay, no_restart=False)  # the actor dies, and with it its node's disk:
+            on_disk = ReplayBuffer.recover(root.local / "replay")  # (what the store holds, and what only the disk did)
+            if on_disk._unsealed:
+                break
+            # On a loaded machine the restarted actor can seal the open episodes before this thread reads the disk:
+            # that kill lost nothing, so wait for the next unsealed episode and kill again.
         shutil.rmtree(root.local / "replay")
         return {"sealed": seeds(on_disk, set(on_disk._order) - set(on_disk._unsealed)),
                 "unsealed": seeds(on_disk, set(on_disk._unsealed))}
