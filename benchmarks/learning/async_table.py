@@ -147,10 +147,7 @@ def main() -> None:
     IMAGES.mkdir(parents=True, exist_ok=True)
     fig = figure(IMAGES / "eval_vs_clocks.png")
     block = "\n".join([BEGIN, "", table, "", f"![eval_vs_clocks](images/results/async/{fig.name})", "", END])
-    text = RESULTS.read_text()
-    text = (text[:text.index(BEGIN)] + block + text[text.index(END) + len(END):] if BEGIN in text
-            else text + "\n" + block + "\n")
-    RESULTS.write_text(text)
+    records.write_block(RESULTS, BEGIN, END, block)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import numpy as np
 from rapolicy_ray.core.stats import ci_text
 
 import paced
+import records
 
 #: method label -> the cell-name fragment of its runs.
 METHODS = {"rapolicy": "rapolicy", "hg-dagger": "hgdagger", "every weight 1": "w1"}
@@ -99,12 +100,7 @@ def main() -> None:
     figure(got, images / "operator_quality.png")
     block = "\n".join([BEGIN, "", table(got), "", "![operator_quality](images/results/operator/operator_quality.png)",
                        "", END])
-    text = paced.RESULTS.read_text()
-    if BEGIN in text:
-        text = text[:text.index(BEGIN)] + block + text[text.index(END) + len(END):]
-    else:
-        text += "\n" + block + "\n"
-    paced.RESULTS.write_text(text)
+    records.write_block(paced.RESULTS, BEGIN, END, block)
     print(table(got))
 
 

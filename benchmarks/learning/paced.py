@@ -223,11 +223,7 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
     else:
         block += [f"![{p.stem}](images/results/{exp.name}/{p.name})" for p in figures(exp, runs)]
     block += ["", exp.end]
-    if exp.begin in text:
-        text = text[:text.index(exp.begin)] + "\n".join(block) + text[text.index(exp.end) + len(exp.end):]
-    else:
-        text += "\n" + "\n".join(block) + "\n"
-    RESULTS.write_text(text)
+    records.write_block(RESULTS, exp.begin, exp.end, "\n".join(block))
     print(main_table)
 
 

@@ -53,6 +53,17 @@ def load_run(experiment: str, cell: str, run_dir: Path, instruments) -> dict | N
     return None
 
 
+def write_block(path: Path, begin: str, end: str, block: str) -> None:
+    """Put ``block`` (which starts with ``begin`` and ends with ``end``) in place of the generated block between those
+    markers in the file at ``path``; appended at its end if the file has none yet."""
+    text = path.read_text()
+    if begin in text:
+        text = text[:text.index(begin)] + block + text[text.index(end) + len(end):]
+    else:
+        text += "\n" + block + "\n"
+    path.write_text(text)
+
+
 def table_rows(block: str) -> list[dict[str, str]]:
     """The data rows of each markdown table in a rendered ``block``, keyed by their first cell, in order."""
     tables: list[dict[str, str]] = []
