@@ -94,3 +94,21 @@ def test_cli_demos_records_and_bad_input_is_one_line(tmp_path):
     r = subprocess.run(RAPOLICY + ["demos", "--task", "plug-charger", "--image-size", "0", "--out", str(tmp_path / "y")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "image_size must be a positive" in r.stderr
+
+
+def test_clean_labels_execute_the_noise_and_record_the_experts_action(tmp_path):
+    """DART: the same seeds and noise visit the same states; only the recorded action loses the noise."""
+    noisy, clean = tmp_path / "noisy", tmp_path / "clean"
+    record_demos("pick-banana", 1, seed=3, out=noisy, noise=0.3, image_size=None, progress=False)
+    record_demos("pick-banana", 1, seed=3, out=clean, noise=0.3, clean_labels=True, image_size=None, progress=False)
+    a, b = read_demos(noisy), read_demos(clean)
+    assert read_meta(clean)["clean_labels"] and not read_meta(noisy)["clean_labels"]
+    assert np.array_equal(column_numpy(a, "state"), column_numpy(b, "state"))  # the same executed path
+    executed, label = column_numpy(a, "action"), column_numpy(b, "action")
+    assert np.array_equal(executed[:, 4], label[:, 4])  # the gripper is never perturbed
+    diff = executed[:, :4] - label[:, :4]
+    inside = np.abs(executed[:, :4]) < 1.0  # where the noisy action was not clipped, the difference is the noise
+    assert 0.2 < diff[inside].std() < 0.4
+    with pytest.raises(ValueError, match="pass --noise > 0"):
+        record_demos("pick-banana", 1, seed=3, out=tmp_path / "x", clean_labels=True, image_size=None,
+                     progress=False)

@@ -14,7 +14,7 @@ def _demos(args) -> None:
     if args.openpi is not None:
         _record_served(args)
         return
-    s = record_demos(args.task, args.n, args.seed, args.out, noise=args.noise,
+    s = record_demos(args.task, args.n, args.seed, args.out, noise=args.noise, clean_labels=args.clean_labels,
                      image_size=None if args.no_images else args.image_size, progress=not args.quiet)
     print(f"recorded {s.episodes} successful {s.task} episodes in {s.attempts} attempts -> {s.out}")
 
@@ -71,7 +71,8 @@ def _sft(args) -> None:
 
     run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
     ckpt, result = run_sft(args.task, preset(args.preset), run_dir, demos=args.demos, encoder_dir=args.encoder,
-                           demo_dir=args.demo_dir, noise=args.noise, trials=args.trials, progress=not args.quiet)
+                           demo_dir=args.demo_dir, noise=args.noise, clean_labels=args.clean_labels,
+                           trials=args.trials, progress=not args.quiet)
     print(result.table())
     print(f"checkpoint: {ckpt}")
 
@@ -110,6 +111,8 @@ def add_policy_commands(sub) -> None:
     d.add_argument("--seed", type=int, default=0, help="reset seed of the first episode; episode k uses seed+k")
     d.add_argument("--out", help="empty directory to write meta.json and episode_*.arrow into")
     d.add_argument("--noise", type=float, default=0.0, help="expert action noise std (normalised units)")
+    d.add_argument("--clean-labels", action="store_true",
+                   help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
     d.add_argument("--image-size", type=int, default=96, help="camera image side (px)")
     d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -155,6 +158,8 @@ def add_policy_commands(sub) -> None:
                    "(default: the one shipped with the package, docs/ENCODER.md)")
     s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
     s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
+    s.add_argument("--clean-labels", action="store_true",
+                   help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=_sft)

@@ -20,15 +20,19 @@ class RecordSummary:
     out: str
 
 
-def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image_size: int | None = 96,
-                 max_attempts: int | None = None, progress: bool = True) -> RecordSummary:
+def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, clean_labels: bool = False,
+                 image_size: int | None = 96, max_attempts: int | None = None,
+                 progress: bool = True) -> RecordSummary:
     """Record ``n`` successful expert episodes per prompt of ``task``.
 
     Episode k is reset with seed ``seed + k``; failed attempts (possible with
     ``noise`` > 0) are skipped and counted. ``image_size`` None records no frames.
+    ``clean_labels``: the noisy action is executed and the expert's own (``Expert.last_clean``) recorded (DART).
     """
     if n <= 0:
         raise ValueError(f"--n must be a positive number of episodes, got {n}")
+    if clean_labels and noise <= 0:
+        raise ValueError("clean labels need expert noise to differ from the executed actions: pass --noise > 0")
     config = EnvConfig(image_size=96, render=False) if image_size is None else EnvConfig(image_size=image_size)
     env = make_env(task, config)
     expert = make_expert(env, noise=noise, seed=seed)
@@ -36,7 +40,7 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
     target = n * prompts
     max_attempts = max_attempts or 3 * target + 10
     writer = DemoWriter(out, env.task.name, env.task.state_dim, image_size, meta={
-        "noise": noise, "first_seed": seed, "control_hz": config.control_hz, "pos_limit": config.pos_limit,
+        "noise": noise, "clean_labels": clean_labels, "first_seed": seed, "control_hz": config.control_hz, "pos_limit": config.pos_limit,
         "yaw_limit": config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts)})
     attempts = 0
     bar = progress_bar(total=target, desc=f"demos {env.task.name}", unit="ep", enabled=progress)
@@ -53,7 +57,7 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, image
             while True:
                 action = expert.act()
                 nxt, reward, term, trunc, nxt_info = env.step(action)
-                ep.add(obs, info, action, reward, term, trunc)
+                ep.add(obs, info, expert.last_clean if clean_labels else action, reward, term, trunc)
                 obs, info = nxt, nxt_info
                 if term or trunc:
                     break

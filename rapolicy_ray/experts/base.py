@@ -8,7 +8,11 @@ successful run (phase index plus the fraction of the phase's distance
 covered), which is what the operator watches for "no progress".
 
 Noise: Gaussian of std ``noise`` (normalised units) on the translation and yaw
-components; the gripper command is never perturbed.
+components; the gripper command is never perturbed. ``last_clean`` keeps the
+action before the noise: recorded as the label while the noisy one is executed,
+the demos visit the states around the expert's path with the expert's
+corrections from them (DART: Laskey et al., "DART: Noise injection for robust
+imitation learning", CoRL 2017).
 """
 
 from __future__ import annotations
@@ -66,7 +70,9 @@ class Expert:
         """The next normalised action (5,), noise included."""
         a = self.policy()
         self.counter += 1
+        self.last_clean = np.clip(a, -1.0, 1.0).astype(np.float32)
         if self.noise > 0:
+            a = a.copy()
             a[:4] += self.rng.normal(0.0, self.noise, 4)
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 

@@ -54,7 +54,8 @@ def ensure_encoder(preset: Preset, encoder_dir, progress: bool = True, log=print
     return load_pretrained_encoder(d)
 
 
-def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: float, progress: bool, log=print):
+def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: float, progress: bool, log=print,
+                 clean_labels: bool = False):
     d = Path(demo_dir)
     if (d / "meta.json").exists():
         meta = read_meta(d)
@@ -65,13 +66,14 @@ def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: flo
                              f"{image_size} px; record new ones with --image-size {image_size}")
         log(f"using the {meta['episodes']} recorded demos in {d}")
         return d
-    record_demos(task, n, seed=0, out=d, noise=noise, image_size=image_size, progress=progress)
+    record_demos(task, n, seed=0, out=d, noise=noise, clean_labels=clean_labels, image_size=image_size,
+                 progress=progress)
     return d
 
 
 def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, encoder_dir=None, demo_dir=None,
-            noise: float = 0.0, trials: int | None = None, progress: bool = True, log=print,
-            stages: Stages | None = None, default_encoder_dir=None, make_env=None) -> tuple[Path, EvalResult]:
+            noise: float = 0.0, clean_labels: bool = False, trials: int | None = None, progress: bool = True,
+            log=print, stages: Stages | None = None, default_encoder_dir=None, make_env=None) -> tuple[Path, EvalResult]:
     """Record (or reuse) demos, reuse (or pretrain) the encoder, train the actor, save, evaluate.
 
     The encoder: ``encoder_dir``; else the shipped one if the preset's; else ``default_encoder_dir`` (default:
@@ -89,7 +91,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
     image_size = None if encoder is None else preset.policy.encoder.image_size
     n = demos or default_demos(task)
     with stages.stage(f"demonstrations ({n} per prompt)"):
-        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log)
+        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log, clean_labels)
     with stages.stage("SFT of the actor"):
         policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim,
                               seed=preset.sft.seed)
@@ -103,7 +105,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
     with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
         result = evaluate(policy, task, trials, progress=progress, make_env=make_env)
     summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
-               "noise": noise, "mse_before": before, "mse_after": after, "loss_last": losses[-1] if losses else None,
+               "noise": noise, "clean_labels": clean_labels, "mse_before": before, "mse_after": after, "loss_last": losses[-1] if losses else None,
                "eval": {"trials": result.trials, "successes": result.successes, "rows": result.rows}}
     (run / "sft.json").write_text(json.dumps(summary, indent=2))
     return ckpt, result
