@@ -40,6 +40,7 @@ results: venv
 	$(BIN)/python benchmarks/learning/paced.py
 	$(BIN)/python benchmarks/learning/async_table.py
 	$(BIN)/python benchmarks/learning/operator_quality.py
+	$(BIN)/python benchmarks/learning/table_one.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

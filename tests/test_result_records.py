@@ -71,3 +71,25 @@ def test_a_row_re_rendered_from_other_seeds_keeps_its_earlier_line_until_those_s
     assert records.merge(head + fresh["plug-a"], again, ["plug-a"], records.earlier_rows(fresh, again))[0] == table
     all_back = records.table_rows(head + "| plug-a | plug-charger | 0,1,2 | 0.3 |")[0]
     assert records.earlier_rows(all_back, again) == set()
+
+
+def _run(seed, final, start, takeovers_per_episode, robot_min=30):
+    """A finished run as the renderers read it: one episode a robot minute, each with its take-overs."""
+    history = [{"robot_total_s": 60.0 * k + 30, "intervened": bool(t), "autonomous": not t,
+                "takeovers": [{"reason": "dropped"}] * t} for k, t in enumerate(takeovers_per_episode)]
+    return {"seed": seed, "final_success": [final, 50], "sft_success": [start, 50], "robot_s": 60.0 * robot_min,
+            "episodes_history": history}
+
+
+def test_table_one_puts_each_task_in_order_with_its_methods_and_interventions():
+    import table_one
+
+    got = {("wipe-whiteboard", "rapolicy"): [_run(0, 10, 5, [1] * 30), _run(1, 20, 5, [0] * 30)],
+           ("plug-charger", "hg-dagger"): [_run(0, 30, 39, [2] * 5 + [0] * 25)],
+           ("plug-charger", "rapolicy"): [_run(0, 44, 39, [0] * 30)]}
+    rows = table_one.table(got).splitlines()[2:]
+    assert [r.split("|")[1].strip() for r in rows] == ["plug-charger", "wipe-whiteboard"]
+    plug, wipe = (r.split("|")[1:-1] for r in rows)
+    assert [c.strip() for c in plug[:4]] == ["plug-charger", "39", "30.0 (30)", "44.0 (44)"]
+    assert plug[4].strip() == "10 / 0" and plug[5].strip() == "100% / 0%"  # 5 episodes of 2 in the first 5 min
+    assert [c.strip() for c in wipe[2:5]] == ["—", "15.0 (10, 20)", "— / 15"]

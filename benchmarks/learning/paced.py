@@ -45,6 +45,10 @@ class Experiment:
     instrument_figures: tuple[str, ...]
     #: The policy preset the SFT starts are made with (`rapolicy sft --preset`).
     sft_preset: str = "state"
+    #: (task, demos per prompt) for the starts not made from 10 demos.
+    sft_demos: tuple[tuple[str, int], ...] = ()
+    #: One intervention panel per task (the tasks of Table I) instead of PANELS' split by seeds and operator.
+    panels_by_task: bool = False
 
     @property
     def begin(self) -> str:
@@ -69,6 +73,10 @@ EXPERIMENTS = {
                       ("plug-rapolicy-rel-s0", "plug-w1-rel-s0"), sft_preset="state-rel"),
     "operator": Experiment("operator", "operator_jobs.txt", "runs/i15", "runs/sft-rel",
                            ("plug-rapolicy-person-s0", "plug-rapolicy-poor-s0"), sft_preset="state-rel"),
+    # Table I with the person-like operator; its plug-charger cells are the operator experiment's (one run root).
+    "table1": Experiment("table1", "table1_jobs.txt", "runs/i15", "runs/sft-t1",
+                         ("banana-rapolicy-person-s0", "wipe-rapolicy-person-s0"), sft_preset="state-rel",
+                         sft_demos=(("stack-blocks", 30), ("wipe-whiteboard", 30)), panels_by_task=True),
 }
 
 
@@ -84,8 +92,10 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
 def run_missing(exp: Experiment) -> None:
     for task in sorted({t for _, t, _ in jobs(exp)}):
         if not (ROOT / exp.sft / task / "policy").exists():
+            demos = dict(exp.sft_demos).get(task, 10)
             subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", exp.sft_preset,
-                            "--run-dir", f"{exp.sft}/{task}", "--trials", "50", "--quiet"], cwd=ROOT, check=True)
+                            "--demos", str(demos), "--run-dir", f"{exp.sft}/{task}", "--trials", "50", "--quiet"],
+                           cwd=ROOT, check=True)
     subprocess.run(["bash", str(HERE / "queue.sh"), str(HERE / exp.jobs)], cwd=ROOT, check=True,
                    env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft})
 
@@ -141,18 +151,23 @@ PANELS = (("three seeds each", lambda row, n: n >= 3 and "person" not in row),
           ("person-like and poor operators", lambda row, n: "person" in row or "poor" in row),
           ("exploration noise, one seed", lambda row, n: n == 1 and row.startswith("plug") and "sigma" in row),
           ("operator rule, one seed", lambda row, n: n == 1 and any(k in row for k in ("mt1", "slowop", "-rh"))))
+#: Table I's panels: one per task, by the cell name's prefix.
+TASK_PANELS = tuple((task, lambda row, n, p=prefix: row.startswith(p)) for task, prefix in (
+    ("plug-charger", "plug-"), ("pick-banana", "banana-"), ("stack-blocks", "stack-"), ("wipe-whiteboard", "wipe-")))
 
 
-def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate") -> Path:
+def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate",
+           all_panels=PANELS) -> Path:
     """``key``'s rate (intervention; success without take-over) against robot minutes, one line per cell (mean
-    over its seeds, 2-minute bins)."""
+    over its seeds, 2-minute bins), in those of ``all_panels`` some cell falls in."""
     from rapolicy_ray.analysis.plots import pyplot
 
     plt = pyplot()
     bins = np.arange(0, 32, 2.0)
     by_row = {row: [r for r in runs.values() if r["row"] == row] for row in sorted({r["row"] for r in runs.values()})}
     # Only the panels some cell of this experiment falls in.
-    panels = [(t, keep) for t, keep in PANELS if any(keep(row, len(rs)) for row, rs in by_row.items())] or PANELS[:1]
+    panels = [(t, keep) for t, keep in all_panels if any(keep(row, len(rs)) for row, rs in by_row.items())]
+    panels = panels or all_panels[:1]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.0), squeeze=False)
     for ax, (title, keep) in zip(axes[0], panels):
         for row, rs in by_row.items():
@@ -230,8 +245,10 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
 def figures(exp: Experiment, runs: dict[str, dict]) -> list[Path]:
     images = exp.images
     images.mkdir(parents=True, exist_ok=True)
-    figs = [curves(runs, images / "intervention_curves.png"),
-            curves(runs, images / "autonomous_success_curves.png", "autonomous", "rollout success without take-over")]
+    panels = TASK_PANELS if exp.panels_by_task else PANELS
+    figs = [curves(runs, images / "intervention_curves.png", all_panels=panels),
+            curves(runs, images / "autonomous_success_curves.png", "autonomous", "rollout success without take-over",
+                   panels)]
     figs += [p for p in [eval_curves(runs, images / "eval_curves.png")] if p is not None]
     for name in exp.instrument_figures:
         src = ROOT / exp.runs / name / "run" / "instruments.png"
