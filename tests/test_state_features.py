@@ -19,9 +19,18 @@ EXPECTED = {
     "stack-blocks": ([("hand", "yellow_block", 3), ("hand", "green_block", 3), ("yellow_block", "green_block", 3)],
                      [("yellow_block", "green_block")]),
     "wipe-whiteboard": ([("hand", "eraser", 3), ("eraser", "board", 3)], []),
-    "five-task": ([("hand", o, 3) for o in ("lemon", "yellow_block", "green_block")]
-                  + [(o, "basket", 3) for o in ("lemon", "yellow_block", "green_block")], []),
 }
+# five-task: per prompt, the named object's relations (the basket has no heading: the object's own, a constant).
+FIVE = [("lemon", "basket"), ("yellow_block", "basket"), ("green_block", "basket"), ("yellow_block", "green_block"),
+        ("green_block", "yellow_block")]
+CASES = [(task, None) for task in sorted(EXPECTED)] + [("five-task", k) for k in range(len(FIVE))]
+
+
+def expected(task, prompt):
+    if task != "five-task":
+        return EXPECTED[task]
+    o, t = FIVE[prompt]
+    return [("hand", o, 3), (o, t, 3)], [("hand", o), (o, o if t == "basket" else t)]
 
 
 def sim_pos(sim, name):
@@ -32,16 +41,16 @@ def sim_yaw(sim, name):
     return sim.tcp_yaw if name == "hand" else sim.yaw(name)
 
 
-@pytest.mark.parametrize("task", sorted(EXPECTED))
-def test_each_tasks_layout_matches_the_simulator_mid_episode(task):
+@pytest.mark.parametrize("task,prompt", CASES)
+def test_each_tasks_layout_matches_the_simulator_mid_episode(task, prompt):
     env = make_env(task, EnvConfig(render=False))
     expert = make_expert(env, seed=3)
-    obs, _ = env.reset(seed=3)
+    obs, _ = env.reset(seed=3, options=None if prompt is None else {"prompt": prompt})
     expert.reset(3)
     for _ in range(12):  # the hand and the objects away from where they start
         obs, *_ = env.step(expert.act())
     pos, ang = relative_geometry(geometry_of(task), obs["state"][None], obs["proprio"][None])
-    pairs, headings = EXPECTED[task]
+    pairs, headings = expected(task, prompt)
     want = np.concatenate([(sim_pos(env.sim, b) - sim_pos(env.sim, a))[:d] for a, b, d in pairs])
     np.testing.assert_allclose(pos[0], want, atol=1e-5)
     dyaw = [sim_yaw(env.sim, b) - sim_yaw(env.sim, a) for a, b in headings]

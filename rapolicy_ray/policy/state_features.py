@@ -31,6 +31,23 @@ class Geometry:
     headings: tuple[tuple[int, int], ...] = ()
 
 
+@dataclass(frozen=True)
+class PromptGeometry:
+    """One geometry per prompt, all of one shape, read by the prompt's one-hot in the state (at ``onehot``): the
+    relations of the objects the prompt names, as a language-conditioned model attends to them."""
+
+    prompts: tuple[Geometry, ...]
+    onehot: int
+
+
+def _prompt_geometry(named: tuple[tuple[int, int], ...], onehot: int) -> PromptGeometry:
+    """Per prompt (object, target): hand -> object, object -> target, and the object's heading against the
+    hand's and the target's (a target without a heading, the basket, is given the object's own: a constant)."""
+    return PromptGeometry(tuple(
+        Geometry(((HAND, o, 3), (o, t, 3)), ((HAND, o + 3), (o + 3, t + 3 if t != 18 else o + 3)))
+        for o, t in named), onehot)
+
+
 GEOMETRY: dict[str, Geometry] = {
     # charger at 0 (heading at 3), socket xy at 6 (heading at 8): hand -> charger, charger -> socket, headings.
     "plug-charger": Geometry(((HAND, 0, 3), (0, 6, 2)), ((3, 8),)),
@@ -40,12 +57,15 @@ GEOMETRY: dict[str, Geometry] = {
     "stack-blocks": Geometry(((HAND, 0, 3), (HAND, 6, 3), (0, 6, 3)), ((3, 9),)),
     # eraser at 0, board at 6 (the marks stay absolute): hand -> eraser, eraser -> board.
     "wipe-whiteboard": Geometry(((HAND, 0, 3), (0, 6, 3))),
-    # lemon, yellow, green at 0, 6, 12, basket at 18: hand -> each, each -> basket.
-    "five-task": Geometry(tuple((HAND, k, 3) for k in (0, 6, 12)) + tuple((k, 18, 3) for k in (0, 6, 12))),
+    # lemon, yellow, green at 0, 6, 12, basket (x, y, z) at 18, the prompt's one-hot at 21: the named object's
+    # relations (lemon, yellow, green -> basket; yellow -> green; green -> yellow). Every object's relations at
+    # once made the start worse (RESULTS §13: 2/50 against 8/50): most of them are about objects the prompt does
+    # not name.
+    "five-task": _prompt_geometry(((0, 18), (6, 18), (12, 18), (6, 12), (12, 6)), onehot=21),
 }
 
 
-def geometry_of(task: str) -> Geometry:
+def geometry_of(task: str) -> Geometry | PromptGeometry:
     if task not in GEOMETRY:
         raise ValueError(f"no goal-relative geometry is defined for task {task!r} (known: {sorted(GEOMETRY)}); "
                          "add it to rapolicy_ray/policy/state_features.py or set EncoderConfig.relative_scale=None")
@@ -61,8 +81,13 @@ def _heading(state: np.ndarray, proprio: np.ndarray, i: int) -> tuple[np.ndarray
     return v[..., 0], v[..., 1]
 
 
-def relative_geometry(geometry: Geometry, state: np.ndarray, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def relative_geometry(geometry: Geometry | PromptGeometry, state: np.ndarray,
+                      proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(positions (..., P) in metres, headings (..., 2K) as sin, cos) of a batch of states and proprio."""
+    if isinstance(geometry, PromptGeometry):  # each prompt's relations, weighted by the one-hot: the named ones
+        hot = state[..., geometry.onehot:geometry.onehot + len(geometry.prompts)]
+        each = [relative_geometry(g, state, proprio) for g in geometry.prompts]
+        return tuple(sum(hot[..., k:k + 1] * rel[j] for k, rel in enumerate(each)) for j in (0, 1))
     pos = [_position(state, proprio, b, d) - _position(state, proprio, a, d) for a, b, d in geometry.positions]
     ang = []
     for a, b in geometry.headings:
