@@ -25,15 +25,16 @@ def main() -> None:
     p.add_argument("--blocks", type=int, default=2, help="actor residual blocks (the state preset: 2)")
     p.add_argument("--lr", type=float, default=None, help="SFT learning rate (default: the preset's)")
     p.add_argument("--trials", type=int, default=10, help="trials per prompt")
+    p.add_argument("--seed", type=int, default=0, help="SFT seed (the actor's initialisation and batches)")
     p.add_argument("--preset", default="state", choices=("state", "state-rel"),
                    help="state, or state-rel: the state with its goal-relative geometry (RESULTS §16)")
     p.add_argument("--out", default=None, help="run directory (default runs/i15/five-sft-<steps>-<hidden>x<blocks>)")
     a = p.parse_args()
     base = preset(a.preset)
     actor = dataclasses.replace(base.policy.actor, hidden=a.hidden, blocks=a.blocks)
-    sft = dataclasses.replace(base.sft, steps=a.steps, **({"lr": a.lr} if a.lr is not None else {}))
+    sft = dataclasses.replace(base.sft, steps=a.steps, seed=a.seed, **({"lr": a.lr} if a.lr is not None else {}))
     chosen = dataclasses.replace(base, policy=dataclasses.replace(base.policy, actor=actor), sft=sft)
-    out = a.out or f"runs/i15/five-sft-{a.preset}-{a.steps}-{a.hidden}x{a.blocks}"
+    out = a.out or f"runs/i15/five-sft-{a.preset}-{a.steps}-{a.hidden}x{a.blocks}-s{a.seed}"
     _, result = run_sft("five-task", chosen, out, demo_dir=a.demo_dir, trials=a.trials, progress=False)
     print(f"preset {a.preset}, steps {a.steps}, actor {a.hidden}x{a.blocks}:")
     print(result.table())

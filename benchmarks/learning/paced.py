@@ -45,10 +45,12 @@ class Experiment:
     instrument_figures: tuple[str, ...]
     #: The policy preset the SFT starts are made with (`rapolicy sft --preset`).
     sft_preset: str = "state"
-    #: (task, demos per prompt) for the starts not made from 10 demos.
-    sft_demos: tuple[tuple[str, int], ...] = ()
+    #: (task, extra `rapolicy sft` arguments) for the starts not made by the preset's recipe from 10 demos.
+    sft_args: tuple[tuple[str, tuple[str, ...]], ...] = ()
     #: One intervention panel per task (the tasks of Table I) instead of PANELS' split by seeds and operator.
     panels_by_task: bool = False
+    #: The online budget of every cell, in robot minutes on the paced clock (SPEC §8).
+    robot_minutes: int = 30
 
     @property
     def begin(self) -> str:
@@ -76,7 +78,14 @@ EXPERIMENTS = {
     # Table I with the person-like operator; its plug-charger cells are the operator experiment's (one run root).
     "table1": Experiment("table1", "table1_jobs.txt", "runs/i15", "runs/sft-t1",
                          ("banana-rapolicy-person-s0", "wipe-rapolicy-person-s0"), sft_preset="state-rel",
-                         sft_demos=(("stack-blocks", 30), ("wipe-whiteboard", 30)), panels_by_task=True),
+                         sft_args=(("stack-blocks", ("--demos", "30", "--trials", "50")),
+                                   ("wipe-whiteboard", ("--demos", "30", "--trials", "50"))),
+                         panels_by_task=True),
+    # Table II: the five-task setting from the start of RESULTS §13 (30 demos per prompt, the named object's
+    # relations, 6,000 SFT steps), its demos in the buffer from the start, 120 robot minutes.
+    "table2": Experiment("table2", "table2_jobs.txt", "runs/i16", "runs/sft-t2", ("five-rapolicy-person-s0",),
+                         sft_preset="state-rel", robot_minutes=120,
+                         sft_args=(("five-task", ("--demos", "30", "--steps", "6000", "--trials", "10")),)),
 }
 
 
@@ -92,12 +101,12 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
 def run_missing(exp: Experiment) -> None:
     for task in sorted({t for _, t, _ in jobs(exp)}):
         if not (ROOT / exp.sft / task / "policy").exists():
-            demos = dict(exp.sft_demos).get(task, 10)
+            extra = dict(exp.sft_args).get(task, ("--trials", "50"))
             subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", exp.sft_preset,
-                            "--demos", str(demos), "--run-dir", f"{exp.sft}/{task}", "--trials", "50", "--quiet"],
-                           cwd=ROOT, check=True)
+                            "--run-dir", f"{exp.sft}/{task}", "--quiet", *extra], cwd=ROOT, check=True)
     subprocess.run(["bash", str(HERE / "queue.sh"), str(HERE / exp.jobs)], cwd=ROOT, check=True,
-                   env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft})
+                   env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft, "ROBOT_MIN": str(exp.robot_minutes),
+                        "WALL_MIN": str(max(90, 3 * exp.robot_minutes))})
 
 
 def row_of(name: str) -> str:
@@ -159,11 +168,13 @@ TASK_PANELS = tuple((task, lambda row, n, p=prefix: row.startswith(p)) for task,
 def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str = "intervention rate",
            all_panels=PANELS) -> Path:
     """``key``'s rate (intervention; success without take-over) against robot minutes, one line per cell (mean
-    over its seeds, 2-minute bins), in those of ``all_panels`` some cell falls in."""
+    over its seeds, bins of 2 robot minutes, 8 in runs past 40), in those of ``all_panels`` some cell falls in."""
     from rapolicy_ray.analysis.plots import pyplot
 
     plt = pyplot()
-    bins = np.arange(0, 32, 2.0)
+    longest = max(r["robot_s"] for r in runs.values()) / 60
+    width = 2.0 if longest <= 40 else 8.0  # bins of 2 robot minutes in a 30-minute run, 8 in a 120-minute one
+    bins = np.arange(0, longest + width, width)
     by_row = {row: [r for r in runs.values() if r["row"] == row] for row in sorted({r["row"] for r in runs.values()})}
     # Only the panels some cell of this experiment falls in.
     panels = [(t, keep) for t, keep in all_panels if any(keep(row, len(rs)) for row, rs in by_row.items())]
@@ -173,8 +184,8 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
         for row, rs in by_row.items():
             if not keep(row, len(rs)):
                 continue
-            ys = [[window_rate(r["episodes_history"], lo, lo + 2, key) for lo in bins[:-1]] for r in rs]
-            ax.plot(bins[:-1] + 1, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)})")
+            ys = [[window_rate(r["episodes_history"], lo, lo + width, key) for lo in bins[:-1]] for r in rs]
+            ax.plot(bins[:-1] + width / 2, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)})")
         ax.set_title(f"{what}: {title}", fontsize=9)
         ax.set_xlabel("robot minutes (paced clock)")
         ax.set_ylim(-0.02, 1.02)

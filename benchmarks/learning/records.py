@@ -15,9 +15,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 RECORDS = HERE / "records"
 
-#: The summary's fields the renderers read (paced.py, async_table.py, instrument_table.py).
-FIELDS = ("seed", "mode", "final_success", "sft_success", "groups", "robot_s", "sim_wall_s", "robot_utilisation",
-          "pace", "periodic_eval")
+#: The summary's fields the renderers read (paced.py, async_table.py, instrument_table.py, table_two.py).
+FIELDS = ("seed", "mode", "final_success", "sft_success", "sft_per_prompt", "final_per_prompt", "groups", "robot_s",
+          "sim_wall_s", "robot_utilisation", "pace", "periodic_eval")
 #: Per episode: what the intervention and success curves and the take-over counts need.
 EPISODE_FIELDS = ("robot_total_s", "sim_wall_s", "intervened", "autonomous", "takeovers")
 

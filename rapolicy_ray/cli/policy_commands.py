@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from ..policy.config import PRESETS
 
 
@@ -70,7 +72,12 @@ def _sft(args) -> None:
     from ..workflows.workflow import run_sft
 
     run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
-    ckpt, result = run_sft(args.task, preset(args.preset), run_dir, demos=args.demos, encoder_dir=args.encoder,
+    chosen = preset(args.preset)
+    if args.steps is not None:  # more data wants more steps (the five-task start: RESULTS §13)
+        if args.steps <= 0:
+            raise ValueError(f"--steps must be a positive number of SFT steps, got {args.steps}")
+        chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, steps=args.steps))
+    ckpt, result = run_sft(args.task, chosen, run_dir, demos=args.demos, encoder_dir=args.encoder,
                            demo_dir=args.demo_dir, noise=args.noise, clean_labels=args.clean_labels,
                            trials=args.trials, progress=not args.quiet)
     print(result.table())
@@ -160,6 +167,7 @@ def add_policy_commands(sub) -> None:
     s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
     s.add_argument("--clean-labels", action="store_true",
                    help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
+    s.add_argument("--steps", type=int, default=None, help="SFT gradient steps (default: the preset's)")
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=_sft)
