@@ -41,6 +41,7 @@ results: venv
 	$(BIN)/python benchmarks/learning/async_table.py
 	$(BIN)/python benchmarks/learning/operator_quality.py
 	$(BIN)/python benchmarks/learning/table_one.py
+	$(BIN)/python benchmarks/learning/table_two.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

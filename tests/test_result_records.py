@@ -93,3 +93,21 @@ def test_table_one_puts_each_task_in_order_with_its_methods_and_interventions():
     assert [c.strip() for c in plug[:4]] == ["plug-charger", "39", "30.0 (30)", "44.0 (44)"]
     assert plug[4].strip() == "10 / 0" and plug[5].strip() == "100% / 0%"  # 5 episodes of 2 in the first 5 min
     assert [c.strip() for c in wipe[2:5]] == ["—", "15.0 (10, 20)", "— / 15"]
+
+
+def test_table_two_has_a_row_per_prompt_and_the_start_every_cell_shares():
+    import table_two
+
+    def run(seed, finals):
+        r = _run(seed, sum(finals), 25, [1, 0])
+        r["sft_per_prompt"] = [["lemon", 6, 10], ["stack", 1, 10]]
+        r["sft_success"] = [7, 20]
+        r["final_per_prompt"] = [["lemon", finals[0], 10], ["stack", finals[1], 10]]
+        return r
+
+    got = {"rapolicy": [run(0, [8, 2]), run(1, [9, 3])]}
+    rows = [r.split("|")[1:-1] for r in table_two.table(got).splitlines()[2:]]
+    assert [[c.strip() for c in r] for r in rows] == [
+        ["lemon", "6 / 10", "—", "8.5 / 10 (8, 9)"], ["stack", "1 / 10", "—", "2.5 / 10 (2, 3)"],
+        ["all", "7 / 20", "—", "11.0 / 20 (10, 12)"], ["take-overs a run", "", "—", "1"]]
+    assert table_two.table({}) == "(no finished runs yet)"
