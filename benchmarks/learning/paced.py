@@ -174,7 +174,7 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
     plt = pyplot()
     longest = max(r["robot_s"] for r in runs.values()) / 60
     width = 2.0 if longest <= 40 else 8.0  # bins of 2 robot minutes in a 30-minute run, 8 in a 120-minute one
-    bins = np.arange(0, longest + width, width)
+    bins = np.arange(0, np.floor(longest) + 1e-9, width)  # an episode ending past the budget is in no bin
     by_row = {row: [r for r in runs.values() if r["row"] == row] for row in sorted({r["row"] for r in runs.values()})}
     # Only the panels some cell of this experiment falls in.
     panels = [(t, keep) for t, keep in all_panels if any(keep(row, len(rs)) for row, rs in by_row.items())]
@@ -184,8 +184,10 @@ def curves(runs: dict[str, dict], path: Path, key: str = "intervened", what: str
         for row, rs in by_row.items():
             if not keep(row, len(rs)):
                 continue
-            ys = [[window_rate(r["episodes_history"], lo, lo + width, key) for lo in bins[:-1]] for r in rs]
-            ax.plot(bins[:-1] + width / 2, np.nanmean(ys, axis=0), marker="o", ms=3, label=f"{row} ({len(rs)})")
+            ys = np.array([[window_rate(r["episodes_history"], lo, lo + width, key) for lo in bins[:-1]] for r in rs])
+            # A bin no seed's episode ended in stays empty (NaN), drawn as a gap.
+            mean = np.array([np.nanmean(col) if np.isfinite(col).any() else np.nan for col in ys.T])
+            ax.plot(bins[:-1] + width / 2, mean, marker="o", ms=3, label=f"{row} ({len(rs)})")
         ax.set_title(f"{what}: {title}", fontsize=9)
         ax.set_xlabel("robot minutes (paced clock)")
         ax.set_ylim(-0.02, 1.02)
