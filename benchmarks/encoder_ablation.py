@@ -7,7 +7,7 @@ ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
         [--targets state|rel] [--seed 0]
-        [--near-goal-mm 30 --near-stride 1]
+        [--near-goal-mm 30 --near-stride 1] [--image-size 128]
 """
 from __future__ import annotations
 
@@ -86,16 +86,17 @@ def main() -> None:
     ap.add_argument("--near-goal-mm", type=float, default=0.0, help="within this of the goal keep --near-stride")
     ap.add_argument("--near-stride", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
+    ap.add_argument("--image-size", type=int, default=96, help="both cameras' side in pixels (the shipped: 96)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
     t0 = time.time()
     corpus = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.episodes, seed=100_000,
                                                           frame_stride=args.stride, near_goal_m=args.near_goal_mm / 1000,
-                                                          near_goal_stride=args.near_stride), 96, 0)
+                                                          near_goal_stride=args.near_stride), args.image_size, 0)
     print(f"corpus gathered in {time.time() - t0:.0f} s", flush=True)
-    probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), 96, 0)
-    test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)
+    probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), args.image_size, 0)
+    test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), args.image_size, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
     enc = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets)
     pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
