@@ -217,7 +217,8 @@ def eval_curves(runs: dict[str, dict], path: Path) -> Path | None:
         y = np.mean([[p["successes"] / p["trials"] for p in s[:n]] for s in seeds], axis=0)
         ax.plot(x, y, marker="o", ms=3, label=f"{row} ({len(seeds)})")
     ax.set_xlabel("robot minutes (paced clock)")
-    ax.set_ylabel("success, no exploration noise (20 trials)")
+    trials = next(iter(cells.values()))[0][0]["trials"]
+    ax.set_ylabel(f"success, no exploration noise ({trials} trials)")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6)
