@@ -50,9 +50,7 @@ def table(got: dict[tuple[str, str], list[dict]]) -> str:
              "(per seed) | IR first 5 min | IR last 5 min |", "|" + " --- |" * 9]
     for (op, label), runs in got.items():
         finals = [r["final_success"][0] for r in runs]
-        robot = np.mean([r["robot_s"] for r in runs]) / 60
-        first = np.nanmean([paced.window_rate(r["episodes_history"], 0, 5) for r in runs])
-        last = np.nanmean([paced.window_rate(r["episodes_history"], robot - 5, robot + 1) for r in runs])
+        first, last = paced.first_last_rates(runs)
         trials = sum(r["final_success"][1] for r in runs)
         lines.append(f"| {op} | {label} | {','.join(str(r['seed']) for r in runs)} | {', '.join(map(str, finals))} "
                      f"| {np.mean(finals):.1f} | {ci_text(sum(finals), trials)} | "

@@ -131,6 +131,13 @@ def window_rate(history: list[dict], lo_min: float, hi_min: float, key: str = "i
     return float(np.mean([bool(h[key]) for h in eps])) if eps else float("nan")
 
 
+def first_last_rates(runs: list[dict]) -> tuple[float, float]:
+    """The intervention rate of the first and of the last five robot minutes, mean over ``runs`` (one cell's seeds)."""
+    robot = np.mean([r["robot_s"] for r in runs]) / 60
+    return (float(np.nanmean([window_rate(r["episodes_history"], 0, 5) for r in runs])),
+            float(np.nanmean([window_rate(r["episodes_history"], robot - 5, robot + 1) for r in runs])))
+
+
 def table(runs: dict[str, dict]) -> str:
     rows: dict[str, list[dict]] = {}
     for r in runs.values():
@@ -141,8 +148,7 @@ def table(runs: dict[str, dict]) -> str:
         rs = sorted(rs, key=lambda r: r["seed"])
         finals = [r["final_success"][0] for r in rs]
         robot = np.mean([r["robot_s"] for r in rs]) / 60
-        first = np.nanmean([window_rate(r["episodes_history"], 0, 5) for r in rs])
-        last = np.nanmean([window_rate(r["episodes_history"], robot - 5, robot + 1) for r in rs])
+        first, last = first_last_rates(rs)
         trials = sum(r["final_success"][1] for r in rs)
         # Sequential runs before session 12 kept no per-episode take-overs in their history: "—" there.
         known = all("takeovers" in h for r in rs for h in r["episodes_history"])

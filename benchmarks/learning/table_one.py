@@ -39,11 +39,9 @@ def cells() -> dict[tuple[str, str], list[dict]]:
 
 def summary(runs: list[dict]) -> dict:
     finals = [r["final_success"][0] for r in runs]
-    robot = np.mean([r["robot_s"] for r in runs]) / 60
+    first, last = paced.first_last_rates(runs)
     return {"finals": finals, "mean": float(np.mean(finals)), "seeds": [r["seed"] for r in runs],
-            "takeovers": float(np.mean([operator_quality.takeovers(r) for r in runs])),
-            "first": np.nanmean([paced.window_rate(r["episodes_history"], 0, 5) for r in runs]),
-            "last": np.nanmean([paced.window_rate(r["episodes_history"], robot - 5, robot + 1) for r in runs])}
+            "takeovers": float(np.mean([operator_quality.takeovers(r) for r in runs])), "first": first, "last": last}
 
 
 def table(got: dict[tuple[str, str], list[dict]]) -> str:

@@ -40,8 +40,8 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, clean
     target = n * prompts
     max_attempts = max_attempts or 3 * target + 10
     writer = DemoWriter(out, env.task.name, env.task.state_dim, image_size, meta={
-        "noise": noise, "clean_labels": clean_labels, "first_seed": seed, "control_hz": config.control_hz, "pos_limit": config.pos_limit,
-        "yaw_limit": config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts)})
+        "noise": noise, "clean_labels": clean_labels, "first_seed": seed, "control_hz": config.control_hz,
+        "pos_limit": config.pos_limit, "yaw_limit": config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts)})
     attempts = 0
     bar = progress_bar(total=target, desc=f"demos {env.task.name}", unit="ep", enabled=progress)
     try:

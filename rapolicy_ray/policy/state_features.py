@@ -40,11 +40,12 @@ class PromptGeometry:
     onehot: int
 
 
-def _prompt_geometry(named: tuple[tuple[int, int], ...], onehot: int) -> PromptGeometry:
+def _prompt_geometry(named: tuple[tuple[int, int], ...], onehot: int, unheaded: int) -> PromptGeometry:
     """Per prompt (object, target): hand -> object, object -> target, and the object's heading against the
-    hand's and the target's (a target without a heading, the basket, is given the object's own: a constant)."""
+    hand's and the target's (the target at ``unheaded``, stored without a heading, is given the object's own: a
+    constant)."""
     return PromptGeometry(tuple(
-        Geometry(((HAND, o, 3), (o, t, 3)), ((HAND, o + 3), (o + 3, t + 3 if t != 18 else o + 3)))
+        Geometry(((HAND, o, 3), (o, t, 3)), ((HAND, o + 3), (o + 3, o + 3 if t == unheaded else t + 3)))
         for o, t in named), onehot)
 
 
@@ -61,7 +62,7 @@ GEOMETRY: dict[str, Geometry] = {
     # relations (lemon, yellow, green -> basket; yellow -> green; green -> yellow). Every object's relations at
     # once made the start worse (RESULTS §13: 2/50 against 8/50): most of them are about objects the prompt does
     # not name.
-    "five-task": _prompt_geometry(((0, 18), (6, 18), (12, 18), (6, 12), (12, 6)), onehot=21),
+    "five-task": _prompt_geometry(((0, 18), (6, 18), (12, 18), (6, 12), (12, 6)), onehot=21, unheaded=18),
 }
 
 
