@@ -7,7 +7,7 @@ ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
         [--targets state|rel] [--seed 0]
-        [--near-goal-mm 30 --near-stride 1] [--image-size 128]
+        [--near-goal-mm 30 --near-stride 1] [--image-size 128] [--shift 4]
 """
 from __future__ import annotations
 
@@ -54,7 +54,19 @@ def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
     return np.c_[state_features(task, 0.005, state, proprio), proprio].astype(np.float32)
 
 
-def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state") -> TwoCameras:
+def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.ndarray:
+    """Each image (B, S, S, 3) moved by up to +-pad pixels in x and y, edges repeated (DrQ's augmentation, Kostrikov
+    et al. 2020): a translation keeps what lies between two things in one view, the offsets the probe scores."""
+    if pad == 0:
+        return images
+    size = images.shape[1]
+    padded = np.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    dy, dx = rng.integers(0, 2 * pad + 1, (2, len(images)))
+    return np.stack([padded[i, y:y + size, x:x + size] for i, (y, x) in enumerate(zip(dy, dx))])
+
+
+def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state",
+          shift: int = 0) -> TwoCameras:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     enc, y = TwoCameras(*ARCHS[arch]), regression_targets(corpus.task, corpus.targets, targets)
@@ -65,7 +77,8 @@ def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets
     for step in range(steps):
         idx = rng.integers(0, len(y), batch)
         target = torch.from_numpy((y[idx] - mu) / sd)
-        loss = ((head(torch.cat([enc(corpus.wrist[idx], corpus.scene[idx]), target[:, -PROPRIO_DIM:]], 1))
+        wrist, scene = random_shift(corpus.wrist[idx], shift, rng), random_shift(corpus.scene[idx], shift, rng)
+        loss = ((head(torch.cat([enc(wrist, scene), target[:, -PROPRIO_DIM:]], 1))
                  - target) ** 2).mean()
         opt.zero_grad()
         loss.backward()
@@ -87,6 +100,7 @@ def main() -> None:
     ap.add_argument("--near-stride", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
     ap.add_argument("--image-size", type=int, default=96, help="both cameras' side in pixels (the shipped: 96)")
+    ap.add_argument("--shift", type=int, default=0, help="random shifts of up to this many pixels while training")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
@@ -98,7 +112,7 @@ def main() -> None:
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), args.image_size, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), args.image_size, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
-    enc = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets)
+    enc = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift)
     pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
     for name, (med, p90, near, n) in errors(args.task, pred, test.targets).items():
         print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))
