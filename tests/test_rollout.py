@@ -35,6 +35,14 @@ def test_records_latents_versions_and_executed_actions():
     assert stats.robot_seconds == 60 * env.config.control_period
 
 
+def test_five_task_episodes_record_their_prompt_as_task_id():
+    # Each five-task episode draws its prompt at reset; the transition's task_id is that prompt (as the offline
+    # demos' rows are), not one index for the whole run.
+    env, policy, worker = make("five-task")
+    got = {worker.run_episode(seed=0, options={"prompt": k})[0].task_id for k in (1, 3)}
+    assert got == {1, 3}
+
+
 def test_new_weights_only_between_decisions():
     published = {"v": 0}
 

@@ -44,7 +44,7 @@ class RolloutConfig:
     realtime_factor: float = 0.0
     #: Which robot (or sim process) this worker drives; recorded with every transition.
     robot_id: int = 0
-    #: Task index recorded with every transition (five-task: the prompt).
+    #: Task index recorded with every transition where the env names no prompt (the env's prompt wins: five-task's).
     task_id: int = 0
 
     def __post_init__(self) -> None:
@@ -140,7 +140,7 @@ class RolloutWorker:
         if self.recorder is not None:
             self.recorder.end(bool(r.info["success"]))
         arrays = {k: np.asarray(v) for k, v in rec.items()}
-        ep = Episode(**arrays, task_id=cfg.task_id, robot_id=cfg.robot_id, success=bool(r.info["success"]),
+        ep = Episode(**arrays, task_id=int(r.info.get("prompt", cfg.task_id)), robot_id=cfg.robot_id, success=bool(r.info["success"]),
                      length=steps, seed=seed)
         stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
                              len(arrays["step"]), steps * period, time.perf_counter() - t0,
