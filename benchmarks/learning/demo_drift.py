@@ -1,0 +1,77 @@
+"""What a run's demo buffer held, and how far its final actor drifted from the demonstrations (RESULTS §19.2).
+
+For each run directory (offline_demos runs: the SFT start's demonstrations in the buffers from the start):
+- the demonstrations' share of the demo buffer's rows after a quarter, half, three quarters and all of the
+  episodes, as the take-overs fill it;
+- the share of the steps of the take-over rows that the operator acted (the rest are the policy's own steps
+  in the same chunk: before the take-over, or after the hand-back);
+- the one-step chunk error (clip(F(s, z), -1, 1), what the robot executes, against the demonstrated chunk, fresh z)
+  on the demonstrations' rows of the SFT start and of the run's final actor, per prompt. Clipped, because an actor
+  may drive the gripper entry past +-1 (rapolicy's final ones reach +-3), which the robot executes as +-1.
+
+    python benchmarks/learning/demo_drift.py runs/i16/five-rapolicy-person-s0/run [RUN ...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.replay.buffer import ReplayBuffer
+
+
+def rows_of(run: Path) -> dict[str, np.ndarray]:
+    store = ReplayBuffer.recover(run / "replay").store
+    return store.take(np.arange(store.base, store.end))
+
+
+def demo_share(rows: dict[str, np.ndarray]) -> list[float]:
+    """The demonstrations' share of the (demonstration + take-over) rows at 1/4, 1/2, 3/4 and all episodes."""
+    offline = rows["policy_version"] < 0
+    takeover = rows["intervened"].any(1) & ~offline
+    episodes = np.unique(rows["episode_id"])
+    out = []
+    for q in (0.25, 0.5, 0.75, 1.0):
+        seen = rows["episode_id"] <= episodes[int(q * (len(episodes) - 1))]
+        out.append(float(offline[seen].sum() / max(1, offline[seen].sum() + takeover[seen].sum())))
+    return out
+
+
+def chunk_error(policy: Policy, rows: dict[str, np.ndarray], mask: np.ndarray, seed: int = 0) -> float:
+    z = np.random.default_rng(seed).standard_normal(rows["actions"][mask].shape).astype(np.float32)
+    pred = np.clip(policy.sample(rows["features"][mask].astype(np.float32), rows["proprio"][mask], z, steps=1), -1, 1)
+    return float(((pred - rows["actions"][mask]) ** 2).mean())
+
+
+def report(run: Path) -> dict:
+    rows = rows_of(run)
+    offline = rows["policy_version"] < 0
+    takeover = rows["intervened"].any(1) & ~offline
+    sft = Policy.load(json.loads((run / "run.json").read_text())["sft_checkpoint"])
+    final = Policy.load(run / "final_policy")
+    prompts = sorted(int(p) for p in np.unique(rows["task_id"][offline]))
+    err = {name: [chunk_error(p, rows, offline & (rows["task_id"] == k)) for k in prompts]
+           for name, p in (("sft", sft), ("final", final))}
+    return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": float(rows["intervened"][takeover].mean()),
+            "takeover_rows": int(takeover.sum()), "demo_rows": int(offline.sum()), "prompts": prompts, **err}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    args = ap.parse_args()
+    print("| run | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
+          "in them | chunk error on the demos, SFT -> final (per prompt) |")
+    print("| --- | --- | --- | --- | --- |")
+    for run in args.runs:
+        r = report(run)
+        err = ", ".join(f"{a:.4f} -> {b:.4f}" for a, b in zip(r["sft"], r["final"]))
+        print(f"| {run.parent.name} | {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
+              f"| {r['operator_steps']:.2f} | {err} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
