@@ -7,9 +7,11 @@ For each run directory (offline_demos runs: the SFT start's demonstrations in th
   in the same chunk: before the take-over, or after the hand-back);
 - the one-step chunk error (clip(F(s, z), -1, 1), what the robot executes, against the demonstrated chunk, fresh z)
   on the demonstrations' rows of the SFT start and of the run's final actor, per prompt. Clipped, because an actor
-  may drive the gripper entry past +-1 (rapolicy's final ones reach +-3), which the robot executes as +-1.
+  may drive the gripper entry past +-1 (rapolicy's final ones reach +-3), which the robot executes as +-1;
+- with --heldout DIR (`rapolicy demos` of other seeds): the same error on those demonstrations, every chunk start
+  (as SFT cuts them), SFT -> final: whether the run fits the demonstrations it trains on at the cost of others.
 
-    python benchmarks/learning/demo_drift.py runs/i16/five-rapolicy-person-s0/run [RUN ...]
+    python benchmarks/learning/demo_drift.py runs/i16/five-rapolicy-person-s0/run [RUN ...] [--heldout DIR]
 """
 from __future__ import annotations
 
@@ -19,8 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
+from rapolicy_ray.workflows.sft import demo_dataset
 
 
 def rows_of(run: Path) -> dict[str, np.ndarray]:
@@ -46,7 +50,14 @@ def chunk_error(policy: Policy, rows: dict[str, np.ndarray], mask: np.ndarray, s
     return float(((pred - rows["actions"][mask]) ** 2).mean())
 
 
-def report(run: Path) -> dict:
+def heldout_error(policy: Policy, demos, seed: int = 0) -> float:
+    """The clipped one-step chunk error on demonstrations the run never saw (every chunk start)."""
+    data = demo_dataset(demos, policy)
+    z = np.random.default_rng(seed).standard_normal(data.actions.shape).astype(np.float32)
+    return float(((np.clip(policy.sample(data.features, data.proprio, z, steps=1), -1, 1) - data.actions) ** 2).mean())
+
+
+def report(run: Path, heldout=None) -> dict:
     rows = rows_of(run)
     offline = rows["policy_version"] < 0
     takeover = rows["intervened"].any(1) & ~offline
@@ -55,6 +66,8 @@ def report(run: Path) -> dict:
     prompts = sorted(int(p) for p in np.unique(rows["task_id"][offline]))
     err = {name: [chunk_error(p, rows, offline & (rows["task_id"] == k)) for k in prompts]
            for name, p in (("sft", sft), ("final", final))}
+    if heldout is not None:
+        err["heldout"] = [heldout_error(p, heldout) for p in (sft, final)]
     return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": float(rows["intervened"][takeover].mean()),
             "takeover_rows": int(takeover.sum()), "demo_rows": int(offline.sum()), "prompts": prompts, **err}
 
@@ -62,15 +75,18 @@ def report(run: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--heldout", type=Path, default=None, help="a demo directory of other seeds")
     args = ap.parse_args()
+    heldout = read_demos(args.heldout) if args.heldout else None
     print("| run | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
-          "in them | chunk error on the demos, SFT -> final (per prompt) |")
-    print("| --- | --- | --- | --- | --- |")
+          "in them | chunk error on the demos, SFT -> final (per prompt) | held out, SFT -> final |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for run in args.runs:
-        r = report(run)
+        r = report(run, heldout)
         err = ", ".join(f"{a:.4f} -> {b:.4f}" for a, b in zip(r["sft"], r["final"]))
+        held = " -> ".join(f"{e:.4f}" for e in r["heldout"]) if "heldout" in r else ""
         print(f"| {run.parent.name} | {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
-              f"| {r['operator_steps']:.2f} | {err} |", flush=True)
+              f"| {r['operator_steps']:.2f} | {err} | {held} |", flush=True)
 
 
 if __name__ == "__main__":
