@@ -68,7 +68,8 @@ def report(run: Path, heldout=None) -> dict:
            for name, p in (("sft", sft), ("final", final))}
     if heldout is not None:
         err["heldout"] = [heldout_error(p, heldout) for p in (sft, final)]
-    return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": float(rows["intervened"][takeover].mean()),
+    operator_steps = float(rows["intervened"][takeover].mean()) if takeover.any() else None  # None: no take-over
+    return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": operator_steps,
             "takeover_rows": int(takeover.sum()), "demo_rows": int(offline.sum()), "prompts": prompts, **err}
 
 
@@ -79,14 +80,15 @@ def main() -> None:
     args = ap.parse_args()
     heldout = read_demos(args.heldout) if args.heldout else None
     print("| run | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
-          "in them | chunk error on the demos, SFT -> final (per prompt) | held out, SFT -> final |")
+          "in them | chunk error on its demos, SFT -> final (mean of the prompts; range of the final) | held out, SFT -> final |")
     print("| --- | --- | --- | --- | --- | --- |")
     for run in args.runs:
         r = report(run, heldout)
-        err = ", ".join(f"{a:.4f} -> {b:.4f}" for a, b in zip(r["sft"], r["final"]))
+        err = f"{np.mean(r['sft']):.4f} -> {np.mean(r['final']):.4f} ({min(r['final']):.4f}-{max(r['final']):.4f})"
         held = " -> ".join(f"{e:.4f}" for e in r["heldout"]) if "heldout" in r else ""
         print(f"| {run.parent.name} | {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
-              f"| {r['operator_steps']:.2f} | {err} | {held} |", flush=True)
+              f"| {'—' if r['operator_steps'] is None else format(r['operator_steps'], '.2f')} | {err} | {held} |",
+              flush=True)
 
 
 if __name__ == "__main__":
