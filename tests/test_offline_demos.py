@@ -1,6 +1,7 @@
 """Offline demonstrations initialise the replay (SPEC §2): real recorded demos, real Arrow shards."""
 
 import numpy as np
+import pytest
 
 from rapolicy_ray.data.demos import column_numpy, read_demos
 from rapolicy_ray.data.record import record_demos
@@ -43,3 +44,22 @@ def test_demos_become_chunk_transitions_in_the_demo_buffer_and_survive_recovery(
     back.begin_group()
     b = back.sample(2, 8)
     assert b["is_demo"].sum() == 8 and (b["policy_version"] == OFFLINE_VERSION).all()
+
+
+def test_a_stride_of_one_cuts_a_chunk_at_every_step_as_sft_does(tmp_path):
+    # TrainConfig.offline_chunk_stride=1: the online demo rows are the SFT's chunks (every start), not one in H.
+    record_demos("plug-charger", 1, 0, tmp_path / "demos", image_size=None, progress=False)
+    table = read_demos(tmp_path / "demos")
+    policy = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10)
+    (ep,) = demo_episodes(table, policy, gamma_step=0.99, seed=0, stride=1)
+    acts = column_numpy(table, "action")
+    n = len(acts)
+    assert len(ep) == n and ep.length == n and list(ep.step[:3]) == [0, 1, 2]
+    np.testing.assert_allclose(ep.actions[3], acts[3:8])
+    # Each row's next state is H steps on, its return the discounted reward inside its own chunk.
+    np.testing.assert_array_equal(ep.next_features[3], ep.features[8])
+    assert ep.done[n - 5:].all() and not ep.done[:n - 5].any()
+    np.testing.assert_allclose(ep.chunk_return[n - 1], 10.0, rtol=1e-6)
+    np.testing.assert_allclose(ep.chunk_return[n - 5], 10 * 0.99 ** 4, rtol=1e-5)
+    with pytest.raises(ValueError, match="stride"):
+        demo_episodes(table, policy, stride=0)

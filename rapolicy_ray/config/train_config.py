@@ -95,6 +95,8 @@ class TrainConfig:
     sft_demos: int | None = None
     #: Initialise the replay with the SFT start's demonstrations (the five-task setting does; SPEC §2).
     offline_demos: bool = False
+    #: Offline demos: a chunk at every this many steps (None: the chunk length, as rollout records; 1: as SFT cuts).
+    offline_chunk_stride: int | None = None
     #: The actor of a start made here, instead of the preset's flow actor (None: the preset's; HIL-SERL: Gaussian).
     start_actor: ActorConfig | None = None
     #: SFT steps of a start made here (None: the preset's; 0: a fresh actor, inputs standardised on the demos).
@@ -128,7 +130,7 @@ class TrainConfig:
             raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
                              f"{self.rollout_max_restarts} and {self.learner_max_failures}")
         positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]
-        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group")
+        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group", "offline_chunk_stride")
                      if (v := getattr(self, n)) is not None]
 
         bad = [f"{n}={v}" for n, v in positive if not v > 0]

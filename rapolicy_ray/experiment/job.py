@@ -203,7 +203,7 @@ def offline_start(s: Start) -> list:
         return []
     from ..workflows.offline import initial_episodes
 
-    return initial_episodes(s.checkpoint, s.policy, s.cfg.rollout.gamma_step, s.cfg.seed)
+    return initial_episodes(s.checkpoint, s.policy, s.cfg.rollout.gamma_step, s.cfg.seed, s.cfg.offline_chunk_stride)
 
 
 def _run_sequential(s: Start) -> Outcome:

@@ -1,7 +1,9 @@
 """Offline demonstrations as replay episodes: the buffers' initialisation where an experiment asks (SPEC §2).
 
 A recorded demo (rapolicy_ray.data.demos: one row per control step) becomes
-one transition per H-step chunk, exactly as rollout records its own: the
+one transition per H-step chunk, exactly as rollout records its own (or, with
+``stride`` < H, a chunk at every ``stride``-th step, overlapping, as SFT cuts
+them: ``TrainConfig.offline_chunk_stride``): the
 frozen encoder's features of the decision's observation, the H executed
 actions (the last action repeated past the end, as rollout keeps the
 proposed ones), the discounted chunk return, ``done`` when the episode
@@ -29,8 +31,13 @@ from .sft import encode_demo_frames
 OFFLINE_VERSION = -1
 
 
-def demo_episodes(table: pa.Table, policy: Policy, gamma_step: float = 0.99, seed: int = 0) -> list[Episode]:
-    """The episodes of a demo table (``read_demos``) as replay episodes, in episode order."""
+def demo_episodes(table: pa.Table, policy: Policy, gamma_step: float = 0.99, seed: int = 0,
+                  stride: int | None = None) -> list[Episode]:
+    """The episodes of a demo table (``read_demos``) as replay episodes, in episode order; a chunk starts at
+    every ``stride``-th step (None: the chunk length, one transition per executed chunk)."""
+    stride = policy.chunk_len if stride is None else stride
+    if stride < 1:
+        raise ValueError(f"the offline chunk stride must be a positive number of steps, got {stride}")
     features = encode_demo_frames(table, policy).astype(np.float16)
     cols = {name: column_numpy(table, name) for name in ("episode_id", "proprio", "action", "reward", "terminated",
                                                          "prompt", "seed", "success")}
@@ -38,14 +45,15 @@ def demo_episodes(table: pa.Table, policy: Policy, gamma_step: float = 0.99, see
     out = []
     for eid in np.unique(cols["episode_id"]):
         rows = np.flatnonzero(cols["episode_id"] == eid)
-        out.append(_episode({k: v[rows] for k, v in cols.items()}, features[rows], policy.chunk_len, gamma_step, rng))
+        out.append(_episode({k: v[rows] for k, v in cols.items()}, features[rows], policy.chunk_len, gamma_step, rng,
+                            stride))
     return out
 
 
 def _episode(c: dict[str, np.ndarray], feats: np.ndarray, h: int, gamma_step: float,
-             rng: np.random.Generator) -> Episode:
+             rng: np.random.Generator, stride: int) -> Episode:
     n = len(feats)
-    starts = np.arange(0, n, h)
+    starts = np.arange(0, n, stride)
     actions = c["action"].astype(np.float32)
     padded = np.concatenate([actions, np.repeat(actions[-1:], h, axis=0)])
     chunks = np.stack([padded[t:t + h] for t in starts])
@@ -74,6 +82,7 @@ def sft_demo_dir(checkpoint) -> Path:
     return Path(json.loads(meta.read_text())["demos_dir"])
 
 
-def initial_episodes(checkpoint, policy: Policy, gamma_step: float, seed: int) -> list[Episode]:
+def initial_episodes(checkpoint, policy: Policy, gamma_step: float, seed: int,
+                     stride: int | None = None) -> list[Episode]:
     """The SFT start's demonstrations as replay episodes, for ``TrainConfig.offline_demos``."""
-    return demo_episodes(read_demos(sft_demo_dir(checkpoint)), policy, gamma_step, seed)
+    return demo_episodes(read_demos(sft_demo_dir(checkpoint)), policy, gamma_step, seed, stride)
