@@ -65,11 +65,14 @@ def report(run: Path, heldout=None) -> dict:
     final = Policy.load(run / "final_policy")
     prompts = sorted(int(p) for p in np.unique(rows["task_id"][offline]))
     err = {name: [chunk_error(p, rows, offline & (rows["task_id"] == k)) for k in prompts]
-           for name, p in (("sft", sft), ("final", final))}
+           for name, p in (("sft", sft), ("final_actor", final))}
     if heldout is not None:
         err["heldout"] = [heldout_error(p, heldout) for p in (sft, final)]
     operator_steps = float(rows["intervened"][takeover].mean()) if takeover.any() else None  # None: no take-over
+    summary = json.loads((run / "summary.json").read_text())
+    periodic = [e["successes"] / e["trials"] for e in summary["periodic_eval"]]
     return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": operator_steps,
+            "final": summary["final_success"], "periodic_first": periodic[0], "periodic_last3": float(np.mean(periodic[-3:])),
             "takeover_rows": int(takeover.sum()), "demo_rows": int(offline.sum()), "prompts": prompts, **err}
 
 
@@ -79,14 +82,16 @@ def main() -> None:
     ap.add_argument("--heldout", type=Path, default=None, help="a demo directory of other seeds")
     args = ap.parse_args()
     heldout = read_demos(args.heldout) if args.heldout else None
-    print("| run | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
+    print("| run | final | periodic eval: first / mean of the last three | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
           "in them | chunk error on its demos, SFT -> final (mean of the prompts; range of the final) | held out, SFT -> final |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for run in args.runs:
         r = report(run, heldout)
-        err = f"{np.mean(r['sft']):.4f} -> {np.mean(r['final']):.4f} ({min(r['final']):.4f}-{max(r['final']):.4f})"
+        fin = r["final_actor"]
+        err = f"{np.mean(r['sft']):.4f} -> {np.mean(fin):.4f} ({min(fin):.4f}-{max(fin):.4f})"
         held = " -> ".join(f"{e:.4f}" for e in r["heldout"]) if "heldout" in r else ""
-        print(f"| {run.parent.name} | {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
+        print(f"| {run.parent.name} | {r['final'][0]}/{r['final'][1]} | {r['periodic_first']:.0%} / {r['periodic_last3']:.0%} "
+              f"| {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
               f"| {'—' if r['operator_steps'] is None else format(r['operator_steps'], '.2f')} | {err} | {held} |",
               flush=True)
 
