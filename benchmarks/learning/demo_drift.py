@@ -1,4 +1,4 @@
-"""What a run's demo buffer held, and how far its final actor drifted from the demonstrations (RESULTS §19.2).
+"""What a run's demo buffer held, and how far its final actor drifted from the demonstrations (RESULTS §19.4).
 
 For each run directory (offline_demos runs: the SFT start's demonstrations in the buffers from the start):
 - the demonstrations' share of the demo buffer's rows after a quarter, half, three quarters and all of the
@@ -44,17 +44,18 @@ def demo_share(rows: dict[str, np.ndarray]) -> list[float]:
     return out
 
 
-def chunk_error(policy: Policy, rows: dict[str, np.ndarray], mask: np.ndarray, seed: int = 0) -> float:
-    z = np.random.default_rng(seed).standard_normal(rows["actions"][mask].shape).astype(np.float32)
-    pred = np.clip(policy.sample(rows["features"][mask].astype(np.float32), rows["proprio"][mask], z, steps=1), -1, 1)
-    return float(((pred - rows["actions"][mask]) ** 2).mean())
+def clipped_error(policy: Policy, features: np.ndarray, proprio: np.ndarray, chunks: np.ndarray,
+                  seed: int = 0) -> float:
+    """Mean squared error of clip(F(s, z), -1, 1), one Euler step from fresh z, against the demonstrated chunks."""
+    z = np.random.default_rng(seed).standard_normal(chunks.shape).astype(np.float32)
+    pred = np.clip(policy.sample(features.astype(np.float32), proprio, z, steps=1), -1, 1)
+    return float(((pred - chunks) ** 2).mean())
 
 
-def heldout_error(policy: Policy, demos, seed: int = 0) -> float:
-    """The clipped one-step chunk error on demonstrations the run never saw (every chunk start)."""
+def heldout_error(policy: Policy, demos) -> float:
+    """The clipped error on demonstrations the run never saw (every chunk start, as SFT cuts them)."""
     data = demo_dataset(demos, policy)
-    z = np.random.default_rng(seed).standard_normal(data.actions.shape).astype(np.float32)
-    return float(((np.clip(policy.sample(data.features, data.proprio, z, steps=1), -1, 1) - data.actions) ** 2).mean())
+    return clipped_error(policy, data.features, data.proprio, data.actions)
 
 
 def report(run: Path, heldout=None) -> dict:
@@ -64,7 +65,8 @@ def report(run: Path, heldout=None) -> dict:
     sft = Policy.load(json.loads((run / "run.json").read_text())["sft_checkpoint"])
     final = Policy.load(run / "final_policy")
     prompts = sorted(int(p) for p in np.unique(rows["task_id"][offline]))
-    err = {name: [chunk_error(p, rows, offline & (rows["task_id"] == k)) for k in prompts]
+    masks = [offline & (rows["task_id"] == k) for k in prompts]
+    err = {name: [clipped_error(p, rows["features"][m], rows["proprio"][m], rows["actions"][m]) for m in masks]
            for name, p in (("sft", sft), ("final_actor", final))}
     if heldout is not None:
         err["heldout"] = [heldout_error(p, heldout) for p in (sft, final)]
@@ -72,7 +74,8 @@ def report(run: Path, heldout=None) -> dict:
     summary = json.loads((run / "summary.json").read_text())
     periodic = [e["successes"] / e["trials"] for e in summary["periodic_eval"]]
     return {"run": str(run), "demo_share": demo_share(rows), "operator_steps": operator_steps,
-            "final": summary["final_success"], "periodic_first": periodic[0], "periodic_last3": float(np.mean(periodic[-3:])),
+            "final": summary["final_success"], "periodic_first": periodic[0],
+            "periodic_last3": float(np.mean(periodic[-3:])),
             "takeover_rows": int(takeover.sum()), "demo_rows": int(offline.sum()), "prompts": prompts, **err}
 
 
@@ -82,16 +85,17 @@ def main() -> None:
     ap.add_argument("--heldout", type=Path, default=None, help="a demo directory of other seeds")
     args = ap.parse_args()
     heldout = read_demos(args.heldout) if args.heldout else None
-    print("| run | final | periodic eval: first / mean of the last three | demos' share of the demo buffer (1/4, 1/2, 3/4, all episodes) | take-over rows | operator's steps "
-          "in them | chunk error on its demos, SFT -> final (mean of the prompts; range of the final) | held out, SFT -> final |")
+    print("| run | final | periodic eval: first / mean of the last three | demos' share of the demo buffer (1/4, 1/2, "
+          "3/4, all episodes) | take-over rows | operator's steps in them | chunk error on its demos, SFT -> final "
+          "(mean of the prompts; range of the final) | held out, SFT -> final |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for run in args.runs:
         r = report(run, heldout)
         fin = r["final_actor"]
         err = f"{np.mean(r['sft']):.4f} -> {np.mean(fin):.4f} ({min(fin):.4f}-{max(fin):.4f})"
         held = " -> ".join(f"{e:.4f}" for e in r["heldout"]) if "heldout" in r else ""
-        print(f"| {run.parent.name} | {r['final'][0]}/{r['final'][1]} | {r['periodic_first']:.0%} / {r['periodic_last3']:.0%} "
-              f"| {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
+        print(f"| {run.parent.name} | {r['final'][0]}/{r['final'][1]} | {r['periodic_first']:.0%} / "
+              f"{r['periodic_last3']:.0%} | {' / '.join(f'{s:.2f}' for s in r['demo_share'])} | {r['takeover_rows']} "
               f"| {'—' if r['operator_steps'] is None else format(r['operator_steps'], '.2f')} | {err} | {held} |",
               flush=True)
 

@@ -140,8 +140,8 @@ class RolloutWorker:
         if self.recorder is not None:
             self.recorder.end(bool(r.info["success"]))
         arrays = {k: np.asarray(v) for k, v in rec.items()}
-        ep = Episode(**arrays, task_id=int(r.info.get("prompt", cfg.task_id)), robot_id=cfg.robot_id, success=bool(r.info["success"]),
-                     length=steps, seed=seed)
+        ep = Episode(**arrays, task_id=int(r.info.get("prompt", cfg.task_id)), robot_id=cfg.robot_id,
+                     success=bool(r.info["success"]), length=steps, seed=seed)
         stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
                              len(arrays["step"]), steps * period, time.perf_counter() - t0,
                              sorted(set(int(v) for v in arrays["policy_version"])),
