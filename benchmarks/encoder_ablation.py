@@ -66,7 +66,7 @@ def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.n
 
 
 def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state",
-          shift: int = 0) -> TwoCameras:
+          shift: int = 0) -> tuple[TwoCameras, object]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     enc, y = TwoCameras(*ARCHS[arch]), regression_targets(corpus.task, corpus.targets, targets)
@@ -85,7 +85,14 @@ def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets
         opt.step()
         if step % 500 == 0 or step == steps - 1:
             print(f"{arch} step {step}: training MSE {loss.item():.3f} ({time.time() - t0:.0f} s)", flush=True)
-    return enc
+
+    def predict(x: np.ndarray) -> np.ndarray:
+        """The trained head on [features, proprio] (``features``), in the targets' units."""
+        proprio = torch.from_numpy((x[:, -PROPRIO_DIM:] - mu[-PROPRIO_DIM:]) / sd[-PROPRIO_DIM:]).float()
+        with torch.no_grad():
+            out = head(torch.cat([torch.from_numpy(x[:, :-PROPRIO_DIM]), proprio], 1)).numpy()
+        return out * sd + mu
+    return enc, predict
 
 
 def main() -> None:
@@ -112,10 +119,19 @@ def main() -> None:
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), args.image_size, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), args.image_size, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
-    enc = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift)
-    pred = ridge(features(enc, probe), probe.targets)(features(enc, test))
-    for name, (med, p90, near, n) in errors(args.task, pred, test.targets).items():
-        print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))
+    enc, head = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift)
+    f_corpus, f_test = features(enc, corpus), features(enc, test)
+    readouts = {"ridge probe fitted on 30 other episodes (as encoder_error.py)":
+                ridge(features(enc, probe), probe.targets)(f_test),
+                f"ridge fitted on the {args.episodes} training episodes": ridge(f_corpus, corpus.targets)(f_test)}
+    if args.targets == "state":  # the head predicts the state itself (else the goal-relative targets)
+        readouts["the CNNs' own head (held-out frames)"] = head(f_test)
+        readouts["the CNNs' own head (training frames)"] = head(f_corpus)
+    for what, pred in readouts.items():
+        true = corpus.targets if "training frames" in what else test.targets
+        print(f"-- {what}:")
+        for name, (med, p90, near, n) in errors(args.task, pred, true).items():
+            print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))
 
 
 if __name__ == "__main__":
