@@ -7,7 +7,7 @@ ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
         [--targets state|rel] [--seed 0]
-        [--near-goal-mm 30 --near-stride 1] [--image-size 128] [--shift 4]
+        [--near-goal-mm 30 --near-stride 1] [--image-size 128] [--shift 4] [--cosine] [--arch sharp]
 """
 from __future__ import annotations
 
@@ -26,13 +26,15 @@ from rapolicy_ray.policy.state_features import state_features
 from rapolicy_ray.workflows.pretrain import gather_corpus
 
 #: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
-ARCHS = {"old": ((16, 32, 64, 64), (2, 2, 2, 2)), "new": ((32, 32, 32, 32), (2, 2, 1, 1))}
+ARCHS = {"old": ((16, 32, 64, 64), (2, 2, 2, 2), False), "new": ((32, 32, 32, 32), (2, 2, 1, 1), False),
+         "sharp": ((32, 32, 32, 32), (2, 2, 1, 1), True)}  # "new" + a learnt soft-argmax temperature per channel
 
 
 class TwoCameras(torch.nn.Module):
-    def __init__(self, channels, strides):
+    def __init__(self, channels, strides, temperature):
         super().__init__()
-        self.wrist, self.scene = CameraCNN(channels, 128, strides), CameraCNN(channels, 128, strides)
+        self.wrist = CameraCNN(channels, 128, strides, temperature)
+        self.scene = CameraCNN(channels, 128, strides, temperature)
 
     def forward(self, wrist: np.ndarray, scene: np.ndarray) -> torch.Tensor:
         return torch.cat([self.wrist(torch.from_numpy(wrist)), self.scene(torch.from_numpy(scene))], 1)
@@ -66,13 +68,14 @@ def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.n
 
 
 def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state",
-          shift: int = 0) -> tuple[TwoCameras, object]:
+          shift: int = 0, cosine: bool = False) -> tuple[TwoCameras, object]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     enc, y = TwoCameras(*ARCHS[arch]), regression_targets(corpus.task, corpus.targets, targets)
     mu, sd = y.mean(0), y.std(0) + 1e-3
     head = torch.nn.Linear(256 + PROPRIO_DIM, y.shape[1])
     opt = torch.optim.AdamW(list(enc.parameters()) + list(head.parameters()), lr=1e-3, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None  # as pretrain-encoder
     t0 = time.time()
     for step in range(steps):
         idx = rng.integers(0, len(y), batch)
@@ -83,6 +86,8 @@ def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets
         opt.zero_grad()
         loss.backward()
         opt.step()
+        if sched is not None:
+            sched.step()
         if step % 500 == 0 or step == steps - 1:
             print(f"{arch} step {step}: training MSE {loss.item():.3f} ({time.time() - t0:.0f} s)", flush=True)
 
@@ -108,6 +113,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
     ap.add_argument("--image-size", type=int, default=96, help="both cameras' side in pixels (the shipped: 96)")
     ap.add_argument("--shift", type=int, default=0, help="random shifts of up to this many pixels while training")
+    ap.add_argument("--cosine", action="store_true", help="decay the lr to 0 by a cosine (as pretrain-encoder)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
@@ -119,7 +125,8 @@ def main() -> None:
     probe = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=30, seed=200_000), args.image_size, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), args.image_size, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
-    enc, head = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift)
+    enc, head = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift,
+                      cosine=args.cosine)
     f_corpus, f_test = features(enc, corpus), features(enc, test)
     readouts = {"ridge probe fitted on 30 other episodes (as encoder_error.py)":
                 ridge(features(enc, probe), probe.targets)(f_test),

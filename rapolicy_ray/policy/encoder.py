@@ -35,7 +35,8 @@ class Encoder(Protocol):
 class CameraCNN(nn.Module):
     """3x3 convolutions, then a spatial soft-argmax (where things are) and a linear head."""
 
-    def __init__(self, channels: tuple[int, ...], out_dim: int, strides: tuple[int, ...] | None = None):
+    def __init__(self, channels: tuple[int, ...], out_dim: int, strides: tuple[int, ...] | None = None,
+                 learn_temperature: bool = False):
         super().__init__()
         layers, c_in = [], 3
         for c, stride in zip(channels, strides or (2,) * len(channels)):
@@ -44,13 +45,17 @@ class CameraCNN(nn.Module):
         self.convs = nn.Sequential(*layers)
         # Keypoints (x, y per channel) + pooled appearance per channel.
         self.head = nn.Sequential(nn.Linear(3 * c_in, out_dim), nn.LayerNorm(out_dim))
+        # Per channel, log of the soft-argmax's inverse temperature: at 1 most channels' softmax spreads over most
+        # of the map (a keypoint then is an image-wide average, RESULTS.md section 1.2); learnt, it can sharpen.
+        self.log_temperature = nn.Parameter(torch.zeros(c_in)) if learn_temperature else None
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
         """img (B, S, S, 3) uint8 -> (B, out_dim)."""
         x = img.permute(0, 3, 1, 2).float() / 127.5 - 1.0
         f = self.convs(x)
         b, c, h, w = f.shape
-        attn = f.flatten(2).softmax(-1).view(b, c, h, w)
+        logits = f.flatten(2) if self.log_temperature is None else f.flatten(2) * self.log_temperature.exp()[:, None]
+        attn = logits.softmax(-1).view(b, c, h, w)
         ys = torch.linspace(-1, 1, h, device=f.device)
         xs = torch.linspace(-1, 1, w, device=f.device)
         kx = (attn.sum(2) * xs).sum(-1)
