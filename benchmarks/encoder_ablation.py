@@ -22,7 +22,7 @@ from encoder_error import errors, ridge
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
-from rapolicy_ray.policy.state_features import state_features
+from rapolicy_ray.policy.state_features import HAND, geometry_of, state_features
 from rapolicy_ray.workflows.pretrain import gather_corpus
 
 #: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
@@ -46,6 +46,20 @@ def features(enc: TwoCameras, c) -> np.ndarray:
     return np.c_[f, c.targets[:, -PROPRIO_DIM:]]
 
 
+def hand_frame(task: str, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """The task's goal-relative positions (state_features.GEOMETRY: hand -> object, object -> goal), their xy
+    turned into the hand's heading: what the wrist camera sees, in its own frame. The hand's yaw spreads over
+    -68..81 deg in the plug-charger corpus, so a world-frame offset is the wrist view's offset turned by it: not a
+    linear function of what the wrist camera shows and the proprio (RESULTS.md section 1.2 (h))."""
+    geometry = geometry_of(task)
+    s, c = proprio[:, 3:4], proprio[:, 4:5]
+    out = []
+    for a, b, dims in geometry.positions:
+        v = (state[:, b:b + dims] - (proprio[:, :dims] if a == HAND else state[:, a:a + dims]))
+        out += [c * v[:, 0:1] + s * v[:, 1:2], -s * v[:, 0:1] + c * v[:, 1:2], v[:, 2:dims]]
+    return np.concatenate(out, 1)
+
+
 def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
     """What the CNNs learn to predict: the privileged state + proprio ("state", as pretrain-encoder), or that
     with the task's goal-relative geometry and tanh(position / 5 mm) before the proprio ("rel": the state-rel
@@ -53,6 +67,8 @@ def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
     if kind == "state":
         return targets
     state, proprio = targets[:, :-PROPRIO_DIM], targets[:, -PROPRIO_DIM:]
+    if kind == "hand":  # the state, and the goal-relative positions in the hand's frame
+        return np.c_[state, hand_frame(task, state, proprio), proprio].astype(np.float32)
     return np.c_[state_features(task, 0.005, state, proprio), proprio].astype(np.float32)
 
 
@@ -107,7 +123,8 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=2, help="keep every k-th frame of each episode")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--arch", default="new", choices=sorted(ARCHS))
-    ap.add_argument("--targets", default="state", choices=("state", "rel"), help="what the CNNs regress")
+    ap.add_argument("--targets", default="state", choices=("state", "rel", "hand"),
+                    help="what the CNNs regress (hand: + the goal-relative positions in the hand's frame)")
     ap.add_argument("--near-goal-mm", type=float, default=0.0, help="within this of the goal keep --near-stride")
     ap.add_argument("--near-stride", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="the CNNs' initialisation and batch order (not the corpus)")
@@ -131,7 +148,7 @@ def main() -> None:
     readouts = {"ridge probe fitted on 30 other episodes (as encoder_error.py)":
                 ridge(features(enc, probe), probe.targets)(f_test),
                 f"ridge fitted on the {args.episodes} training episodes": ridge(f_corpus, corpus.targets)(f_test)}
-    if args.targets == "state":  # the head predicts the state itself (else the goal-relative targets)
+    if args.targets != "rel":  # the head predicts the state itself (rel: its goal-relative transform)
         readouts["the CNNs' own head (held-out frames)"] = head(f_test)
         readouts["the CNNs' own head (training frames)"] = head(f_corpus)
     for what, pred in readouts.items():
@@ -139,6 +156,21 @@ def main() -> None:
         print(f"-- {what}:")
         for name, (med, p90, near, n) in errors(args.task, pred, true).items():
             print(f"{name}: median {med:.1f}, p90 {p90:.1f}" + (f", near the goal {near:.1f} ({n})" if near else ""))
+        if args.targets == "hand" and "own head" in what:
+            print_hand_frame(args.task, pred, true)
+
+
+def print_hand_frame(task: str, pred: np.ndarray, true: np.ndarray) -> None:
+    """The own head's hand-frame object-to-goal error (mm; a rotation keeps lengths, so it is the world error of
+    a readout that turns it back with the exact proprio)."""
+    state_dim = true.shape[1] - PROPRIO_DIM
+    truth = hand_frame(task, true[:, :state_dim], true[:, -PROPRIO_DIM:])
+    dims = [d for _, _, d in geometry_of(task).positions]
+    start = state_dim + sum(dims[:-1])  # the last relation is object -> goal
+    e = 1000 * np.linalg.norm(pred[:, start:start + 2] - truth[:, sum(dims[:-1]):sum(dims[:-1]) + 2], axis=1)
+    near = 1000 * np.linalg.norm(truth[:, sum(dims[:-1]):sum(dims[:-1]) + 2], axis=1) < 30
+    print(f"object to goal (xy, hand frame): median {np.median(e):.1f}, p90 {np.percentile(e, 90):.1f}, "
+          f"near the goal {np.median(e[near]):.1f} ({int(near.sum())})")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,9 @@ class EncoderConfig:
     #: spatial soft-argmax reads positions off it (24 x 24 at 96 px: sub-millimetre keypoints near the socket,
     #: where a 6 x 6 map gave centimetres; RESULTS.md section 1). None: all 2 (encoders saved before strides).
     strides: tuple[int, ...] | None = (2, 2, 1, 1)
+    #: Learn each keypoint channel's soft-argmax temperature (False: 1, the encoders of sessions 1-17, whose
+    #: softmaxes spread over most of the map; RESULTS.md section 1.2 (g)).
+    learn_temperature: bool = False
     #: Output features per camera.
     camera_dim: int = 128
     #: Output features of the attention-pooled instruction.

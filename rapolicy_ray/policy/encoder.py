@@ -68,9 +68,9 @@ class VisionLanguageEncoder(nn.Module):
         super().__init__()
         self.config = config
         self.prompts = prompts or PromptBank()
-        self.wrist = CameraCNN(config.channels, config.camera_dim, config.conv_strides)
-        self.scene = (CameraCNN(config.channels, config.camera_dim, config.conv_strides) if config.separate_cameras
-                      else self.wrist)
+        cnn = (config.channels, config.camera_dim, config.conv_strides, config.learn_temperature)
+        self.wrist = CameraCNN(*cnn)
+        self.scene = CameraCNN(*cnn) if config.separate_cameras else self.wrist
         self.camera_embed = nn.Parameter(torch.zeros(2, config.camera_dim), requires_grad=not config.separate_cameras)
         self.language = AttentionPool(config.language_dim)
         self.feature_dim = 2 * config.camera_dim + config.language_dim
