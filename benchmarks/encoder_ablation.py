@@ -22,7 +22,7 @@ from encoder_error import errors, ridge
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
-from rapolicy_ray.policy.state_features import HAND, geometry_of, state_features
+from rapolicy_ray.policy.state_features import geometry_of, hand_frame_positions, state_features
 from rapolicy_ray.workflows.pretrain import gather_corpus
 
 #: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
@@ -46,20 +46,6 @@ def features(enc: TwoCameras, c) -> np.ndarray:
     return np.c_[f, c.targets[:, -PROPRIO_DIM:]]
 
 
-def hand_frame(task: str, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-    """The task's goal-relative positions (state_features.GEOMETRY: hand -> object, object -> goal), their xy
-    turned into the hand's heading: what the wrist camera sees, in its own frame. The hand's yaw spreads over
-    -68..81 deg in the plug-charger corpus, so a world-frame offset is the wrist view's offset turned by it: not a
-    linear function of what the wrist camera shows and the proprio (RESULTS.md section 1.2 (h))."""
-    geometry = geometry_of(task)
-    s, c = proprio[:, 3:4], proprio[:, 4:5]
-    out = []
-    for a, b, dims in geometry.positions:
-        v = (state[:, b:b + dims] - (proprio[:, :dims] if a == HAND else state[:, a:a + dims]))
-        out += [c * v[:, 0:1] + s * v[:, 1:2], -s * v[:, 0:1] + c * v[:, 1:2], v[:, 2:dims]]
-    return np.concatenate(out, 1)
-
-
 def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
     """What the CNNs learn to predict: the privileged state + proprio ("state", as pretrain-encoder), or that
     with the task's goal-relative geometry and tanh(position / 5 mm) before the proprio ("rel": the state-rel
@@ -68,7 +54,7 @@ def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
         return targets
     state, proprio = targets[:, :-PROPRIO_DIM], targets[:, -PROPRIO_DIM:]
     if kind == "hand":  # the state, and the goal-relative positions in the hand's frame
-        return np.c_[state, hand_frame(task, state, proprio), proprio].astype(np.float32)
+        return np.c_[state, hand_frame_positions(task, state, proprio), proprio].astype(np.float32)
     return np.c_[state_features(task, 0.005, state, proprio), proprio].astype(np.float32)
 
 
@@ -164,7 +150,7 @@ def print_hand_frame(task: str, pred: np.ndarray, true: np.ndarray) -> None:
     """The own head's hand-frame object-to-goal error (mm; a rotation keeps lengths, so it is the world error of
     a readout that turns it back with the exact proprio)."""
     state_dim = true.shape[1] - PROPRIO_DIM
-    truth = hand_frame(task, true[:, :state_dim], true[:, -PROPRIO_DIM:])
+    truth = hand_frame_positions(task, true[:, :state_dim], true[:, -PROPRIO_DIM:])
     dims = [d for _, _, d in geometry_of(task).positions]
     start = state_dim + sum(dims[:-1])  # the last relation is object -> goal
     e = 1000 * np.linalg.norm(pred[:, start:start + 2] - truth[:, sum(dims[:-1]):sum(dims[:-1]) + 2], axis=1)

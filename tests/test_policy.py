@@ -8,7 +8,7 @@ import torch
 
 from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.data.record import record_demos
-from rapolicy_ray.envs import TASKS, EnvConfig, make_env
+from rapolicy_ray.envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
 from rapolicy_ray.method.flow_matching import flow_matching_loss
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.encoder import VisionLanguageEncoder
@@ -236,3 +236,27 @@ def test_the_corpus_keeps_the_frames_near_the_goal_at_their_own_stride():
     added = [row for row in dense.targets if row.tobytes() not in kept]
     assert len(added) == len(dense.targets) - len(sparse.targets)  # the uniform stride's frames are all still there
     assert all(goal_distance("plug-charger", row) < 0.01 for row in added)
+
+
+def test_pretraining_on_hand_frame_targets_regresses_them_beside_the_state(tmp_path):
+    """PretrainConfig.hand_frame: each task's goal-relative positions in the hand's frame are regressed too, between
+    the state and the proprio (which stays last: the heads read it); the encoder trains and saves."""
+    import dataclasses
+
+    from rapolicy_ray.policy.config import PretrainConfig, preset
+    from rapolicy_ray.policy.state_features import hand_frame_positions
+    from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder, pretrain_encoder, with_hand_frame
+
+    c = gather_corpus("five-task", dataclasses.replace(PretrainConfig(), episodes_per_task=1, frame_stride=10), 32, 4)
+    h = with_hand_frame(c)
+    state, proprio = c.targets[:, :-PROPRIO_DIM], c.targets[:, -PROPRIO_DIM:]
+    rel = hand_frame_positions("five-task", state, proprio)
+    assert rel.shape[1] == 6 and h.targets.shape[1] == c.targets.shape[1] + 6
+    np.testing.assert_array_equal(h.targets[:, -PROPRIO_DIM:], proprio)
+    np.testing.assert_allclose(h.targets[:, state.shape[1]:-PROPRIO_DIM], rel)
+    debug = preset("debug")
+    summary = pretrain_encoder(tmp_path / "enc", debug.policy.encoder,
+                               dataclasses.replace(debug.pretrain, hand_frame=True, steps=20), progress=False,
+                               log=lambda *_: None)
+    assert summary["pretrain"]["hand_frame"] and np.isfinite(summary["state_mse_last"])
+    assert load_pretrained_encoder(tmp_path / "enc").config == debug.policy.encoder

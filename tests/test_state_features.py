@@ -9,7 +9,7 @@ from rapolicy_ray.envs import TASKS, EnvConfig, make_env
 from rapolicy_ray.experts import make_expert
 from rapolicy_ray.policy.config import EncoderConfig, preset
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.policy.state_features import geometry_of, relative_geometry, state_features
+from rapolicy_ray.policy.state_features import geometry_of, hand_frame_positions, relative_geometry, state_features
 
 # Per task, what the features must equal, read from the simulator by body name: position pairs (from, to, dims)
 # and heading pairs (from, to); "hand" is the TCP.
@@ -56,6 +56,38 @@ def test_each_tasks_layout_matches_the_simulator_mid_episode(task, prompt):
     dyaw = [sim_yaw(env.sim, b) - sim_yaw(env.sim, a) for a, b in headings]
     np.testing.assert_allclose(ang[0], np.ravel([[math.sin(d), math.cos(d)] for d in dyaw]), atol=1e-5)
     env.close()
+
+
+@pytest.mark.parametrize("task,prompt", CASES)
+def test_the_hand_frame_positions_are_the_world_offsets_seen_from_the_turned_hand(task, prompt):
+    """What the wrist camera sees (the pretraining's hand-frame targets): each offset's xy turned by minus the
+    TCP's yaw, read from the simulator; lengths kept."""
+    env = make_env(task, EnvConfig(render=False))
+    expert = make_expert(env, seed=4)
+    obs, _ = env.reset(seed=4, options=None if prompt is None else {"prompt": prompt})
+    expert.reset(4)
+    for _ in range(12):
+        obs, *_ = env.step(expert.act())
+    yaw = env.sim.tcp_yaw
+    c, s = math.cos(yaw), math.sin(yaw)
+    want = []
+    for a, b, d in expected(task, prompt)[0]:
+        v = sim_pos(env.sim, b) - sim_pos(env.sim, a)
+        want += [c * v[0] + s * v[1], -s * v[0] + c * v[1], *v[2:d]]
+    got = hand_frame_positions(task, obs["state"][None], obs["proprio"][None])[0]
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    world, _ = relative_geometry(geometry_of(task), obs["state"][None], obs["proprio"][None])
+    np.testing.assert_allclose(np.linalg.norm(got), np.linalg.norm(world[0]), rtol=1e-5)
+    env.close()
+
+
+def test_a_hand_turned_a_quarter_sees_the_world_x_axis_on_its_minus_y():
+    state = np.zeros((1, 10), np.float32)
+    state[0, 0:3], state[0, 6:8] = (0.1, 0.0, 0.0), (0.1, 0.05)  # charger 10 cm along x; socket 5 cm beyond in y
+    proprio = np.zeros((1, 11), np.float32)
+    proprio[0, 3:5] = (1.0, 0.0)  # the hand's yaw 90 deg (sin, cos)
+    np.testing.assert_allclose(hand_frame_positions("plug-charger", state, proprio)[0], [0, -0.1, 0, 0.05, 0],
+                               atol=1e-7)
 
 
 def test_the_squashed_positions_resolve_millimetres_and_saturate_far_away():

@@ -173,6 +173,9 @@ class PretrainConfig:
     val_every: int = 250
     #: Colour jitter: each training image's brightness and contrast scaled by 1 +- this (uniform).
     jitter: float = 0.1
+    #: Also regress each task's goal-relative positions in the hand's frame (what the wrist camera sees linearly;
+    #: RESULTS.md section 1.2 (h)); False: the world-frame state alone (the encoders of sessions 1-17).
+    hand_frame: bool = False
 
 
 @dataclass(frozen=True)

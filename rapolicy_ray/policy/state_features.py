@@ -98,6 +98,24 @@ def relative_geometry(geometry: Geometry | PromptGeometry, state: np.ndarray,
     return (np.concatenate(pos, -1) if pos else empty), (np.stack(ang, -1) if ang else empty)
 
 
+def hand_frame_positions(task: str, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+    """The task's goal-relative positions (``GEOMETRY``: hand -> object, object -> goal), each one's xy turned into
+    the hand's heading: what a wrist camera sees, in its own frame. A world-frame offset is that turned by the
+    hand's yaw (over -68..81 deg in the plug-charger corpus): not linear in the wrist view and the proprio, so a
+    linear readout of a wrist camera cannot give it (RESULTS.md section 1.2 (h)). (..., P), metres."""
+    geometry = geometry_of(task)
+    state, proprio = np.asarray(state, np.float32), np.asarray(proprio, np.float32)
+    pos, _ = relative_geometry(geometry, state, proprio)
+    pairs = (geometry.prompts[0] if isinstance(geometry, PromptGeometry) else geometry).positions
+    s, c = proprio[..., 3:4], proprio[..., 4:5]  # sin, cos of the hand's yaw
+    out, i = [], 0
+    for *_, dims in pairs:
+        v = pos[..., i:i + dims]
+        out += [c * v[..., 0:1] + s * v[..., 1:2], -s * v[..., 0:1] + c * v[..., 1:2], v[..., 2:dims]]
+        i += dims
+    return np.concatenate(out, -1).astype(np.float32)
+
+
 def state_features(task: str, relative_scale: float | None, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     """The state preset's features: the state, then (with a scale) relative positions, headings, tanh(pos/scale)."""
     state = np.asarray(state, np.float32)

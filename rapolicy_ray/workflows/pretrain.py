@@ -26,7 +26,7 @@ from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig, encoder
 from ..policy.encoder import VisionLanguageEncoder
 from ..policy.language import PromptBank
 from ..policy.policy import load_encoder, read_json, save_encoder
-from ..policy.state_features import HAND, geometry_of
+from ..policy.state_features import HAND, geometry_of, hand_frame_positions
 
 
 @dataclass
@@ -76,6 +76,13 @@ def goal_distance(task: str, state: np.ndarray) -> float:
     object-to-goal pairs of the goal-relative geometry, state_features.GEOMETRY)."""
     pairs = [(a, b) for a, b, _ in geometry_of(task).positions if a != HAND]
     return float(min(np.linalg.norm(state[b:b + 2] - state[a:a + 2]) for a, b in pairs))
+
+
+def with_hand_frame(c: Corpus) -> Corpus:
+    """``c`` with the task's goal-relative positions in the hand's frame regressed too (before the proprio, which
+    stays last: the heads read it as an input)."""
+    state, proprio = c.targets[:, :-PROPRIO_DIM], c.targets[:, -PROPRIO_DIM:]
+    return replace(c, targets=np.c_[state, hand_frame_positions(c.task, state, proprio), proprio].astype(np.float32))
 
 
 class PretrainHeads(nn.Module):
@@ -154,6 +161,8 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
 
     encoder = VisionLanguageEncoder(enc_cfg, PromptBank(token_embeddings(prompts)))
     corpora, val = gather_corpora(cfg, enc_cfg.image_size, progress)
+    if cfg.hand_frame:
+        corpora, val = [with_hand_frame(c) for c in corpora], [with_hand_frame(c) for c in val]
     norm = Standardise(corpora)
     heads = PretrainHeads(encoder.feature_dim, enc_cfg.language_dim,
                           {c.task: c.targets.shape[1] for c in corpora}, len(prompts))
