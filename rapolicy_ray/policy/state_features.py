@@ -101,7 +101,7 @@ def relative_geometry(geometry: Geometry | PromptGeometry, state: np.ndarray,
 def hand_frame_positions(task: str, state: np.ndarray, proprio: np.ndarray) -> np.ndarray:
     """The task's goal-relative positions (``GEOMETRY``: hand -> object, object -> goal), each one's xy turned into
     the hand's heading: what a wrist camera sees, in its own frame. A world-frame offset is that turned by the
-    hand's yaw (over -68..81 deg in the plug-charger corpus): not linear in the wrist view and the proprio, so a
+    hand's yaw (over -52..49 deg in the plug-charger corpus): not linear in the wrist view and the proprio, so a
     linear readout of a wrist camera cannot give it (RESULTS.md section 1.2 (h)). (..., P), metres."""
     geometry = geometry_of(task)
     state, proprio = np.asarray(state, np.float32), np.asarray(proprio, np.float32)
