@@ -27,7 +27,8 @@ from rapolicy_ray.workflows.pretrain import gather_corpus
 
 #: name -> (channels, strides): the encoder before issue 13 (a 6 x 6 keypoint map) and the one shipped now (24 x 24).
 ARCHS = {"old": ((16, 32, 64, 64), (2, 2, 2, 2), False), "new": ((32, 32, 32, 32), (2, 2, 1, 1), False),
-         "sharp": ((32, 32, 32, 32), (2, 2, 1, 1), True)}  # "new" + a learnt soft-argmax temperature per channel
+         "sharp": ((32, 32, 32, 32), (2, 2, 1, 1), True),  # "new" + a learnt soft-argmax temperature per channel
+         "wide": ((64, 64, 64, 64), (2, 2, 1, 1), False)}  # "new" at twice the channels (64 keypoints a camera)
 
 
 class TwoCameras(torch.nn.Module):
