@@ -7,7 +7,8 @@ ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300
 
     python benchmarks/encoder_ablation.py --episodes 180 --stride 2 --steps 3000 --arch new [--task plug-charger]
         [--targets state|rel] [--seed 0]
-        [--near-goal-mm 30 --near-stride 1] [--image-size 128] [--shift 4] [--cosine] [--arch sharp]
+        [--near-goal-mm 30 --near-stride 1] [--image-size 128] [--shift 4] [--cosine] [--arch sharp|wide]
+        [--keypoints 0.01]
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import numpy as np
 import torch
 
 from encoder_error import errors, ridge
+from keypoints import project
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
@@ -39,6 +41,28 @@ class TwoCameras(torch.nn.Module):
 
     def forward(self, wrist: np.ndarray, scene: np.ndarray) -> torch.Tensor:
         return torch.cat([self.wrist(torch.from_numpy(wrist)), self.scene(torch.from_numpy(scene))], 1)
+
+    def forward_with_keypoints(self, wrist: np.ndarray, scene: np.ndarray):
+        """(features (B, 256), {camera: (B, C, 2) soft-argmax x, y})."""
+        feats, kps = [], {}
+        for name, cnn, img in (("wrist", self.wrist, wrist), ("scene", self.scene, scene)):
+            kx, ky, mean = cnn.keypoints(torch.from_numpy(img))
+            feats.append(cnn.head(torch.cat([kx, ky, mean], 1)))
+            kps[name] = torch.stack([kx, ky], -1)
+        return torch.cat(feats, 1), kps
+
+
+def keypoint_loss(kps: dict, targets: dict, idx: np.ndarray, image_size: int) -> torch.Tensor:
+    """Mean squared pixel error of each camera's first K soft-argmax channels against where the task's K objects
+    are in that camera (keypoints.project), over the objects in view: a keypoint head."""
+    total, count = 0.0, 0
+    for name, (where, visible) in targets.items():
+        k = where.shape[1]
+        err = (kps[name][:, :k] - torch.from_numpy(where[idx]).float()) * (image_size / 2)  # grid units -> pixels
+        mask = torch.from_numpy(visible[idx]).float()
+        total = total + ((err ** 2).sum(-1) * mask).sum()
+        count += float(mask.sum())
+    return total / max(count, 1.0)
 
 
 def features(enc: TwoCameras, c) -> np.ndarray:
@@ -71,7 +95,7 @@ def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.n
 
 
 def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets: str = "state",
-          shift: int = 0, cosine: bool = False) -> tuple[TwoCameras, object]:
+          shift: int = 0, cosine: bool = False, keypoint_weight: float = 0.0) -> tuple[TwoCameras, object]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     enc, y = TwoCameras(*ARCHS[arch]), regression_targets(corpus.task, corpus.targets, targets)
@@ -79,20 +103,29 @@ def train(corpus, arch: str, steps: int, batch: int = 32, seed: int = 0, targets
     head = torch.nn.Linear(256 + PROPRIO_DIM, y.shape[1])
     opt = torch.optim.AdamW(list(enc.parameters()) + list(head.parameters()), lr=1e-3, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None  # as pretrain-encoder
+    size = corpus.wrist.shape[1]
+    grid = size // int(np.prod(ARCHS[arch][1]))
+    where = (project(corpus.task, corpus.targets[:, :-PROPRIO_DIM], corpus.targets[:, -PROPRIO_DIM:], grid)
+             if keypoint_weight > 0 else {})
     t0 = time.time()
     for step in range(steps):
         idx = rng.integers(0, len(y), batch)
         target = torch.from_numpy((y[idx] - mu) / sd)
         wrist, scene = random_shift(corpus.wrist[idx], shift, rng), random_shift(corpus.scene[idx], shift, rng)
-        loss = ((head(torch.cat([enc(wrist, scene), target[:, -PROPRIO_DIM:]], 1))
-                 - target) ** 2).mean()
+        feats, kps = enc.forward_with_keypoints(wrist, scene)
+        loss = ((head(torch.cat([feats, target[:, -PROPRIO_DIM:]], 1)) - target) ** 2).mean()
+        if keypoint_weight > 0:
+            kp = keypoint_loss(kps, where, idx, size)
+            loss = loss + keypoint_weight * kp
         opt.zero_grad()
         loss.backward()
         opt.step()
         if sched is not None:
             sched.step()
         if step % 500 == 0 or step == steps - 1:
-            print(f"{arch} step {step}: training MSE {loss.item():.3f} ({time.time() - t0:.0f} s)", flush=True)
+            print(f"{arch} step {step}: training loss {loss.item():.3f}"
+                  + (f" (keypoints {kp.item():.2f} px^2)" if keypoint_weight > 0 else "")
+                  + f" ({time.time() - t0:.0f} s)", flush=True)
 
     def predict(x: np.ndarray) -> np.ndarray:
         """The trained head on [features, proprio] (``features``), in the targets' units."""
@@ -118,6 +151,8 @@ def main() -> None:
     ap.add_argument("--image-size", type=int, default=96, help="both cameras' side in pixels (the shipped: 96)")
     ap.add_argument("--shift", type=int, default=0, help="random shifts of up to this many pixels while training")
     ap.add_argument("--cosine", action="store_true", help="decay the lr to 0 by a cosine (as pretrain-encoder)")
+    ap.add_argument("--keypoints", type=float, default=0.0,
+                    help="weight of a keypoint head: each camera's first channels on the task's objects (px^2)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
@@ -130,7 +165,7 @@ def main() -> None:
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), args.image_size, 0)
     print(f"{args.task}: {args.episodes} episodes at stride {args.stride} = {len(corpus.targets)} frames", flush=True)
     enc, head = train(corpus, args.arch, args.steps, seed=args.seed, targets=args.targets, shift=args.shift,
-                      cosine=args.cosine)
+                      cosine=args.cosine, keypoint_weight=args.keypoints)
     f_corpus, f_test = features(enc, corpus), features(enc, test)
     readouts = {"ridge probe fitted on 30 other episodes (as encoder_error.py)":
                 ridge(features(enc, probe), probe.targets)(f_test),

@@ -51,6 +51,11 @@ class CameraCNN(nn.Module):
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
         """img (B, S, S, 3) uint8 -> (B, out_dim)."""
+        return self.head(torch.cat(self.keypoints(img), dim=1))
+
+    def keypoints(self, img: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """img (B, S, S, 3) uint8 -> each channel's soft-argmax x and y (-1..1 over the map's cell centres, x right,
+        y down) and its mean activation, (B, C) each."""
         x = img.permute(0, 3, 1, 2).float() / 127.5 - 1.0
         f = self.convs(x)
         b, c, h, w = f.shape
@@ -58,9 +63,7 @@ class CameraCNN(nn.Module):
         attn = logits.softmax(-1).view(b, c, h, w)
         ys = torch.linspace(-1, 1, h, device=f.device)
         xs = torch.linspace(-1, 1, w, device=f.device)
-        kx = (attn.sum(2) * xs).sum(-1)
-        ky = (attn.sum(3) * ys).sum(-1)
-        return self.head(torch.cat([kx, ky, f.mean((2, 3))], dim=1))
+        return (attn.sum(2) * xs).sum(-1), (attn.sum(3) * ys).sum(-1), f.mean((2, 3))
 
 
 class VisionLanguageEncoder(nn.Module):
