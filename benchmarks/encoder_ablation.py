@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from encoder_error import errors, ridge
-from keypoints import project
+from keypoints import POINTS, project
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
@@ -69,6 +69,20 @@ def features(enc: TwoCameras, c) -> np.ndarray:
     with torch.no_grad():
         f = np.concatenate([enc(c.wrist[i:i + 256], c.scene[i:i + 256]).numpy() for i in range(0, len(c.targets), 256)])
     return np.c_[f, c.targets[:, -PROPRIO_DIM:]]
+
+
+def supervised_keypoints(enc: TwoCameras, c, k: int) -> np.ndarray:
+    """The keypoint head's channels (each camera's first ``k`` soft-argmax x, y), their squares and products, and
+    the proprio: a quadratic readout of where the head places the objects (the scene camera's pixels map to the
+    table through a perspective, not linearly)."""
+    with torch.no_grad():
+        kp = np.concatenate([np.c_[tuple(torch.cat([cnn.keypoints(torch.from_numpy(img[i:i + 256]))[j][:, :k]
+                                                       for j in (0, 1)], 1).numpy()
+                                         for cnn, img in ((enc.wrist, c.wrist), (enc.scene, c.scene)))]
+                             for i in range(0, len(c.targets), 256)])
+    x = np.c_[kp, c.targets[:, -PROPRIO_DIM:]]
+    rows, cols = np.triu_indices(x.shape[1])
+    return np.c_[x, x[:, rows] * x[:, cols]]
 
 
 def regression_targets(task: str, targets: np.ndarray, kind: str) -> np.ndarray:
@@ -153,6 +167,7 @@ def main() -> None:
     ap.add_argument("--cosine", action="store_true", help="decay the lr to 0 by a cosine (as pretrain-encoder)")
     ap.add_argument("--keypoints", type=float, default=0.0,
                     help="weight of a keypoint head: each camera's first channels on the task's objects (px^2)")
+    ap.add_argument("--save", default="", help="write the trained CNNs' state dict here (torch.save)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     base = PretrainConfig()
@@ -170,6 +185,12 @@ def main() -> None:
     readouts = {"ridge probe fitted on 30 other episodes (as encoder_error.py)":
                 ridge(features(enc, probe), probe.targets)(f_test),
                 f"ridge fitted on the {args.episodes} training episodes": ridge(f_corpus, corpus.targets)(f_test)}
+    if args.keypoints > 0:
+        k = len(POINTS[args.task])
+        readouts[f"quadratic ridge on the keypoint head's channels alone ({args.episodes} training episodes)"] = ridge(
+            supervised_keypoints(enc, corpus, k), corpus.targets)(supervised_keypoints(enc, test, k))
+    if args.save:
+        torch.save(enc.state_dict(), args.save)
     if args.targets != "rel":  # the head predicts the state itself (rel: its goal-relative transform)
         readouts["the CNNs' own head (held-out frames)"] = head(f_test)
         readouts["the CNNs' own head (training frames)"] = head(f_corpus)
