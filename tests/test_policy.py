@@ -260,3 +260,32 @@ def test_pretraining_on_hand_frame_targets_regresses_them_beside_the_state(tmp_p
                                log=lambda *_: None)
     assert summary["pretrain"]["hand_frame"] and np.isfinite(summary["state_mse_last"])
     assert load_pretrained_encoder(tmp_path / "enc").config == debug.policy.encoder
+
+
+def test_a_keypoint_corpus_places_each_body_on_its_pixels_and_the_head_trains(tmp_path):
+    """PretrainConfig.keypoint_weight: the corpus records where each task's keypoint bodies are in both cameras (the
+    charger on white pixels, the socket on dark ones, where in view); a keypoint head trains on them."""
+    import dataclasses
+
+    from rapolicy_ray.policy.config import PretrainConfig
+    from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, pretrain_encoder
+
+    assert len(KEYPOINT_CHANNELS) == 9 and KEYPOINT_CHANNELS["charger"] != KEYPOINT_CHANNELS["socket"]
+    cfg = dataclasses.replace(PretrainConfig(), episodes_per_task=1, frame_stride=3, keypoint_weight=0.01,
+                              seed=300_000, noises=(0.0,))
+    c = gather_corpus("plug-charger", cfg, 96, 0)
+    assert gather_corpus("plug-charger", dataclasses.replace(cfg, keypoint_weight=0.0), 96, 0).keypoints is None
+    for camera, images in (("scene", c.scene), ("wrist", c.wrist)):
+        xy, seen = c.keypoints[camera]
+        assert xy.shape == (len(c.targets), 2, 2) and seen[:, 0].all()  # the charger: always in both views
+        col, row = np.floor((xy + 1) / 2 * 96).astype(int).transpose(2, 0, 1)
+        first = 0  # the first frame: the charger in the hand, the socket uncovered
+        assert images[first, row[first, 0], col[first, 0]].min() > 170
+        if seen[first, 1]:
+            assert images[first, row[first, 1], col[first, 1]].max() < 110
+    assert c.keypoints["scene"][1][:, 1].all() and not c.keypoints["wrist"][1][:, 1].all()  # the wrist's view is narrow
+    debug = preset("debug")
+    summary = pretrain_encoder(tmp_path / "enc", debug.policy.encoder,
+                               dataclasses.replace(debug.pretrain, keypoint_weight=0.01, steps=20), progress=False,
+                               log=lambda *_: None)
+    assert summary["keypoint_px2_last"] is not None and np.isfinite(summary["keypoint_px2_last"])

@@ -176,6 +176,9 @@ class PretrainConfig:
     #: Also regress each task's goal-relative positions in the hand's frame (what the wrist camera sees linearly;
     #: RESULTS.md section 1.2 (h)); False: the world-frame state alone (the encoders of sessions 1-17).
     hand_frame: bool = False
+    #: Weight (per squared pixel) of a keypoint head: one soft-argmax channel per body of each task's
+    #: ``keypoint_bodies`` placed where the cameras see it (RESULTS.md section 1.2 (k)); 0: none.
+    keypoint_weight: float = 0.0
 
 
 @dataclass(frozen=True)

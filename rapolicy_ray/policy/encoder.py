@@ -79,10 +79,18 @@ class VisionLanguageEncoder(nn.Module):
         self.feature_dim = 2 * config.camera_dim + config.language_dim
 
     def forward(self, wrist: torch.Tensor, scene: torch.Tensor, prompt_idx: torch.Tensor) -> torch.Tensor:
-        fw = self.wrist(wrist) + self.camera_embed[0]
-        fs = self.scene(scene) + self.camera_embed[1]
-        fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
-        return torch.cat([fw, fs, fl], dim=1)
+        return self.forward_with_keypoints(wrist, scene, prompt_idx)[0]
+
+    def forward_with_keypoints(self, wrist: torch.Tensor, scene: torch.Tensor,
+                               prompt_idx: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(the features, {camera: (B, C, 2) each channel's soft-argmax x, y}): what a keypoint head trains."""
+        feats, keypoints = [], {}
+        for k, (name, cnn, img) in enumerate((("wrist", self.wrist, wrist), ("scene", self.scene, scene))):
+            kx, ky, mean = cnn.keypoints(img)
+            feats.append(cnn.head(torch.cat([kx, ky, mean], dim=1)) + self.camera_embed[k])
+            keypoints[name] = torch.stack([kx, ky], -1)
+        feats.append(self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx]))
+        return torch.cat(feats, dim=1), keypoints
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in observations]))

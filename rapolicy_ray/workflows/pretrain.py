@@ -21,6 +21,7 @@ from torch import nn
 
 from ..core.progress import bar as progress_bar
 from ..envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
+from ..envs.cameras import camera_models, project
 from ..experts import make_expert
 from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig, encoder_config
 from ..policy.encoder import VisionLanguageEncoder
@@ -38,12 +39,22 @@ class Corpus:
     scene: np.ndarray
     instructions: list[str]
     targets: np.ndarray
+    #: With a keypoint head: camera -> (where (N, K, 2) in image coordinates, x right, y down, -1..1 at the edges;
+    #: in view (N, K)) of the task's ``keypoint_bodies``; else None.
+    keypoints: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+
+
+#: The soft-argmax channel each keypoint body is placed on (the same channel in both cameras, one per body across
+#: the five scenes: a body's channel means that body in every scene that has it).
+KEYPOINT_CHANNELS = {b: i for i, b in enumerate(dict.fromkeys(b for t in TASKS.values() for b in t.keypoint_bodies))}
 
 
 def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: int, progress=None) -> Corpus:
     env = make_env(task, EnvConfig(image_size=image_size))
     expert = make_expert(env, seed=cfg.seed + task_index)
     wrist, scene, instr, targets = [], [], [], []
+    cameras = camera_models(env.sim.model) if cfg.keypoint_weight > 0 else {}
+    where = {name: ([], []) for name in cameras}
     try:
         for ep in range(cfg.episodes_per_task):
             seed = cfg.seed + 10_000 * task_index + ep
@@ -59,6 +70,11 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
                     scene.append(obs["scene_rgb"])
                     instr.append(obs["instruction"])
                     targets.append(np.concatenate([info["privileged"], obs["proprio"]]))
+                    points = np.stack([env.sim.pos(b) for b in env.task.keypoint_bodies])[None]
+                    for name, camera in cameras.items():
+                        xy, seen = project(camera, points, obs["proprio"][None])
+                        where[name][0].append(xy[0])
+                        where[name][1].append(seen[0])
                 # Rendering is most of a step's cost: only the kept frames are rendered (the expert reads the sim).
                 _, term, trunc, info = env.advance(expert.act())
                 t += 1
@@ -68,7 +84,9 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
                 progress.update(1)
     finally:
         env.close()
-    return Corpus(task, np.stack(wrist), np.stack(scene), instr, np.stack(targets).astype(np.float32))
+    keypoints = {name: (np.stack(xy).astype(np.float32), np.stack(seen)) for name, (xy, seen) in where.items()}
+    return Corpus(task, np.stack(wrist), np.stack(scene), instr, np.stack(targets).astype(np.float32),
+                  keypoints or None)
 
 
 def goal_distance(task: str, state: np.ndarray) -> float:
@@ -125,14 +143,33 @@ def jitter(images: np.ndarray, amount: float, rng: np.random.Generator) -> torch
 
 
 def state_loss(encoder, heads, norm: Standardise, c: Corpus, idx: np.ndarray, rng=None, amount: float = 0.0):
-    """(normalised regression MSE, prompt cross-entropy) of frames ``idx`` of corpus ``c``."""
+    """(normalised regression MSE, prompt cross-entropy, keypoint error in squared pixels (0 without a keypoint
+    head)) of frames ``idx`` of corpus ``c``."""
     p_idx = encoder.prompts.index([c.instructions[i] for i in idx])
-    feats = encoder(jitter(c.wrist[idx], amount, rng), jitter(c.scene[idx], amount, rng), p_idx)
+    feats, keypoints = encoder.forward_with_keypoints(jitter(c.wrist[idx], amount, rng),
+                                                      jitter(c.scene[idx], amount, rng), p_idx)
     target = norm(c.task, c.targets[idx])
     proprio = target[:, -PROPRIO_DIM:]
     pred = heads.regress[c.task.replace("-", "_")](torch.cat([feats, proprio], 1))
     lang = feats[:, -encoder.config.language_dim:]
-    return ((pred - target) ** 2).mean(), nn.functional.cross_entropy(heads.classify(lang), p_idx)
+    kp = keypoint_loss(keypoints, c, idx, encoder.config) if c.keypoints else torch.zeros(())
+    return ((pred - target) ** 2).mean(), nn.functional.cross_entropy(heads.classify(lang), p_idx), kp
+
+
+def keypoint_loss(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndarray, cfg: EncoderConfig) -> torch.Tensor:
+    """Mean squared pixel error of each keypoint body's channel against where the cameras see it, over the bodies
+    in view (RESULTS.md section 1.2 (k): placed to a fifth of a pixel, read to 1.8 mm)."""
+    grid = cfg.image_size // int(np.prod(cfg.conv_strides))
+    channels = torch.tensor([KEYPOINT_CHANNELS[b] for b in TASKS[c.task].keypoint_bodies])
+    total, count = torch.zeros(()), 0.0
+    for name, (xy, seen) in c.keypoints.items():
+        # Image coordinates -> the soft-argmax's grid (-1..1 over the centres of the cells), then pixels.
+        want = torch.from_numpy(-1 + (grid * (xy[idx] + 1) - 1) / (grid - 1))
+        err = (keypoints[name][:, channels] - want) * (cfg.image_size / 2)
+        mask = torch.from_numpy(seen[idx]).float()
+        total = total + ((err ** 2).sum(-1) * mask).sum()
+        count += float(mask.sum())
+    return total / max(count, 1.0)
 
 
 def validation_mse(encoder, heads, norm: Standardise, corpora: list[Corpus]) -> float:
@@ -170,18 +207,19 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(cfg.steps, 1))
     rng = np.random.default_rng(cfg.seed)
-    history, val_history, best = [], [], (float("inf"), -1, None)
+    history, kp_history, val_history, best = [], [], [], (float("inf"), -1, None)
     bar = progress_bar(range(cfg.steps), desc="encoder pretrain", unit="step", enabled=progress)
     for step in bar:
         per_task = cfg.batch_size // len(corpora) + 1
         losses = [state_loss(encoder, heads, norm, c, rng.integers(0, len(c.targets), per_task), rng, cfg.jitter)
                   for c in corpora]
-        loss_reg, loss_cls = sum(r for r, _ in losses) / len(corpora), sum(c for _, c in losses) / len(corpora)
+        loss_reg, loss_cls, loss_kp = (sum(part) / len(corpora) for part in zip(*losses))
         opt.zero_grad()
-        (loss_reg + loss_cls).backward()
+        (loss_reg + loss_cls + cfg.keypoint_weight * loss_kp).backward()
         opt.step()
         sched.step()
         history.append(float(loss_reg.detach()))
+        kp_history.append(float(loss_kp.detach()))
         if val and ((step + 1) % cfg.val_every == 0 or step + 1 == cfg.steps):
             v = validation_mse(encoder, heads, norm, val)
             val_history.append((step + 1, v))
@@ -198,7 +236,9 @@ def pretrain_encoder(out, enc_cfg: EncoderConfig, cfg: PretrainConfig, *, progre
                "val_frames": int(sum(len(c.targets) for c in val)),
                "state_mse_first": history[0] if history else None,
                "state_mse_last": float(np.mean(history[-20:])) if history else None,
-               "val_mse": val_history, "best_step": best[1], "best_val_mse": best[0] if val else None}
+               "val_mse": val_history, "best_step": best[1], "best_val_mse": best[0] if val else None,
+               "keypoint_px2_last": float(np.mean(kp_history[-20:])) if cfg.keypoint_weight > 0 and kp_history
+               else None}
     save_pretrained(encoder, out, summary)
     log(f"encoder pretrained on {summary['frames']} frames: normalised state MSE "
         f"{summary['state_mse_first']:.3f} -> {summary['state_mse_last']:.3f}"

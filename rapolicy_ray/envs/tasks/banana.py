@@ -38,6 +38,7 @@ class PickBanana(Task):
     max_steps = 150
     state_dim = 9
     objects = ("banana",)
+    keypoint_bodies = ("banana", "basket")
 
     def __init__(self) -> None:
         super().__init__()

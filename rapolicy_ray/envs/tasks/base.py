@@ -44,6 +44,8 @@ class Task:
     state_dim: int = 0
     #: Names of the movable objects (for the off-table check and the operator).
     objects: tuple[str, ...] = ()
+    #: Bodies a keypoint head locates in the cameras (the objects and their goals; PretrainConfig.keypoint_weight).
+    keypoint_bodies: tuple[str, ...] = ()
 
     def __init__(self) -> None:
         self.prompt = 0

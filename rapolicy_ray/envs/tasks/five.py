@@ -43,6 +43,7 @@ class FiveTask(Task):
     max_steps = 150
     state_dim = 6 * 3 + 3 + 5
     objects = ("lemon", "yellow_block", "green_block")
+    keypoint_bodies = ("lemon", "yellow_block", "green_block", "basket")
 
     def __init__(self) -> None:
         super().__init__()

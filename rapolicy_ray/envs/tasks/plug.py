@@ -65,6 +65,7 @@ class PlugCharger(Task):
     max_steps = 100
     state_dim = 10
     objects = ("charger",)
+    keypoint_bodies = ("charger", "socket")
 
     def objects_xml(self) -> str:
         return charger_xml() + socket_xml()

@@ -30,6 +30,7 @@ class StackBlocks(Task):
     max_steps = 150
     state_dim = 12
     objects = ("yellow_block", "green_block")
+    keypoint_bodies = ("yellow_block", "green_block")
 
     def __init__(self) -> None:
         super().__init__()

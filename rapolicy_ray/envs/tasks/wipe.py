@@ -77,6 +77,7 @@ class WipeWhiteboard(Task):
     max_steps = 200
     state_dim = 6 + 3 + N_MARKS * 3
     objects = ("eraser",)
+    keypoint_bodies = ("eraser", "board")
 
     def __init__(self) -> None:
         super().__init__()
