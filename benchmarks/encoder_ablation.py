@@ -44,12 +44,9 @@ class TwoCameras(torch.nn.Module):
 
     def forward_with_keypoints(self, wrist: np.ndarray, scene: np.ndarray):
         """(features (B, 256), {camera: (B, C, 2) soft-argmax x, y})."""
-        feats, kps = [], {}
-        for name, cnn, img in (("wrist", self.wrist, wrist), ("scene", self.scene, scene)):
-            kx, ky, mean = cnn.keypoints(torch.from_numpy(img))
-            feats.append(cnn.head(torch.cat([kx, ky, mean], 1)))
-            kps[name] = torch.stack([kx, ky], -1)
-        return torch.cat(feats, 1), kps
+        (fw, kw), (fs, ks) = (cnn.forward_with_keypoints(torch.from_numpy(img))
+                              for cnn, img in ((self.wrist, wrist), (self.scene, scene)))
+        return torch.cat([fw, fs], 1), {"wrist": kw, "scene": ks}
 
 
 def keypoint_loss(kps: dict, targets: dict, idx: np.ndarray, image_size: int) -> torch.Tensor:

@@ -31,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     enc = TwoCameras(*ARCHS[args.arch])
-    enc.load_state_dict(torch.load(args.file))
+    enc.load_state_dict(torch.load(args.file, weights_only=True))
     enc.eval()
     base = PretrainConfig()
     fit = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.fit_episodes, seed=200_000), 96, 0)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from rapolicy_ray.envs import EnvConfig, make_env
-from rapolicy_ray.envs.cameras import camera_models, project as project_points
+from rapolicy_ray.envs.cameras import camera_models, project as project_points, to_grid
 
 #: Per task, the world points of the privileged state to locate: (state index of x, stored dims, z if not stored).
 POINTS = {"plug-charger": ((0, 3, None), (6, 2, 0.012))}  # the charger's centre; the socket's mouth
@@ -29,5 +29,5 @@ def project(task: str, state: np.ndarray, proprio: np.ndarray, grid: int) -> dic
     out = {}
     for name, camera in models.items():
         xy, visible = project_points(camera, world_points(task, state), proprio)
-        out[name] = (-1 + (grid * (xy + 1) - 1) / (grid - 1), visible)  # image edges -> the grid of cell centres
+        out[name] = (to_grid(xy, grid), visible)
     return out

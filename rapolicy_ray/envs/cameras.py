@@ -40,6 +40,12 @@ def camera_models(model: mujoco.MjModel) -> dict[str, CameraModel]:
     return out
 
 
+def to_grid(xy: np.ndarray, grid: int) -> np.ndarray:
+    """Image coordinates (-1 and 1 at the image's edges) -> a ``grid`` x ``grid`` soft-argmax's (-1 and 1 at the
+    centres of its first and last cells), where a keypoint channel reads them."""
+    return -1 + (grid * (xy + 1) - 1) / (grid - 1)
+
+
 def project(camera: CameraModel, points: np.ndarray, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, K, 3) of N frames with their proprio (N, P) -> (image coordinates (N, K, 2): x right and y
     down, -1 and 1 at the image's edges; in view (N, K): in front of the camera and inside the image)."""

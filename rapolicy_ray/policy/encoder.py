@@ -53,6 +53,11 @@ class CameraCNN(nn.Module):
         """img (B, S, S, 3) uint8 -> (B, out_dim)."""
         return self.head(torch.cat(self.keypoints(img), dim=1))
 
+    def forward_with_keypoints(self, img: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the features (B, out_dim), each channel's soft-argmax x, y (B, C, 2)): what a keypoint head trains."""
+        kx, ky, mean = self.keypoints(img)
+        return self.head(torch.cat([kx, ky, mean], dim=1)), torch.stack([kx, ky], -1)
+
     def keypoints(self, img: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """img (B, S, S, 3) uint8 -> each channel's soft-argmax x and y (-1..1 over the map's cell centres, x right,
         y down) and its mean activation, (B, C) each."""
@@ -79,18 +84,19 @@ class VisionLanguageEncoder(nn.Module):
         self.feature_dim = 2 * config.camera_dim + config.language_dim
 
     def forward(self, wrist: torch.Tensor, scene: torch.Tensor, prompt_idx: torch.Tensor) -> torch.Tensor:
-        return self.forward_with_keypoints(wrist, scene, prompt_idx)[0]
+        fw = self.wrist(wrist) + self.camera_embed[0]
+        fs = self.scene(scene) + self.camera_embed[1]
+        fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
+        return torch.cat([fw, fs, fl], dim=1)
 
     def forward_with_keypoints(self, wrist: torch.Tensor, scene: torch.Tensor,
                                prompt_idx: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """(the features, {camera: (B, C, 2) each channel's soft-argmax x, y}): what a keypoint head trains."""
-        feats, keypoints = [], {}
-        for k, (name, cnn, img) in enumerate((("wrist", self.wrist, wrist), ("scene", self.scene, scene))):
-            kx, ky, mean = cnn.keypoints(img)
-            feats.append(cnn.head(torch.cat([kx, ky, mean], dim=1)) + self.camera_embed[k])
-            keypoints[name] = torch.stack([kx, ky], -1)
-        feats.append(self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx]))
-        return torch.cat(feats, dim=1), keypoints
+        """(``forward``'s features, {camera: (B, C, 2) each channel's soft-argmax x, y}): what a keypoint head
+        trains (pretraining only; a decision takes ``forward``)."""
+        fw, kw = self.wrist.forward_with_keypoints(wrist)
+        fs, ks = self.scene.forward_with_keypoints(scene)
+        fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
+        return torch.cat([fw + self.camera_embed[0], fs + self.camera_embed[1], fl], dim=1), {"wrist": kw, "scene": ks}
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in observations]))

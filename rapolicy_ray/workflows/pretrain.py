@@ -21,7 +21,7 @@ from torch import nn
 
 from ..core.progress import bar as progress_bar
 from ..envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
-from ..envs.cameras import camera_models, project
+from ..envs.cameras import camera_models, project, to_grid
 from ..experts import make_expert
 from ..policy.config import EncoderConfig, PretrainConfig, PolicyConfig, encoder_config
 from ..policy.encoder import VisionLanguageEncoder
@@ -54,7 +54,7 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
     expert = make_expert(env, seed=cfg.seed + task_index)
     wrist, scene, instr, targets = [], [], [], []
     cameras = camera_models(env.sim.model) if cfg.keypoint_weight > 0 else {}
-    where = {name: ([], []) for name in cameras}
+    points = []  # with a keypoint head: (K, 3) world positions of the task's keypoint bodies per kept frame
     try:
         for ep in range(cfg.episodes_per_task):
             seed = cfg.seed + 10_000 * task_index + ep
@@ -70,11 +70,8 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
                     scene.append(obs["scene_rgb"])
                     instr.append(obs["instruction"])
                     targets.append(np.concatenate([info["privileged"], obs["proprio"]]))
-                    points = np.stack([env.sim.pos(b) for b in env.task.keypoint_bodies])[None]
-                    for name, camera in cameras.items():
-                        xy, seen = project(camera, points, obs["proprio"][None])
-                        where[name][0].append(xy[0])
-                        where[name][1].append(seen[0])
+                    if cameras:
+                        points.append(np.stack([env.sim.pos(b) for b in env.task.keypoint_bodies]))
                 # Rendering is most of a step's cost: only the kept frames are rendered (the expert reads the sim).
                 _, term, trunc, info = env.advance(expert.act())
                 t += 1
@@ -84,9 +81,12 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
                 progress.update(1)
     finally:
         env.close()
-    keypoints = {name: (np.stack(xy).astype(np.float32), np.stack(seen)) for name, (xy, seen) in where.items()}
-    return Corpus(task, np.stack(wrist), np.stack(scene), instr, np.stack(targets).astype(np.float32),
-                  keypoints or None)
+    targets = np.stack(targets).astype(np.float32)
+    keypoints = {}
+    for name, camera in cameras.items():
+        xy, seen = project(camera, np.stack(points), targets[:, -PROPRIO_DIM:])
+        keypoints[name] = (xy.astype(np.float32), seen)
+    return Corpus(task, np.stack(wrist), np.stack(scene), instr, targets, keypoints or None)
 
 
 def goal_distance(task: str, state: np.ndarray) -> float:
@@ -163,8 +163,7 @@ def keypoint_loss(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndarray
     channels = torch.tensor([KEYPOINT_CHANNELS[b] for b in TASKS[c.task].keypoint_bodies])
     total, count = torch.zeros(()), 0.0
     for name, (xy, seen) in c.keypoints.items():
-        # Image coordinates -> the soft-argmax's grid (-1..1 over the centres of the cells), then pixels.
-        want = torch.from_numpy(-1 + (grid * (xy[idx] + 1) - 1) / (grid - 1))
+        want = torch.from_numpy(to_grid(xy[idx], grid))
         err = (keypoints[name][:, channels] - want) * (cfg.image_size / 2)
         mask = torch.from_numpy(seen[idx]).float()
         total = total + ((err ** 2).sum(-1) * mask).sum()
