@@ -26,7 +26,7 @@ run: venv
 	  --run-dir $(RUN_DIR)/plug-charger
 
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 bench: venv
 	$(BIN)/python benchmarks/env_speed.py

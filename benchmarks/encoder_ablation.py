@@ -19,10 +19,9 @@ import time
 import numpy as np
 import torch
 
-from encoder_error import errors, ridge
+from encoder_error import PROBE_FRAMES, errors, ridge
 from keypoints import POINTS, project
 from rapolicy_ray.envs import PROPRIO_DIM
-from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.encoder import CameraCNN
 from rapolicy_ray.policy.state_features import geometry_of, hand_frame_positions, state_features
 from rapolicy_ray.workflows.pretrain import gather_corpus
@@ -167,7 +166,7 @@ def main() -> None:
     ap.add_argument("--save", default="", help="write the trained CNNs' state dict here (torch.save)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    base = PretrainConfig()
+    base = PROBE_FRAMES  # the probes' frames; the corpus sets its own stride below
     t0 = time.time()
     corpus = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.episodes, seed=100_000,
                                                           frame_stride=args.stride, near_goal_m=args.near_goal_mm / 1000,

@@ -7,8 +7,12 @@ the demo and the evaluation seeds. The probe reads what the policy reads: the fe
 error of each object's position (with the gripper's pose known, the error of where the object is relative
 to the gripper), of the object relative to its goal (xy), and of its heading.
 
+``--probe keypoints`` adds, for an encoder whose features carry its keypoint channels, the squares and products of
+the task's keypoint channels (both cameras) and the proprio to the ridge's inputs: the scene camera's pixels map to
+the table through a perspective, which a linear probe cannot undo and the policy's MLP can.
+
     python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15] [--no-proprio]
-        [--probe ridge|mlp]
+        [--probe ridge|mlp|keypoints]
 """
 from __future__ import annotations
 
@@ -19,11 +23,19 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from rapolicy_ray.envs import PROPRIO_DIM
+from rapolicy_ray.envs import PROPRIO_DIM, TASKS
 from rapolicy_ray.policy.config import PretrainConfig
-from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder
+from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
+#: The probes' frames: expert episodes at noise 0 / 0.3 / 0.6, every second frame, fixed here (not the encoder
+#: corpus' defaults) so that every encoder is scored on the same frames.
+PROBE_FRAMES = replace(PretrainConfig(), noises=(0.0, 0.3, 0.6), frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
+
+
+def probe_corpus(task: str, episodes: int, seed: int, image_size: int, task_index: int = 0):
+    """``episodes`` expert episodes of ``task`` from reset seed ``seed`` on, as the probes read them."""
+    return gather_corpus(task, replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed), image_size, task_index)
 
 
 def plug(t):   # charger pose (0:6), socket xy (6:8), socket yaw
@@ -59,6 +71,21 @@ def features(encoder, corpus, proprio: bool = True) -> np.ndarray:
                                p).numpy())
     f = np.concatenate(out)
     return np.c_[f, corpus.targets[:, -PROPRIO_DIM:]] if proprio else f
+
+
+def with_keypoint_terms(encoder, task: str, x: np.ndarray) -> np.ndarray:
+    """[features, proprio] ``x`` with the squares and products of the task's keypoint channels (wrist and scene x, y,
+    where ``EncoderConfig.keypoint_features`` puts them in the features) and the proprio appended."""
+    cfg = encoder.config
+    if cfg.keypoint_features == 0:
+        raise ValueError("--probe keypoints needs an encoder whose features carry its keypoint channels "
+                         "(EncoderConfig.keypoint_features > 0); use --probe ridge for this one")
+    d, k = 2 * cfg.camera_dim, cfg.keypoint_features
+    cols = [d + camera * 2 * k + 2 * KEYPOINT_CHANNELS[b] + j
+            for camera in (0, 1) for b in TASKS[task].keypoint_bodies for j in (0, 1)]
+    q = np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
+    rows, other = np.triu_indices(q.shape[1])
+    return np.c_[x, q[:, rows] * q[:, other]]
 
 
 def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
@@ -123,24 +150,25 @@ def main() -> None:
     ap.add_argument("--train-episodes", type=int, default=30)
     ap.add_argument("--test-episodes", type=int, default=15)
     ap.add_argument("--no-proprio", action="store_true", help="the probe reads the features alone")
-    ap.add_argument("--probe", default="ridge", choices=("ridge", "mlp"), help="linear (ridge) or a two-layer MLP")
+    ap.add_argument("--probe", default="ridge", choices=("ridge", "mlp", "keypoints"),
+                    help="linear (ridge), a two-layer MLP, or a ridge with the keypoint channels' quadratic terms")
     args = ap.parse_args()
     encoder = load_pretrained_encoder(args.encoder)
     size = encoder.config.image_size
     reads = "features" if args.no_proprio else "features + proprio"
-    kind = "linear probe" if args.probe == "ridge" else "MLP probe"
+    kind = {"ridge": "linear probe", "mlp": "MLP probe", "keypoints": "ridge probe with keypoint quadratic terms"}[args.probe]
     print(f"encoder {args.encoder}: {kind} ({reads}) fitted on {args.train_episodes} episodes per task, "
           f"scored on {args.test_episodes} others (held-out seeds)")
     print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
           "| --- | --- | --- | --- | --- |")
     for i, task in enumerate(QUANTITIES):
-        base = PretrainConfig()
-        train = gather_corpus(task, replace(base, episodes_per_task=args.train_episodes, seed=TRAIN_SEED), size, i)
-        test = gather_corpus(task, replace(base, episodes_per_task=args.test_episodes, seed=TEST_SEED), size, i)
-        predict = (ridge if args.probe == "ridge" else mlp_probe)(features(encoder, train, not args.no_proprio),
-                                                                   train.targets)
-        for name, (med, p90, near, n) in errors(task, predict(features(encoder, test, not args.no_proprio)),
-                                                test.targets).items():
+        train = probe_corpus(task, args.train_episodes, TRAIN_SEED, size, i)
+        test = probe_corpus(task, args.test_episodes, TEST_SEED, size, i)
+        x_train, x_test = features(encoder, train, not args.no_proprio), features(encoder, test, not args.no_proprio)
+        if args.probe == "keypoints":
+            x_train, x_test = with_keypoint_terms(encoder, task, x_train), with_keypoint_terms(encoder, task, x_test)
+        predict = (mlp_probe if args.probe == "mlp" else ridge)(x_train, train.targets)
+        for name, (med, p90, near, n) in errors(task, predict(x_test), test.targets).items():
             unit = "deg" if "(deg" in name else "mm"
             near_text = f"{near:.1f} {unit} ({n})" if near is not None else ""
             print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} | {near_text} |", flush=True)

@@ -15,10 +15,9 @@ import numpy as np
 import torch
 
 from encoder_ablation import ARCHS, TwoCameras, supervised_keypoints
-from encoder_error import NEAR_MM, errors, ridge
+from encoder_error import NEAR_MM, PROBE_FRAMES, errors, ridge
 from keypoints import POINTS, project
 from rapolicy_ray.envs import PROPRIO_DIM
-from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.workflows.pretrain import gather_corpus
 
 
@@ -33,7 +32,7 @@ def main() -> None:
     enc = TwoCameras(*ARCHS[args.arch])
     enc.load_state_dict(torch.load(args.file, weights_only=True))
     enc.eval()
-    base = PretrainConfig()
+    base = PROBE_FRAMES  # the probes' frames; the corpus sets its own stride below
     fit = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=args.fit_episodes, seed=200_000), 96, 0)
     test = gather_corpus(args.task, dataclasses.replace(base, episodes_per_task=15, seed=300_000), 96, 0)
     k, grid = len(POINTS[args.task]), 96 // int(np.prod(ARCHS[args.arch][1]))

@@ -79,3 +79,7 @@ def test_an_encoder_saved_before_strides_existed_reads_as_the_all_stride_2_cnn()
     assert encoder_config({**saved, "strides": [2, 2, 1, 1]}).conv_strides == (2, 2, 1, 1)
     with pytest.raises(ValueError, match="one stride per channel"):
         EncoderConfig(channels=(8, 16), strides=(2,))
+    # Saved before keypoint_features existed: no keypoints among its features (its feature size stays what it was).
+    assert old.keypoint_features == 0 and encoder_config({**saved, "keypoint_features": 9}).keypoint_features == 9
+    with pytest.raises(ValueError, match="keypoint_features 17 must be between 0 and the last conv's channels"):
+        EncoderConfig(channels=(8, 16), strides=(2, 1), keypoint_features=17)

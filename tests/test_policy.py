@@ -94,6 +94,30 @@ def test_encoder_is_frozen_no_gradient_reaches_it(vision_policy):
     assert not enc_ids & {id(p) for p in vision_policy.trainable_parameters()}
 
 
+def test_the_features_carry_each_cameras_keypoint_channels_as_they_are(bank):
+    """EncoderConfig.keypoint_features: the first channels' soft-argmax (x, y) of each camera sit after the two
+    cameras' features, before the instruction's; the plain forward and the keypoint forward give the same vector."""
+    import dataclasses
+
+    k = DEBUG.encoder.keypoint_features
+    enc = VisionLanguageEncoder(DEBUG.encoder, bank)
+    obs = [observe(seed=s) for s in (0, 1)]
+    wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in obs]))
+    scene = torch.from_numpy(np.stack([o["scene_rgb"] for o in obs]))
+    idx = bank.index([o["instruction"] for o in obs])
+    with torch.no_grad():
+        feats, points = enc.forward_with_keypoints(wrist, scene, idx)
+        plain = enc(wrist, scene, idx)
+    d = 2 * DEBUG.encoder.camera_dim
+    assert k > 0 and feats.shape[1] == enc.feature_dim == d + 4 * k + DEBUG.encoder.language_dim
+    torch.testing.assert_close(feats[:, d:d + 2 * k], points["wrist"][:, :k].flatten(1))
+    torch.testing.assert_close(feats[:, d + 2 * k:d + 4 * k], points["scene"][:, :k].flatten(1))
+    torch.testing.assert_close(plain, feats)
+    assert not torch.allclose(feats[0, d:d + 4 * k], feats[1, d:d + 4 * k])  # two layouts, two sets of keypoints
+    none = VisionLanguageEncoder(dataclasses.replace(DEBUG.encoder, keypoint_features=0), bank)
+    assert none.feature_dim == d + DEBUG.encoder.language_dim
+
+
 def test_five_prompts_give_distinct_features(bank):
     enc = VisionLanguageEncoder(DEBUG.encoder, bank)
     obs = observe("five-task", seed=0)

@@ -27,6 +27,10 @@ class EncoderConfig:
     learn_temperature: bool = False
     #: Output features per camera.
     camera_dim: int = 128
+    #: Append the soft-argmax (x, y; -1..1) of each camera's first this-many channels to the features: the
+    #: keypoint head's channels (one per keypoint body of the tasks, PretrainConfig.keypoint_weight) read directly
+    #: (RESULTS.md section 1.2 (k)). 0: none (the encoders saved before the field).
+    keypoint_features: int = 9
     #: Output features of the attention-pooled instruction.
     language_dim: int = 64
     #: Separate CNN per camera (True) or one shared CNN with a camera embedding (False).
@@ -40,6 +44,9 @@ class EncoderConfig:
         if self.relative_scale is not None and (self.kind != "state" or not self.relative_scale > 0):
             raise ValueError(f"EncoderConfig.relative_scale {self.relative_scale} needs kind 'state' and a scale "
                              "above 0 (metres, e.g. 0.005); the vision encoder learns its own geometry")
+        if not 0 <= self.keypoint_features <= self.channels[-1]:
+            raise ValueError(f"EncoderConfig.keypoint_features {self.keypoint_features} must be between 0 and the "
+                             f"last conv's channels ({self.channels[-1]}); e.g. keypoint_features=0 for none")
         if self.strides is not None and len(self.strides) != len(self.channels):
             raise ValueError(f"EncoderConfig.strides {self.strides} needs one stride per channel entry "
                              f"{self.channels}; e.g. strides={(2,) * len(self.channels)}")
@@ -147,20 +154,22 @@ class SFTConfig:
 class PretrainConfig:
     """Pretraining of the vision encoder on a broad corpus of frames from all five scenes."""
 
-    #: Episodes per task (prompt cycled for five-task) in the corpus.
-    episodes_per_task: int = 120
+    #: Episodes per task (prompt cycled for five-task) in the corpus: many object layouts, sparsely sampled
+    #: (RESULTS.md section 1.2: 540 episodes at every sixth frame against 180 at every second, 4.9 against 7.7 mm).
+    episodes_per_task: int = 540
     #: Expert noise values the corpus is gathered with (each episode picks one).
     noises: tuple[float, ...] = (0.0, 0.3, 0.6)
     #: Keep every k-th frame (neighbouring frames are near duplicates).
-    frame_stride: int = 2
+    frame_stride: int = 6
     #: Within this xy distance of its goal (an object against its socket, basket, block or board; m), keep every
     #: ``near_goal_stride``-th frame instead: where millimetres decide, and what a uniform stride samples least.
     #: 0: off.
     near_goal_m: float = 0.0
     #: The stride of the frames within ``near_goal_m`` of the goal.
     near_goal_stride: int = 1
-    #: Gradient steps (at most: the held-out stopping rule keeps the best checkpoint seen).
-    steps: int = 4000
+    #: Gradient steps (at most: the held-out stopping rule keeps the best checkpoint seen; 4,000 under-fit their
+    #: own frames, RESULTS.md section 1.2 (i)).
+    steps: int = 12000
     #: Frames per batch.
     batch_size: int = 64
     #: Adam learning rate (cosine-decayed to zero over ``steps``).
@@ -178,7 +187,7 @@ class PretrainConfig:
     hand_frame: bool = False
     #: Weight (per squared pixel) of a keypoint head: one soft-argmax channel per body of each task's
     #: ``keypoint_bodies`` placed where the cameras see it (RESULTS.md section 1.2 (k)); 0: none.
-    keypoint_weight: float = 0.0
+    keypoint_weight: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -201,8 +210,11 @@ class PolicyConfig:
 
 
 def encoder_config(values: dict) -> EncoderConfig:
-    """An EncoderConfig from its saved dict; one saved before ``strides`` existed is the all-stride-2 CNN it was."""
+    """An EncoderConfig from its saved dict; one saved before ``strides`` existed is the all-stride-2 CNN it was,
+    one saved before ``keypoint_features`` existed has none."""
     enc = dict(values)
+    if enc and "keypoint_features" not in enc:
+        enc["keypoint_features"] = 0
     for key in ("channels", "strides"):
         if enc.get(key) is not None:
             enc[key] = tuple(enc[key])

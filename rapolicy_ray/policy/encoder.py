@@ -81,22 +81,25 @@ class VisionLanguageEncoder(nn.Module):
         self.scene = CameraCNN(*cnn) if config.separate_cameras else self.wrist
         self.camera_embed = nn.Parameter(torch.zeros(2, config.camera_dim), requires_grad=not config.separate_cameras)
         self.language = AttentionPool(config.language_dim)
-        self.feature_dim = 2 * config.camera_dim + config.language_dim
+        self.feature_dim = 2 * config.camera_dim + 4 * config.keypoint_features + config.language_dim
 
     def forward(self, wrist: torch.Tensor, scene: torch.Tensor, prompt_idx: torch.Tensor) -> torch.Tensor:
-        fw = self.wrist(wrist) + self.camera_embed[0]
-        fs = self.scene(scene) + self.camera_embed[1]
-        fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
-        return torch.cat([fw, fs, fl], dim=1)
+        """[wrist features, scene features, wrist keypoints, scene keypoints, instruction features] (B, feature_dim)."""
+        return self.forward_with_keypoints(wrist, scene, prompt_idx)[0]
 
     def forward_with_keypoints(self, wrist: torch.Tensor, scene: torch.Tensor,
                                prompt_idx: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """(``forward``'s features, {camera: (B, C, 2) each channel's soft-argmax x, y}): what a keypoint head
-        trains (pretraining only; a decision takes ``forward``)."""
+        trains."""
         fw, kw = self.wrist.forward_with_keypoints(wrist)
         fs, ks = self.scene.forward_with_keypoints(scene)
         fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
-        return torch.cat([fw + self.camera_embed[0], fs + self.camera_embed[1], fl], dim=1), {"wrist": kw, "scene": ks}
+        # The keypoint head's channels as they are: read through the linear head and its LayerNorm, the charger
+        # is 3.8 mm from where it is against the socket; read off them, 1.8 mm (RESULTS.md section 1.2 (k)).
+        k = self.config.keypoint_features
+        points = [kw[:, :k].flatten(1), ks[:, :k].flatten(1)]
+        feats = torch.cat([fw + self.camera_embed[0], fs + self.camera_embed[1], *points, fl], dim=1)
+        return feats, {"wrist": kw, "scene": ks}
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in observations]))
