@@ -76,13 +76,10 @@ def features(encoder, corpus, proprio: bool = True) -> np.ndarray:
 def with_keypoint_terms(encoder, task: str, x: np.ndarray) -> np.ndarray:
     """[features, proprio] ``x`` with the squares and products of the task's keypoint channels (wrist and scene x, y,
     where ``EncoderConfig.keypoint_features`` puts them in the features) and the proprio appended."""
-    cfg = encoder.config
-    if cfg.keypoint_features == 0:
+    if encoder.config.keypoint_features == 0:
         raise ValueError("--probe keypoints needs an encoder whose features carry its keypoint channels "
                          "(EncoderConfig.keypoint_features > 0); use --probe ridge for this one")
-    d, k = 2 * cfg.camera_dim, cfg.keypoint_features
-    cols = [d + camera * 2 * k + 2 * KEYPOINT_CHANNELS[b] + j
-            for camera in (0, 1) for b in TASKS[task].keypoint_bodies for j in (0, 1)]
+    cols = encoder.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
     q = np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
     rows, other = np.triu_indices(q.shape[1])
     return np.c_[x, q[:, rows] * q[:, other]]

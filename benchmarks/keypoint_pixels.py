@@ -16,8 +16,7 @@ import torch
 
 from encoder_error import PROBE_FRAMES, QUANTITIES, TEST_SEED
 from rapolicy_ray.envs import TASKS
-from rapolicy_ray.envs.cameras import to_grid
-from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
+from rapolicy_ray.workflows.pretrain import gather_corpus, keypoint_offsets, load_pretrained_encoder
 
 
 def main() -> None:
@@ -26,18 +25,16 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=15)
     args = ap.parse_args()
     encoder = load_pretrained_encoder(args.encoder)
-    cfg = encoder.config
-    size, grid = cfg.image_size, cfg.image_size // int(np.prod(cfg.conv_strides))
     frames = replace(PROBE_FRAMES, keypoint_weight=1.0, episodes_per_task=args.episodes, seed=TEST_SEED)
     print("| task | body | camera | median (px) | 90th percentile (px) | frames in view |\n| --- | --- | --- | --- | --- | --- |")
     for i, task in enumerate(QUANTITIES):
-        c = gather_corpus(task, frames, size, i)
-        channels = [KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies]
+        c = gather_corpus(task, frames, encoder.config.image_size, i)
         with torch.no_grad():
             _, points = encoder.forward_with_keypoints(torch.from_numpy(c.wrist), torch.from_numpy(c.scene),
                                                        encoder.prompts.index(c.instructions))
-        for camera, (xy, seen) in c.keypoints.items():
-            err = np.linalg.norm(points[camera][:, channels].numpy() - to_grid(xy, grid), axis=-1) * size / 2
+            offsets = keypoint_offsets(points, c, np.arange(len(c.targets)), encoder.config)
+        for camera, (offset, seen) in offsets.items():
+            err, seen = offset.norm(dim=-1).numpy(), seen.numpy()
             for j, body in enumerate(TASKS[task].keypoint_bodies):
                 e = err[seen[:, j], j]
                 if len(e):

@@ -113,6 +113,8 @@ def test_the_features_carry_each_cameras_keypoint_channels_as_they_are(bank):
     torch.testing.assert_close(feats[:, d:d + 2 * k], points["wrist"][:, :k].flatten(1))
     torch.testing.assert_close(feats[:, d + 2 * k:d + 4 * k], points["scene"][:, :k].flatten(1))
     torch.testing.assert_close(plain, feats)
+    torch.testing.assert_close(feats[:, enc.keypoint_columns([0, 2])],
+                               torch.cat([points["wrist"][:, [0, 2]].flatten(1), points["scene"][:, [0, 2]].flatten(1)], 1))
     assert not torch.allclose(feats[0, d:d + 4 * k], feats[1, d:d + 4 * k])  # two layouts, two sets of keypoints
     none = VisionLanguageEncoder(dataclasses.replace(DEBUG.encoder, keypoint_features=0), bank)
     assert none.feature_dim == d + DEBUG.encoder.language_dim

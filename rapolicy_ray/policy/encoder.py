@@ -101,6 +101,14 @@ class VisionLanguageEncoder(nn.Module):
         feats = torch.cat([fw + self.camera_embed[0], fs + self.camera_embed[1], *points, fl], dim=1)
         return feats, {"wrist": kw, "scene": ks}
 
+    def keypoint_columns(self, channels: list[int]) -> list[int]:
+        """Where ``forward`` puts the x, y of keypoint ``channels`` among the features: wrist, then scene."""
+        d, k = 2 * self.config.camera_dim, self.config.keypoint_features
+        if any(not 0 <= ch < k for ch in channels):
+            raise ValueError(f"keypoint channels {channels} are not among this encoder's features (it carries "
+                             f"{k}: EncoderConfig.keypoint_features)")
+        return [d + camera * 2 * k + 2 * ch + j for camera in (0, 1) for ch in channels for j in (0, 1)]
+
     def encode(self, observations: list[dict]) -> np.ndarray:
         wrist = torch.from_numpy(np.stack([o["wrist_rgb"] for o in observations]))
         scene = torch.from_numpy(np.stack([o["scene_rgb"] for o in observations]))

@@ -156,16 +156,23 @@ def state_loss(encoder, heads, norm: Standardise, c: Corpus, idx: np.ndarray, rn
     return ((pred - target) ** 2).mean(), nn.functional.cross_entropy(heads.classify(lang), p_idx), kp
 
 
+def keypoint_offsets(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndarray,
+                     cfg: EncoderConfig) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """Camera -> (each keypoint body's channel minus where the camera sees it, in pixels (N, K, 2); in view (N, K)),
+    for frames ``idx`` of corpus ``c`` (the task's ``keypoint_bodies``, in order)."""
+    grid = cfg.image_size // int(np.prod(cfg.conv_strides))
+    channels = torch.tensor([KEYPOINT_CHANNELS[b] for b in TASKS[c.task].keypoint_bodies])
+    return {name: ((keypoints[name][:, channels] - torch.from_numpy(to_grid(xy[idx], grid))) * (cfg.image_size / 2),
+                   torch.from_numpy(seen[idx]))
+            for name, (xy, seen) in c.keypoints.items()}
+
+
 def keypoint_loss(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndarray, cfg: EncoderConfig) -> torch.Tensor:
     """Mean squared pixel error of each keypoint body's channel against where the cameras see it, over the bodies
     in view (RESULTS.md section 1.2 (k): placed to a fifth of a pixel, read to 1.8 mm)."""
-    grid = cfg.image_size // int(np.prod(cfg.conv_strides))
-    channels = torch.tensor([KEYPOINT_CHANNELS[b] for b in TASKS[c.task].keypoint_bodies])
     total, count = torch.zeros(()), 0.0
-    for name, (xy, seen) in c.keypoints.items():
-        want = torch.from_numpy(to_grid(xy[idx], grid))
-        err = (keypoints[name][:, channels] - want) * (cfg.image_size / 2)
-        mask = torch.from_numpy(seen[idx]).float()
+    for err, seen in keypoint_offsets(keypoints, c, idx, cfg).values():
+        mask = seen.float()
         total = total + ((err ** 2).sum(-1) * mask).sum()
         count += float(mask.sum())
     return total / max(count, 1.0)
