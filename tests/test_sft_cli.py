@@ -28,11 +28,14 @@ def test_sft_then_eval_on_the_debug_preset(tmp_path):
     assert len(meta["sha256"]) == 64
     assert (run_dir / "policy" / "actor.safetensors").exists()
 
-    # A second task reuses the pretrained encoder instead of training another.
+    # A second task reuses the pretrained encoder instead of training another; --seed is the SFT's own seed.
     r = run("sft", "--task", "pick-banana", "--preset", "debug", "--demos", "1", "--run-dir",
-            str(tmp_path / "sft" / "pick-banana"), "--encoder", str(tmp_path / "encoder"), "--trials", "1", "--quiet")
+            str(tmp_path / "sft" / "pick-banana"), "--encoder", str(tmp_path / "encoder"), "--trials", "1", "--quiet",
+            "--seed", "3")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "reusing the pretrained encoder" in r.stdout
+    assert summary["sft"]["seed"] == 0
+    assert json.loads((tmp_path / "sft" / "pick-banana" / "sft.json").read_text())["sft"]["seed"] == 3
 
     r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "stack-blocks", "--trials", "1", "--quiet")
     assert r.returncode == 0, r.stderr[-2000:]

@@ -66,3 +66,11 @@ def test_set_overrides_reach_the_config_and_round_trip_through_json():
     assert cfg.learner.critic == train_preset("debug").learner.critic
     back = config_from_dict(TrainConfig, json.loads(json.dumps(dataclasses.asdict(cfg))))
     assert back == cfg
+
+
+def test_the_vision_train_preset_is_the_state_learner_on_the_cameras():
+    # Issue 13's comparison of cameras against privileged state changes the features and nothing else.
+    vision, state = train_preset("vision"), train_preset("state")
+    assert vision.start_preset().policy == preset("default").policy
+    assert vision.start_preset().policy.encoder != state.start_preset().policy.encoder
+    assert vision.replace(policy_preset="state") == state

@@ -77,6 +77,8 @@ def _sft(args) -> None:
         if args.steps <= 0:
             raise ValueError(f"--steps must be a positive number of SFT steps, got {args.steps}")
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, steps=args.steps))
+    if args.seed is not None:  # the actor's initialisation and batch order; the demos keep their own reset seeds
+        chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, seed=args.seed))
     ckpt, result = run_sft(args.task, chosen, run_dir, demos=args.demos, encoder_dir=args.encoder,
                            demo_dir=args.demo_dir, noise=args.noise, clean_labels=args.clean_labels,
                            trials=args.trials, progress=not args.quiet)
@@ -169,6 +171,8 @@ def add_policy_commands(sub) -> None:
                    help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
     s.add_argument("--steps", type=int, default=None, help="SFT gradient steps (default: the preset's)")
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
+    s.add_argument("--seed", type=int, default=None, help="SFT seed: the actor's initialisation and batch order "
+                   "(default: the preset's, 0); the demos keep reset seeds 0, 1, ...")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=_sft)
 

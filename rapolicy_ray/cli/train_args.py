@@ -64,7 +64,7 @@ def run_dir_name(cfg) -> str:
 
 def add_train_arguments(t) -> None:
     t.add_argument("--task", default=None, help="the task to train on (required unless --resume)")
-    t.add_argument("--preset", default="default", help="train preset: debug, state or default")
+    t.add_argument("--preset", default="default", help="train preset: debug, state, state-rel, vision or default")
     t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
                    "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
     t.add_argument("--operator", default=None, help="simulated operator: perfect (the preset's), person or poor "

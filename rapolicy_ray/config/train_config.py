@@ -209,6 +209,9 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
 }
 # The state preset's learner on the goal-relative state features (policy preset "state-rel", RESULTS §16).
 TRAIN_PRESETS["state-rel"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="state-rel")
+# The state preset's learner on the cameras (policy preset "default": the shipped frozen encoder): the comparison
+# of vision against privileged state changes the features and nothing else (issue 13, RESULTS §20).
+TRAIN_PRESETS["vision"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="default")
 
 
 def train_preset(name: str) -> TrainConfig:
