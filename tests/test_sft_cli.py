@@ -31,11 +31,14 @@ def test_sft_then_eval_on_the_debug_preset(tmp_path):
     # A second task reuses the pretrained encoder instead of training another; --seed is the SFT's own seed.
     r = run("sft", "--task", "pick-banana", "--preset", "debug", "--demos", "1", "--run-dir",
             str(tmp_path / "sft" / "pick-banana"), "--encoder", str(tmp_path / "encoder"), "--trials", "1", "--quiet",
-            "--seed", "3")
+            "--seed", "3", "--set", "policy.actor.hidden=48", "--set", "sft.steps=40")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "reusing the pretrained encoder" in r.stdout
     assert summary["sft"]["seed"] == 0
-    assert json.loads((tmp_path / "sft" / "pick-banana" / "sft.json").read_text())["sft"]["seed"] == 3
+    banana = json.loads((tmp_path / "sft" / "pick-banana" / "sft.json").read_text())
+    assert banana["sft"]["seed"] == 3 and banana["sft"]["steps"] == 40
+    saved = json.loads((tmp_path / "sft" / "pick-banana" / "policy" / "config.json").read_text())
+    assert saved["policy"]["actor"]["hidden"] == 48
 
     r = run("eval", "--checkpoint", str(run_dir / "policy"), "--task", "stack-blocks", "--trials", "1", "--quiet")
     assert r.returncode == 0, r.stderr[-2000:]
@@ -54,5 +57,8 @@ def test_sft_then_eval_on_the_debug_preset(tmp_path):
 def test_bad_preset_and_missing_checkpoint_are_one_line(tmp_path):
     r = run("sft", "--task", "stack-blocks", "--preset", "debugg", "--run-dir", str(tmp_path))
     assert r.returncode == 2 and "Did you mean 'debug'" in r.stderr and "Traceback" not in r.stderr
+    r = run("sft", "--task", "stack-blocks", "--preset", "debug", "--set", "policy.actor.hiden=8", "--run-dir",
+            str(tmp_path))
+    assert r.returncode == 2 and "Did you mean 'hidden'" in r.stderr and "Traceback" not in r.stderr
     r = run("eval", "--checkpoint", str(tmp_path / "nothing"), "--task", "stack-blocks")
     assert r.returncode == 2 and "config.json is missing" in r.stderr

@@ -5,11 +5,12 @@
     python benchmarks/learning/paced.py --render-only
 
 Every run is on the paced robot clock (SPEC §8, 2 robot seconds per update
-group unless its line says otherwise), 30 robot minutes, state preset, the
-shared 10-demo SFT start of its task (runs/sft-state/<task>/policy, made by
-`rapolicy sft --preset state` if absent), 50 unseen evaluation trials. The job
-file (paced_jobs.txt) fixes the cells and seeds before any result is seen; a
-cell's name minus its "-sN" suffix is its row in the table.
+group unless its line says otherwise), 30 robot minutes, the experiment's preset
+(state, unless a line names another), the shared 10-demo SFT start of its task
+(e.g. runs/sft-state/<task>/policy, made by `rapolicy sft --preset state` if
+absent), 50 unseen evaluation trials. The job file (paced_jobs.txt, ...) fixes
+the cells and seeds before any result is seen; a cell's name minus its "-sN"
+suffix is its row in the table.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ class Experiment:
     panels_by_task: bool = False
     #: The online budget of every cell, in robot minutes on the paced clock (SPEC §8).
     robot_minutes: int = 30
+    #: (SFT directory, policy preset) of further starts, made by the preset's recipe, that lines name with their own
+    #: ``--sft-checkpoint`` (a job file comparing two presets).
+    more_starts: tuple[tuple[str, str], ...] = ()
 
     @property
     def begin(self) -> str:
@@ -86,6 +90,12 @@ EXPERIMENTS = {
     "table2": Experiment("table2", "table2_jobs.txt", "runs/i16", "runs/sft-t2", ("five-rapolicy-person-s0",),
                          sft_preset="state-rel", robot_minutes=120,
                          sft_args=(("five-task", ("--demos", "30", "--steps", "6000", "--trials", "10")),)),
+    # Issue 13: vision RAPolicy (the `vision` train preset, the shipped encoder) against the state preset, each line
+    # naming its preset and its start (session 19's, RESULTS §2.1: seed 0 of the 10-demo SFT, 20 trials).
+    "vision": Experiment("vision", "vision_jobs.txt", "runs/s20", "runs/s19/default-sft",
+                         ("vision-plug-s0", "vision-banana-s0"), sft_preset="default",
+                         sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20"))),
+                         more_starts=(("runs/s19/state-sft", "state"),)),
 }
 
 
@@ -99,11 +109,12 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
 
 
 def run_missing(exp: Experiment) -> None:
-    for task in sorted({t for _, t, _ in jobs(exp)}):
-        if not (ROOT / exp.sft / task / "policy").exists():
-            extra = dict(exp.sft_args).get(task, ("--trials", "50"))
-            subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", exp.sft_preset,
-                            "--run-dir", f"{exp.sft}/{task}", "--quiet", *extra], cwd=ROOT, check=True)
+    for sft, sft_preset in ((exp.sft, exp.sft_preset), *exp.more_starts):
+        for task in sorted({t for _, t, _ in jobs(exp)}):
+            if not (ROOT / sft / task / "policy").exists():
+                extra = dict(exp.sft_args).get(task, ("--trials", "50"))
+                subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", sft_preset,
+                                "--run-dir", f"{sft}/{task}", "--quiet", *extra], cwd=ROOT, check=True)
     subprocess.run(["bash", str(HERE / "queue.sh"), str(HERE / exp.jobs)], cwd=ROOT, check=True,
                    env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft, "ROBOT_MIN": str(exp.robot_minutes),
                         "WALL_MIN": str(max(90, 3 * exp.robot_minutes))})

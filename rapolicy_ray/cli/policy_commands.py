@@ -68,6 +68,7 @@ def _pretrain(args) -> None:
 
 
 def _sft(args) -> None:
+    from ..config.overrides import apply_overrides
     from ..policy.config import preset
     from ..workflows.workflow import run_sft
 
@@ -79,6 +80,7 @@ def _sft(args) -> None:
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, steps=args.steps))
     if args.seed is not None:  # the actor's initialisation and batch order; the demos keep their own reset seeds
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, seed=args.seed))
+    chosen = apply_overrides(chosen, args.set)  # the preset's fields, as `train --set` edits a TrainConfig's
     ckpt, result = run_sft(args.task, chosen, run_dir, demos=args.demos, encoder_dir=args.encoder,
                            demo_dir=args.demo_dir, noise=args.noise, clean_labels=args.clean_labels,
                            trials=args.trials, progress=not args.quiet)
@@ -173,6 +175,8 @@ def add_policy_commands(sub) -> None:
     s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
     s.add_argument("--seed", type=int, default=None, help="SFT seed: the actor's initialisation and batch order "
                    "(default: the preset's, 0); the demos keep reset seeds 0, 1, ...")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field of the preset, e.g. --set policy.actor.hidden=256 --set sft.lr=1e-3")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=_sft)
 
