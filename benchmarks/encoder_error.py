@@ -38,9 +38,12 @@ def probe_corpus(task: str, episodes: int, seed: int, image_size: int, task_inde
     return gather_corpus(task, replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed), image_size, task_index)
 
 
-def plug(t):   # charger pose (0:6), socket xy (6:8), socket yaw
+def plug(t):   # charger pose (0:6), socket xy (6:8), socket yaw (sin, cos: 8:10)
+    charger, socket = np.arctan2(t[:, 3], t[:, 4]), np.arctan2(t[:, 8], t[:, 9])
+    # The prong and the hole are both symmetric under a half turn: what the insertion needs is the heading mod 180.
     return {"charger position": t[:, 0:3], "charger to socket (xy)": t[:, 0:2] - t[:, 6:8],
-            "charger yaw (deg)": np.arctan2(t[:, 3], t[:, 4])}
+            "charger yaw (deg)": charger, "socket yaw (deg, mod 180)": socket,
+            "charger heading against the socket (deg, mod 180)": charger - socket}
 
 
 def banana(t):  # banana pose (0:6), basket position (6:9)
@@ -149,6 +152,7 @@ def main() -> None:
     ap.add_argument("--no-proprio", action="store_true", help="the probe reads the features alone")
     ap.add_argument("--probe", default="ridge", choices=("ridge", "mlp", "keypoints"),
                     help="linear (ridge), a two-layer MLP, or a ridge with the keypoint channels' quadratic terms")
+    ap.add_argument("--task", action="append", choices=sorted(QUANTITIES), help="only these tasks (default: all)")
     args = ap.parse_args()
     encoder = load_pretrained_encoder(args.encoder)
     size = encoder.config.image_size
@@ -159,6 +163,8 @@ def main() -> None:
     print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
           "| --- | --- | --- | --- | --- |")
     for i, task in enumerate(QUANTITIES):
+        if args.task and task not in args.task:
+            continue
         train = probe_corpus(task, args.train_episodes, TRAIN_SEED, size, i)
         test = probe_corpus(task, args.test_episodes, TEST_SEED, size, i)
         x_train, x_test = features(encoder, train, not args.no_proprio), features(encoder, test, not args.no_proprio)

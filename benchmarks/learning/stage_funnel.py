@@ -1,4 +1,4 @@
-"""Where stack-blocks and wipe-whiteboard policies fail: the stages each episode reaches (RESULTS §17).
+"""Where policies fail: the stages each episode reaches (stack-blocks and wipe-whiteboard RESULTS §17, plug-charger §20).
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
 
@@ -6,7 +6,8 @@ Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noi
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
 if the stage held at any step. Prints one row per policy and, for stack-blocks, how close the yellow block
 came to a stack (the smallest centre distance and yaw error while it hung one block height above the green
-one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp.
+one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp; for
+plug-charger, how far the prong was from the hole's axis, and turned from its heading, near the rim.
 ``expert`` runs the scripted expert. The PNG draws the funnel.
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from rapolicy_ray.envs import make_env
 from rapolicy_ray.envs.chunking import execute_chunk, play_episode
 from rapolicy_ray.envs.sim import wrap_angle
+from rapolicy_ray.envs.tasks.plug import SEAT_ANGLE, SEAT_XY
 from rapolicy_ray.envs.tasks.stack import BLOCK
 from rapolicy_ray.experts import make_expert
 from rapolicy_ray.policy.policy import Policy, evaluation_latent
@@ -58,7 +60,21 @@ def wipe_probe(sim, task) -> dict:
             "near": {**hand_to(sim, "eraser", math.pi), "marks left (share)": 1.0 - f}}
 
 
-PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe}
+def plug_probe(sim, task) -> dict:
+    """Stages of plug-charger at this step: the prong over the socket, at the rim within the seat's 4 mm, square
+    to it (the seat's 10 deg), 1 cm into the hole (depth: of the prong's tip below the rim; plug.alignment)."""
+    depth, xy, heading, tilt = task.alignment(sim)
+    rim = depth >= -0.005
+    square = heading < SEAT_ANGLE and tilt < SEAT_ANGLE
+    near_rim = depth >= -0.01
+    return {"stages": {"over the socket (2 cm)": depth >= -0.02 and xy < 0.02, "at the rim (4 mm)": rim and xy < SEAT_XY,
+                       "at the rim and square": rim and xy < SEAT_XY and square,
+                       "1 cm in": depth >= 0.01 and xy < SEAT_XY},
+            "near": {"prong off the hole's axis, within 1 cm of the rim (mm)": xy * 1000 if near_rim else math.inf,
+                     "heading error within 1 cm of the rim (deg)": math.degrees(heading) if near_rim else math.inf}}
+
+
+PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-charger": plug_probe}
 
 
 class Tracker:
