@@ -1,4 +1,4 @@
-"""Where policies fail: the stages each episode reaches (stack-blocks and wipe-whiteboard RESULTS §17, plug-charger §20).
+"""Where policies fail: the stages each episode reaches (RESULTS §17, §20).
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
 
@@ -20,6 +20,7 @@ import numpy as np
 from rapolicy_ray.envs import make_env
 from rapolicy_ray.envs.chunking import execute_chunk, play_episode
 from rapolicy_ray.envs.sim import wrap_angle
+from rapolicy_ray.envs.tasks.banana import RADIUS as BANANA_RADIUS
 from rapolicy_ray.envs.tasks.plug import SEAT_ANGLE, SEAT_XY
 from rapolicy_ray.envs.tasks.stack import BLOCK
 from rapolicy_ray.experts import make_expert
@@ -74,7 +75,17 @@ def plug_probe(sim, task) -> dict:
                      "heading error within 1 cm of the rim (deg)": math.degrees(heading) if near_rim else math.inf}}
 
 
-PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-charger": plug_probe}
+def banana_probe(sim, task) -> dict:
+    """Stages of pick-banana at this step: grasped, lifted 3 cm, held within 3 cm of the basket (xy)."""
+    b, held = sim.pos("banana"), sim.grasped("banana")
+    to_basket = float(np.linalg.norm(b[:2] - sim.pos("basket")[:2]))
+    return {"stages": {"grasped": held, "lifted (3 cm)": held and b[2] > 0.03 + BANANA_RADIUS,
+                       "held over the basket (3 cm)": held and to_basket < 0.03},
+            "near": {**hand_to(sim, "banana", math.pi), "banana to basket (mm)": to_basket * 1000}}
+
+
+PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-charger": plug_probe,
+          "pick-banana": banana_probe}
 
 
 class Tracker:
