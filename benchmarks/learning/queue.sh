@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Paced learning runs (SPEC §8), at most PARALLEL (2) `rapolicy train` processes on the machine at once
 # (runs started elsewhere count). Each line of the job file:  NAME TASK SEED ARGS...  (ARGS go to
-# `rapolicy train`). Each run has its own MLflow sqlite store (ROOT/NAME/mlflow.db): concurrent first
+# `rapolicy train`; a line's own --preset or --sft-checkpoint replaces the state preset and SFT/TASK: argparse keeps
+# the last). Each run has its own MLflow sqlite store (ROOT/NAME/mlflow.db): concurrent first
 # writers of one sqlite file race on MLflow's schema migration. A finished run (summary.json) is skipped.
 # The store's path is resolved (realpath): run from a frozen worktree whose runs/ links here, the summaries still
 # name the real store after the worktree is gone.
@@ -9,7 +10,6 @@ set -u
 JOBS=${1:?job file}; ROOT=${ROOT:-runs/i11}; ROBOT_MIN=${ROBOT_MIN:-30}; PARALLEL=${PARALLEL:-2}
 WALL_MIN=${WALL_MIN:-90}  # the wall-clock ceiling of a run (a slow machine may need more for ROBOT_MIN)
 SFT=${SFT:-runs/sft-state}  # the SFT starts: SFT/TASK/policy
-PRESET=${PRESET:-state}  # the train preset (vision: the state preset's learner on the cameras)
 mkdir -p "$ROOT"
 skip() {  # finished (summary.json), or a live `rapolicy train` on its run directory (another queue runs it)
   [ -f "$ROOT/$1/run/summary.json" ] && { echo "skip $1 (finished)"; return 0; }
@@ -22,7 +22,7 @@ run() {
   start=(--sft-checkpoint "$SFT/$task/policy")
   # hil-serl trains its own policy from scratch (the same demos, recorded in its run directory): no SFT start.
   case " $* " in *" --variant hil-serl "*) start=() ;; esac
-  MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset "$PRESET" --seed "$seed" --robot-minutes "$ROBOT_MIN" \
+  MUJOCO_GL=egl .venv/bin/rapolicy train --task "$task" --preset state --seed "$seed" --robot-minutes "$ROBOT_MIN" \
     --budget-minutes "$WALL_MIN" "${start[@]}" --run-dir "$ROOT/$name/run" \
     --mlflow-uri "sqlite:///$(realpath "$ROOT")/$name/mlflow.db" --experiment i11 --quiet "$@" > "$ROOT/$name/log.txt" 2>&1
   echo "done $name: $(grep -o '[0-9]*/50' "$ROOT/$name/log.txt" | tail -1)"
