@@ -11,8 +11,13 @@ to the gripper), of the object relative to its goal (xy), and of its heading.
 the task's keypoint channels (both cameras) and the proprio to the ridge's inputs: the scene camera's pixels map to
 the table through a perspective, which a linear probe cannot undo and the policy's MLP can.
 
+``--readout POLICY_DIR`` scores instead the frozen state read-out a policy checkpoint carries
+(``PolicyConfig.state_readout``, fitted on seeds 400,000+ when its SFT ran) on the same held-out frames, for its
+task: ENCODER_DIR is then ignored (the checkpoint holds its encoder).
+
     python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15] [--no-proprio]
         [--probe ridge|mlp|keypoints]
+    python benchmarks/encoder_error.py - --readout runs/.../policy
 """
 from __future__ import annotations
 
@@ -25,6 +30,8 @@ import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM, TASKS
 from rapolicy_ray.policy.config import PretrainConfig
+from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.policy.readout import ReadoutEncoder
 from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
@@ -153,15 +160,17 @@ def main() -> None:
     ap.add_argument("--probe", default="ridge", choices=("ridge", "mlp", "keypoints"),
                     help="linear (ridge), a two-layer MLP, or a ridge with the keypoint channels' quadratic terms")
     ap.add_argument("--task", action="append", choices=sorted(QUANTITIES), help="only these tasks (default: all)")
+    ap.add_argument("--readout", metavar="POLICY_DIR", help="score this checkpoint's frozen state read-out instead")
     args = ap.parse_args()
+    if args.readout:
+        return score_readout(args.readout, args.test_episodes)
     encoder = load_pretrained_encoder(args.encoder)
     size = encoder.config.image_size
     reads = "features" if args.no_proprio else "features + proprio"
     kind = {"ridge": "linear probe", "mlp": "MLP probe", "keypoints": "ridge probe with keypoint quadratic terms"}[args.probe]
     print(f"encoder {args.encoder}: {kind} ({reads}) fitted on {args.train_episodes} episodes per task, "
           f"scored on {args.test_episodes} others (held-out seeds)")
-    print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
-          "| --- | --- | --- | --- | --- |")
+    print_header()
     for i, task in enumerate(QUANTITIES):
         if args.task and task not in args.task:
             continue
@@ -171,10 +180,33 @@ def main() -> None:
         if args.probe == "keypoints":
             x_train, x_test = with_keypoint_terms(encoder, task, x_train), with_keypoint_terms(encoder, task, x_test)
         predict = (mlp_probe if args.probe == "mlp" else ridge)(x_train, train.targets)
-        for name, (med, p90, near, n) in errors(task, predict(x_test), test.targets).items():
-            unit = "deg" if "(deg" in name else "mm"
-            near_text = f"{near:.1f} {unit} ({n})" if near is not None else ""
-            print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} | {near_text} |", flush=True)
+        print_rows(task, predict(x_test), test.targets)
+
+
+def print_header() -> None:
+    print(f"| task | quantity | median | 90th percentile | median within {NEAR_MM:.0f} mm of the goal (frames) |\n"
+          "| --- | --- | --- | --- | --- |")
+
+
+def print_rows(task: str, pred: np.ndarray, true: np.ndarray) -> None:
+    for name, (med, p90, near, n) in errors(task, pred, true).items():
+        unit = "deg" if "(deg" in name else "mm"
+        near_text = f"{near:.1f} {unit} ({n})" if near is not None else ""
+        print(f"| {task} | {name} | {med:.1f} {unit} | {p90:.1f} {unit} | {near_text} |", flush=True)
+
+
+def score_readout(policy_dir: str, test_episodes: int) -> None:
+    """The held-out error of a checkpoint's state read-out (the same test frames as the probes)."""
+    policy = Policy.load(policy_dir)
+    if not isinstance(policy.encoder, ReadoutEncoder):
+        raise SystemExit(f"{policy_dir} carries no state read-out (PolicyConfig.state_readout is None)")
+    task, base = policy.task, policy.encoder.base
+    test = probe_corpus(task, test_episodes, TEST_SEED, base.config.image_size, list(QUANTITIES).index(task))
+    proprio = test.targets[:, -PROPRIO_DIM:]
+    pred = policy.encoder.readout.state(features(base, test, proprio=False), proprio)
+    print(f"{policy_dir}: its state read-out, scored on {test_episodes} held-out episodes of {task}")
+    print_header()
+    print_rows(task, pred, test.targets)
 
 
 if __name__ == "__main__":

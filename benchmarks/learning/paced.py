@@ -69,6 +69,10 @@ class Experiment:
         return ROOT / "docs" / "images" / "results" / self.name
 
 
+#: The state read-out of RESULTS §21 on the `default` preset's SFT (`rapolicy sft --set ...`).
+READOUT_SETS = ("--set", "policy.state_readout=0.005", "--set", "policy.readout_keypoint_terms=true",
+                "--set", "policy.readout_episodes=150")
+
 EXPERIMENTS = {
     "paced": Experiment("paced", "paced_jobs.txt", "runs/i11", "runs/sft-state",
                         ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plug-rapolicy-sigma02-s0",
@@ -96,6 +100,10 @@ EXPERIMENTS = {
                          ("vision-plug-s0", "vision-banana-s0"), sft_preset="default",
                          sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20"))),
                          more_starts=(("runs/s19/state-sft", "state"),)),
+    # Issue 13, session 21: the same vision cells from the SFT starts with the frozen state read-out (RESULTS §21).
+    "readout": Experiment("readout", "vision_readout_jobs.txt", "runs/s21", "runs/s21/vision-readout-kp-s0",
+                          ("readout-plug-s0", "readout-banana-s0"), sft_preset="default",
+                          sft_args=tuple((t, ("--trials", "20", *READOUT_SETS)) for t in ("plug-charger", "pick-banana"))),
 }
 
 

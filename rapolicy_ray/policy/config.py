@@ -148,6 +148,13 @@ class SFTConfig:
     weight_decay: float = 1e-4
     #: Seed of batch sampling, the flow noise and the initialisation.
     seed: int = 0
+    #: Gaussian noise added to each sampled demo's features (not its proprio), in units of each feature's std over
+    #: the demos: a ridge on what the actor may read from few demos (docs/RESULTS.md section 21). 0: off.
+    feature_noise: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.feature_noise < 0:
+            raise ValueError(f"SFTConfig.feature_noise must be >= 0 (0: off), got {self.feature_noise}")
 
 
 @dataclass(frozen=True)
@@ -198,6 +205,18 @@ class PolicyConfig:
     actor: ActorConfig = field(default_factory=ActorConfig)
     #: The critic an "expo" actor selects its chunks with (the learner's, copied in after each update); else None.
     selector: CriticConfig | None = None
+    #: Vision only: append a frozen ridge read-out of the task's state from [features, proprio] and its
+    #: goal-relative geometry at this scale (m; ``policy/readout.py``, docs/RESULTS.md section 21); None: none.
+    state_readout: float | None = None
+    #: Expert episodes the state read-out is fitted on (``workflows/readout.py``).
+    readout_episodes: int = 30
+    #: The read-out also reads the squares and products of the task's keypoint channels and the proprio.
+    readout_keypoint_terms: bool = False
+
+    def __post_init__(self) -> None:
+        if self.state_readout is not None and (self.encoder.kind != "vision" or not self.state_readout > 0):
+            raise ValueError(f"PolicyConfig.state_readout {self.state_readout} needs the vision encoder and a scale "
+                             "above 0 (metres, e.g. 0.005); the state encoder reads the state itself")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -206,7 +225,8 @@ class PolicyConfig:
     def from_dict(cls, d: dict) -> "PolicyConfig":
         selector = d.get("selector")
         return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})),
-                   selector=None if selector is None else _build(CriticConfig, selector))
+                   selector=None if selector is None else _build(CriticConfig, selector),
+                   **{k: d[k] for k in ("state_readout", "readout_episodes", "readout_keypoint_terms") if k in d})
 
 
 def encoder_config(values: dict) -> EncoderConfig:

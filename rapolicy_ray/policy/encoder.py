@@ -118,8 +118,9 @@ class VisionLanguageEncoder(nn.Module):
             return self(wrist, scene, idx).numpy()
 
     def encode_arrays(self, wrist: np.ndarray, scene: np.ndarray, instructions: list[str],
-                      batch: int = 256) -> np.ndarray:
-        """Frames (N, S, S, 3) uint8 -> (N, feature_dim), in batches (demo and corpus encoding)."""
+                      proprio: np.ndarray | None = None, batch: int = 256) -> np.ndarray:
+        """Frames (N, S, S, 3) uint8 -> (N, feature_dim), in batches (demo and corpus encoding); the proprio is
+        not read (a ``ReadoutEncoder`` reads it)."""
         self._check_size(torch.as_tensor(np.array(wrist[:1])))
         idx = self.prompts.index(list(instructions))
         out = []

@@ -24,6 +24,7 @@ from .gaussian import GaussianActor
 from .config import PolicyConfig
 from .encoder import StateEncoder, VisionLanguageEncoder, freeze
 from .language import PromptBank
+from .readout import ReadoutEncoder, StateReadout
 
 FORMAT = "rapolicy-policy"
 FORMAT_VERSION = 1
@@ -86,6 +87,8 @@ class Policy:
         if encoder is None:
             encoder = (StateEncoder(state_dim, task, config.encoder.relative_scale) if config.encoder.kind == "state"
                        else VisionLanguageEncoder(config.encoder))
+        if config.state_readout is not None and not isinstance(encoder, ReadoutEncoder):
+            encoder = with_readout(encoder, task, state_dim, config.state_readout)  # unfitted: zeros until fit
         dims = (encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM, config.actor)
         if config.actor.kind == "expo":
             if config.selector is None:
@@ -133,7 +136,7 @@ class Policy:
         meta = {"format": FORMAT, "version": FORMAT_VERSION, "task": self.task, "chunk_len": self.chunk_len,
                 "action_dim": self.action_dim, "proprio_dim": PROPRIO_DIM, "state_dim": self.state_dim,
                 "policy": self.config.to_dict()}
-        if isinstance(self.encoder, VisionLanguageEncoder):
+        if self.config.encoder.kind == "vision":
             meta["prompts"] = save_encoder(self.encoder, d / "encoder.safetensors")
         (d / "config.json").write_text(json.dumps(meta, indent=2))
         return d
@@ -151,10 +154,17 @@ class Policy:
         config = PolicyConfig.from_dict(meta["policy"])
         encoder = None
         if config.encoder.kind == "vision":
-            encoder = load_encoder(d / "encoder.safetensors", config, meta["prompts"])
+            encoder = load_encoder(d / "encoder.safetensors", config, meta["prompts"], meta["task"], meta["state_dim"])
         policy = cls.build(meta["task"], meta["chunk_len"], config, encoder=encoder, state_dim=meta["state_dim"])
         load_checked(policy.actor, d / "actor.safetensors")
         return policy
+
+
+def with_readout(encoder, task: str, state_dim: int, scale: float, columns: tuple[int, ...] = ()) -> ReadoutEncoder:
+    """``encoder`` with an (unfitted) ``StateReadout`` of ``task``'s state appended."""
+    if not state_dim:
+        raise ValueError(f"a state read-out needs the task's state size; got state_dim={state_dim} for {task!r}")
+    return ReadoutEncoder(encoder, StateReadout(encoder.feature_dim, state_dim, task, scale, columns))
 
 
 def read_json(path: Path, what: str) -> dict:
@@ -179,11 +189,15 @@ def read_tensors(path) -> dict[str, torch.Tensor]:
         raise ValueError(f"{path} is not a readable safetensors file ({e})") from None
 
 
-def load_encoder(path, config: PolicyConfig, prompts: list[str]) -> VisionLanguageEncoder:
+def load_encoder(path, config: PolicyConfig, prompts: list[str], task: str = "", state_dim: int = 0):
+    """The frozen encoder of a checkpoint (with its state read-out where the config has one)."""
     tensors = read_tensors(path)
     bank = PromptBank.from_state(prompts, {k.split(".", 1)[1]: v for k, v in tensors.items()
                                            if k.startswith("prompt_bank.")})
     encoder = VisionLanguageEncoder(config.encoder, bank)
+    if config.state_readout is not None:
+        columns = tensors.get("net.readout.columns", torch.zeros(0, dtype=torch.long))
+        encoder = with_readout(encoder, task, state_dim, config.state_readout, tuple(columns.tolist()))
     check_and_load(encoder, {k[4:]: v for k, v in tensors.items() if k.startswith("net.")}, path)
     return encoder
 
