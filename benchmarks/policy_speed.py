@@ -19,6 +19,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from rapolicy_ray.envs import TASKS  # noqa: E402
 from rapolicy_ray.policy.config import preset  # noqa: E402
 from rapolicy_ray.policy.encoder import VisionLanguageEncoder, freeze  # noqa: E402
 from rapolicy_ray.policy.language import PromptBank, token_embeddings  # noqa: E402
@@ -44,7 +45,7 @@ def main() -> None:
     cfg = preset(args.preset).policy
     prompt = "plug the charger into the socket"
     enc = freeze(VisionLanguageEncoder(cfg.encoder, PromptBank(token_embeddings([prompt]))))
-    policy = Policy.build("plug-charger", 5, cfg, encoder=enc)
+    policy = Policy.build("plug-charger", 5, cfg, encoder=enc, state_dim=TASKS["plug-charger"].state_dim)
     s = cfg.encoder.image_size
     rng = np.random.default_rng(0)
     obs = {"wrist_rgb": rng.integers(0, 255, (s, s, 3), dtype=np.uint8),
@@ -57,6 +58,9 @@ def main() -> None:
     print(f"torch threads {args.threads}, preset {args.preset}: encoder {sum(p.numel() for p in enc.parameters()):,} "
           f"params, actor {sum(p.numel() for p in policy.actor.parameters()):,} params")
     print(f"encoder, both {s}px cameras + instruction: {enc_ms:6.2f} ms")
+    if policy.encoder is not enc:  # the state read-out (RESULTS §21) on top: a ridge of the features
+        base_ms = timed(lambda: enc.encode([obs]), args.repeats)
+        print(f"  of which the state read-out: {enc_ms - base_ms:6.2f} ms (the CNNs alone {base_ms:6.2f} ms)")
     one = None
     for k in (1, 2, 3, 10):
         ms = timed(lambda: policy.sample(feats, prop, z, steps=k), args.repeats)

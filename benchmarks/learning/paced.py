@@ -69,10 +69,6 @@ class Experiment:
         return ROOT / "docs" / "images" / "results" / self.name
 
 
-#: The state read-out of RESULTS §21 on the `default` preset's SFT (`rapolicy sft --set ...`).
-READOUT_SETS = ("--set", "policy.state_readout=0.005", "--set", "policy.readout_keypoint_terms=true",
-                "--set", "policy.readout_episodes=150")
-
 EXPERIMENTS = {
     "paced": Experiment("paced", "paced_jobs.txt", "runs/i11", "runs/sft-state",
                         ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plug-rapolicy-sigma02-s0",
@@ -98,12 +94,15 @@ EXPERIMENTS = {
     # naming its preset and its start (session 19's, RESULTS §2.1: seed 0 of the 10-demo SFT, 20 trials).
     "vision": Experiment("vision", "vision_jobs.txt", "runs/s20", "runs/s19/default-sft",
                          ("vision-plug-s0", "vision-banana-s0"), sft_preset="default",
-                         sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20"))),
+                         # Without the state read-out the `default` preset has carried since session 21.
+                         sft_args=tuple((t, ("--trials", "20", "--set", "policy.state_readout=none"))
+                                        for t in ("plug-charger", "pick-banana")),
                          more_starts=(("runs/s19/state-sft", "state"),)),
-    # Issue 13, session 21: the same vision cells from the SFT starts with the frozen state read-out (RESULTS §21).
+    # Issue 13, session 21: the same vision cells from the SFT starts with the frozen state read-out (RESULTS §21;
+    # the `default` preset's since then: `rapolicy sft --preset default` makes them).
     "readout": Experiment("readout", "vision_readout_jobs.txt", "runs/s21", "runs/s21/vision-readout-kp-s0",
                           ("readout-plug-s0", "readout-banana-s0"), sft_preset="default",
-                          sft_args=tuple((t, ("--trials", "20", *READOUT_SETS)) for t in ("plug-charger", "pick-banana"))),
+                          sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),
 }
 
 

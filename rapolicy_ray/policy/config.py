@@ -287,7 +287,10 @@ PRESETS: dict[str, Preset] = {
     # The state preset with the goal-relative geometry a wrist camera gives (policy/state_features.py), at 5 mm.
     "state-rel": dataclasses.replace(_STATE, policy=dataclasses.replace(
         _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005))),
-    "default": Preset(PolicyConfig(), SFTConfig(), PretrainConfig()),
+    # The shipped encoder, its features ending with the frozen state read-out (keypoint terms, 150 expert episodes):
+    # the 10-demo plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (RESULTS §21).
+    "default": Preset(PolicyConfig(state_readout=0.005, readout_episodes=150, readout_keypoint_terms=True),
+                      SFTConfig(), PretrainConfig()),
 }
 
 

@@ -33,6 +33,7 @@ class StateReadout(nn.Module):
         q = len(columns) + PROPRIO_DIM if columns else 0
         x_dim = in_dim + PROPRIO_DIM + q * (q + 1) // 2
         self.register_buffer("columns", torch.tensor(columns, dtype=torch.long))
+        self._pairs = np.triu_indices(q)  # the (i <= j) products of the quadratic terms
         self.register_buffer("mean", torch.zeros(x_dim))
         self.register_buffer("std", torch.ones(x_dim))
         self.register_buffer("weight", torch.zeros(x_dim, state_dim))
@@ -40,12 +41,11 @@ class StateReadout(nn.Module):
         self.feature_dim = feature_dim(task, scale, state_dim, PROPRIO_DIM)
 
     def inputs(self, features: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        x = np.c_[features, proprio]
+        x = np.concatenate([features, proprio], axis=1)
         if len(self.columns) == 0:
             return x
-        q = np.c_[features[:, self.columns.numpy()], proprio]
-        rows, other = np.triu_indices(q.shape[1])
-        return np.c_[x, q[:, rows] * q[:, other]]
+        q = np.concatenate([features[:, self.columns.numpy()], proprio], axis=1)
+        return np.concatenate([x, q[:, self._pairs[0]] * q[:, self._pairs[1]]], axis=1)
 
     @torch.no_grad()
     def fit(self, features: np.ndarray, proprio: np.ndarray, state: np.ndarray, ridge: float = 1e-2) -> None:
