@@ -31,7 +31,7 @@ import torch
 from rapolicy_ray.envs import PROPRIO_DIM, TASKS
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.policy import Policy
-from rapolicy_ray.policy.readout import ReadoutEncoder
+from rapolicy_ray.policy.readout import ReadoutEncoder, quadratic_terms, ridge_fit
 from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
@@ -90,16 +90,12 @@ def with_keypoint_terms(encoder, task: str, x: np.ndarray) -> np.ndarray:
         raise ValueError("--probe keypoints needs an encoder whose features carry its keypoint channels "
                          "(EncoderConfig.keypoint_features > 0); use --probe ridge for this one")
     cols = encoder.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
-    q = np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
-    rows, other = np.triu_indices(q.shape[1])
-    return np.c_[x, q[:, rows] * q[:, other]]
+    return np.c_[x, quadratic_terms(np.c_[x[:, cols], x[:, -PROPRIO_DIM:]])]
 
 
 def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
-    """Closed-form ridge on standardised inputs; returns predict(x)."""
-    mu, sd = x.mean(0), x.std(0) + 1e-6
-    xs = np.c_[(x - mu) / sd, np.ones(len(x))]
-    w = np.linalg.solve(xs.T @ xs + lam * len(x) * np.eye(xs.shape[1]), xs.T @ y)
+    """Closed-form ridge on standardised inputs (the state read-out's, ``ridge_fit``); returns predict(x)."""
+    mu, sd, w = ridge_fit(x, y, lam)
     return lambda q: np.c_[(q - mu) / sd, np.ones(len(q))] @ w
 
 

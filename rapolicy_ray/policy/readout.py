@@ -19,6 +19,19 @@ from ..core.spaces import PROPRIO_DIM
 from .state_features import feature_dim, state_features
 
 
+def ridge_fit(x: np.ndarray, y: np.ndarray, ridge: float = 1e-2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closed-form ridge (``ridge`` x rows) of ``y`` on standardised ``x``: (mean, std, weight with the bias last)."""
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    xs = np.c_[(x - mean) / std, np.ones(len(x))]
+    return mean, std, np.linalg.solve(xs.T @ xs + ridge * len(x) * np.eye(xs.shape[1]), xs.T @ y)
+
+
+def quadratic_terms(q: np.ndarray, pairs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """The products q_i q_j (i <= j) of each row of ``q`` (``pairs``: ``np.triu_indices`` of its width, if known)."""
+    rows, other = pairs if pairs is not None else np.triu_indices(q.shape[1])
+    return q[:, rows] * q[:, other]
+
+
 class StateReadout(nn.Module):
     """state_hat = (x - mean) / std @ weight + bias, then the task's state features at ``scale``.
 
@@ -45,15 +58,13 @@ class StateReadout(nn.Module):
         if len(self.columns) == 0:
             return x
         q = np.concatenate([features[:, self.columns.numpy()], proprio], axis=1)
-        return np.concatenate([x, q[:, self._pairs[0]] * q[:, self._pairs[1]]], axis=1)
+        return np.concatenate([x, quadratic_terms(q, self._pairs)], axis=1)
 
     @torch.no_grad()
     def fit(self, features: np.ndarray, proprio: np.ndarray, state: np.ndarray, ridge: float = 1e-2) -> None:
-        """Closed-form ridge (``ridge`` x frames on standardised inputs) of ``state`` from ``inputs``."""
-        x = self.inputs(features, proprio).astype(np.float64)
-        mean, std = x.mean(0), x.std(0) + 1e-6
-        xs = np.c_[(x - mean) / std, np.ones(len(x))]
-        w = np.linalg.solve(xs.T @ xs + ridge * len(x) * np.eye(xs.shape[1]), xs.T @ np.asarray(state, np.float64))
+        """``ridge_fit`` of ``state`` from ``inputs``."""
+        mean, std, w = ridge_fit(self.inputs(features, proprio).astype(np.float64), np.asarray(state, np.float64),
+                                 ridge)
         for name, value in (("mean", mean), ("std", std), ("weight", w[:-1]), ("bias", w[-1])):
             getattr(self, name).copy_(torch.from_numpy(value.astype(np.float32)))
 
@@ -76,7 +87,7 @@ class ReadoutEncoder(nn.Module):
         self.feature_dim = base.feature_dim + readout.feature_dim
 
     def _with_readout(self, features: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        return np.c_[features, self.readout.features(features, proprio)].astype(np.float32)
+        return np.concatenate([features, self.readout.features(features, proprio)], axis=1).astype(np.float32)
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         proprio = np.stack([np.asarray(o["proprio"], np.float32) for o in observations])

@@ -14,14 +14,12 @@ from .pretrain import KEYPOINT_CHANNELS, gather_corpus
 #: Reset seeds of the read-out's expert episodes: apart from the encoder's corpus (100,000+), the held-out probes of
 #: benchmarks/encoder_error.py (200,000+ and 300,000+), the demos (0+) and the evaluation seeds.
 READOUT_SEED = 400_000
-#: Expert episodes (noise cycling 0 / 0.3 / 0.6, every second frame): the linear probe's 30 (RESULTS section 1.1).
-READOUT_EPISODES = 30
 
 
-def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int = READOUT_EPISODES,
-                      keypoint_terms: bool = False, seed: int = READOUT_SEED, log=print) -> dict:
+def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int, keypoint_terms: bool = False,
+                      seed: int = READOUT_SEED, log=print) -> dict:
     """Fit ``encoder.readout`` (replaced by one that reads the task's keypoint terms with ``keypoint_terms``) on
-    ``episodes`` expert episodes of ``task``; returns what it was fitted on and its error on those frames (the
+    ``episodes`` expert episodes of ``task`` (noise cycling 0 / 0.3 / 0.6, every second frame); returns what it was fitted on and its error on those frames (the
     held-out error is benchmarks/encoder_error.py's to measure)."""
     frames = replace(PretrainConfig(), episodes_per_task=episodes, seed=seed, noises=(0.0, 0.3, 0.6),
                      frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
