@@ -13,11 +13,13 @@ the table through a perspective, which a linear probe cannot undo and the policy
 
 ``--readout POLICY_DIR`` scores instead the frozen state read-out a policy checkpoint carries
 (``PolicyConfig.state_readout``, fitted on seeds 400,000+ when its SFT ran) on the same held-out frames, for its
-task: ENCODER_DIR is then ignored (the checkpoint holds its encoder).
+task: ENCODER_DIR is then ignored (the checkpoint holds its encoder). ``--kept-readouts`` scores the read-outs
+ENCODER_DIR keeps beside its weights (``readouts/TASK.safetensors``, what the ``default`` preset's SFT loads).
 
     python benchmarks/encoder_error.py ENCODER_DIR [--train-episodes 30] [--test-episodes 15] [--no-proprio]
         [--probe ridge|mlp|keypoints]
     python benchmarks/encoder_error.py - --readout runs/.../policy
+    python benchmarks/encoder_error.py rapolicy_ray/policy/encoders/default --kept-readouts
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.policy.readout import ReadoutEncoder, quadratic_terms, ridge_fit
 from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
+from rapolicy_ray.workflows.readout import read_readout, readout_path
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
 #: The probes' frames: expert episodes at noise 0 / 0.3 / 0.6, every second frame, fixed here (not the encoder
@@ -157,10 +160,13 @@ def main() -> None:
                     help="linear (ridge), a two-layer MLP, or a ridge with the keypoint channels' quadratic terms")
     ap.add_argument("--task", action="append", choices=sorted(QUANTITIES), help="only these tasks (default: all)")
     ap.add_argument("--readout", metavar="POLICY_DIR", help="score this checkpoint's frozen state read-out instead")
+    ap.add_argument("--kept-readouts", action="store_true", help="score the read-outs ENCODER keeps instead")
     args = ap.parse_args()
     if args.readout:
         return score_readout(args.readout, args.test_episodes)
     encoder = load_pretrained_encoder(args.encoder)
+    if args.kept_readouts:
+        return score_kept_readouts(args.encoder, encoder, args.test_episodes, args.task)
     size = encoder.config.image_size
     reads = "features" if args.no_proprio else "features + proprio"
     kind = {"ridge": "linear probe", "mlp": "MLP probe", "keypoints": "ridge probe with keypoint quadratic terms"}[args.probe]
@@ -203,6 +209,20 @@ def score_readout(policy_dir: str, test_episodes: int) -> None:
     print(f"{policy_dir}: its state read-out, scored on {test_episodes} held-out episodes of {task}")
     print_header()
     print_rows(task, pred, test.targets)
+
+
+def score_kept_readouts(directory: str, encoder, test_episodes: int, tasks) -> None:
+    """The held-out error of each read-out ``directory`` keeps (the same test frames as the probes)."""
+    print_header()
+    for i, task in enumerate(QUANTITIES):
+        path = readout_path(directory, task)
+        if (tasks and task not in tasks) or not path.exists():
+            continue
+        readout, recipe = read_readout(path, encoder, task, 0.005)
+        print(f"<!-- {path}: {recipe} -->")
+        test = probe_corpus(task, test_episodes, TEST_SEED, encoder.config.image_size, i)
+        proprio = test.targets[:, -PROPRIO_DIM:]
+        print_rows(task, readout.state(features(encoder, test, proprio=False), proprio), test.targets)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ import pytest
 from rapolicy_ray.envs import EnvConfig, make_env
 from rapolicy_ray.policy.config import EncoderConfig, encoder_config, preset
 from rapolicy_ray.workflows.pretrain import (SHIPPED_ENCODER, load_pretrained_encoder, sha256, shipped_encoder)
+from rapolicy_ray.workflows.readout import READOUT_TASKS, read_readout, readout_path, readout_recipe
 from rapolicy_ray.workflows.workflow import ensure_encoder
 
 DEFAULT = preset("default")
@@ -32,6 +33,18 @@ def test_the_shipped_encoder_loads_and_is_the_default_presets():
     f = encoder.encode([obs, obs2])
     assert f.shape == (2, encoder.feature_dim) and np.isfinite(f).all()
     assert not np.allclose(f[0], f[1])  # the gripper moved: the features see it
+
+
+def test_the_shipped_readouts_are_the_default_presets_for_this_encoder():
+    # An SFT of the default preset loads them instead of gathering 600 expert episodes: each must be fitted by the
+    # preset's recipe on these very weights, or it would be refitted (slowly) at every SFT.
+    encoder = load_pretrained_encoder(SHIPPED_ENCODER)
+    for task in READOUT_TASKS:
+        path = readout_path(SHIPPED_ENCODER, task)
+        readout, recipe = read_readout(path, encoder, task, 0.005)
+        assert recipe == readout_recipe(encoder, task, DEFAULT.policy), f"{path}: rebuild it with `rapolicy " \
+            f"pretrain-encoder --preset default --out {SHIPPED_ENCODER} --readouts-only`"
+        assert path.stat().st_size < 200_000 and readout.weight.abs().sum() > 0
 
 
 @pytest.fixture

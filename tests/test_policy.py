@@ -172,6 +172,20 @@ def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
     assert "pick-banana" in result.table()
 
 
+def test_evaluation_acts_on_one_torch_thread_and_restores_the_count():
+    policy = Policy.build("pick-banana", 10, preset("debug-state").policy, state_dim=TASKS["pick-banana"].state_dim)
+    seen, act = [], policy.act
+    policy.act = lambda *a, **k: seen.append(torch.get_num_threads()) or act(*a, **k)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        evaluate(policy, "pick-banana", 1, progress=False)
+        assert seen and set(seen) == {1}  # the CNN's sums in one order in every process (RESULTS §22.2)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_sft_feature_noise_blurs_the_features_and_leaves_the_proprio():
     """SFTConfig.feature_noise (RESULTS §21): a chunk that is a function of a feature is fitted worse under
     noise of one std, one that is a function of the proprio as well as without it."""

@@ -2,6 +2,7 @@
 checkpoint, and what the actor reads."""
 
 import dataclasses
+import shutil
 
 import numpy as np
 import pytest
@@ -9,10 +10,11 @@ import torch
 
 from rapolicy_ray.envs import TASKS, EnvConfig, make_env
 from rapolicy_ray.policy.config import PolicyConfig, preset
-from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.policy.policy import Policy, with_readout
 from rapolicy_ray.policy.readout import ReadoutEncoder
 from rapolicy_ray.policy.state_features import state_features
-from rapolicy_ray.workflows.readout import fit_state_readout
+from rapolicy_ray.workflows.pretrain import SHIPPED_ENCODER, load_pretrained_encoder
+from rapolicy_ray.workflows.readout import ensure_state_readout, fit_state_readout, readout_path
 
 TASK = "plug-charger"
 CONFIG = dataclasses.replace(preset("debug").policy, state_readout=0.005)
@@ -59,12 +61,54 @@ def test_the_checkpoint_carries_the_readout(fitted, tmp_path):
     assert np.array_equal(loaded.encode(obs), policy.encode(obs))
 
 
+def test_readout_only_features_are_the_readouts_alone(fitted, tmp_path):
+    policy, _ = fitted
+    config = dataclasses.replace(CONFIG, readout_only=True)
+    only = Policy.build(TASK, 5, config, state_dim=TASKS[TASK].state_dim)
+    only.encoder.base.load_state_dict(policy.encoder.base.state_dict())
+    only.encoder.readout = policy.encoder.readout  # the same fitted read-out, without the features beside it
+    obs = observations(2)
+    full = policy.encode(obs)
+    assert only.feature_dim == policy.encoder.readout.feature_dim < policy.feature_dim
+    assert only.actor.cond[0].in_features < policy.actor.cond[0].in_features  # the actor is sized for it
+    assert np.array_equal(only.encode(obs), full[:, policy.feature_dim - only.feature_dim:])
+    loaded = Policy.load(only.save(tmp_path / "p"), task=TASK)
+    assert loaded.config.readout_only and np.array_equal(loaded.encode(obs), only.encode(obs))
+
+
 def test_bad_readout_settings_are_named():
     with pytest.raises(ValueError, match="state_readout .* needs the vision encoder"):
         dataclasses.replace(preset("debug-state").policy, state_readout=0.005)
     with pytest.raises(ValueError, match="needs the vision encoder and a scale above 0"):
         PolicyConfig(state_readout=0.0)
+    with pytest.raises(ValueError, match="readout_only needs a state read-out"):
+        PolicyConfig(readout_only=True)
     policy = Policy.build(TASK, 5, CONFIG, state_dim=TASKS[TASK].state_dim)
     o = observations(1)[0]
     with pytest.raises(ValueError, match="pass the frames' proprio"):
         policy.encoder.encode_arrays(o["wrist_rgb"][None], o["scene_rgb"][None], [o["instruction"]])
+
+
+def test_an_encoder_directory_keeps_its_readouts_and_refits_for_another_recipe(tmp_path):
+    d = tmp_path / "encoder"
+    d.mkdir()
+    for name in ("encoder.json", "encoder.safetensors"):
+        shutil.copy(SHIPPED_ENCODER / name, d / name)
+    config = dataclasses.replace(preset("default").policy, readout_episodes=2)
+    logs = []
+
+    def readout_of(cfg):
+        encoder = with_readout(load_pretrained_encoder(d), TASK, TASKS[TASK].state_dim, cfg)
+        ensure_state_readout(encoder, TASK, cfg, log=logs.append)
+        return encoder.readout
+
+    first = readout_of(config)
+    path = readout_path(d, TASK)
+    assert path.exists() and "fitted on" in logs[-1]
+    again = readout_of(config)  # kept: loaded, not gathered again
+    assert "keeps" in logs[-1] and torch.equal(again.weight, first.weight) and torch.equal(again.columns, first.columns)
+    other = readout_of(dataclasses.replace(config, readout_ridge=1.0))  # another recipe: fitted again, kept instead
+    assert "fitted on" in logs[-1] and not torch.allclose(other.weight, first.weight)
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ValueError, match="rapolicy pretrain-encoder --readouts-only"):
+        readout_of(dataclasses.replace(config, readout_ridge=1.0))

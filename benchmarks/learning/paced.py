@@ -103,6 +103,14 @@ EXPERIMENTS = {
     "readout": Experiment("readout", "vision_readout_jobs.txt", "runs/s21", "runs/s21/vision-readout-kp-s0",
                           ("readout-plug-s0", "readout-banana-s0"), sft_preset="default",
                           sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),
+    # Issue 13, session 22: the read-out on 600 expert episodes at ridge 1e-4 (the `default` preset's since then;
+    # RESULTS §22), and the actor and critic on the read-out alone (PolicyConfig.readout_only).
+    "readout600": Experiment("readout600", "vision_readout600_jobs.txt", "runs/s22", "runs/s22/readout600-sft",
+                             ("readout600-plug-s0", "readout600-banana-s0"), sft_preset="default",
+                             sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),
+    "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/s22", "runs/s22/readout600-only-sft",
+                           ("readonly-plug-s0",), sft_preset="default",
+                           sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
 }
 
 

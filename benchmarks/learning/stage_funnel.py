@@ -25,7 +25,7 @@ from rapolicy_ray.envs.tasks.plug import SEAT_ANGLE, SEAT_XY
 from rapolicy_ray.envs.tasks.stack import BLOCK
 from rapolicy_ray.experts import make_expert
 from rapolicy_ray.policy.policy import Policy, evaluation_latent
-from rapolicy_ray.workflows.evaluate import EVAL_SEED, env_config
+from rapolicy_ray.workflows.evaluate import EVAL_SEED, env_config, one_thread
 
 
 def hand_to(sim, body: str, period: float) -> dict:
@@ -103,7 +103,13 @@ class Tracker:
 
 
 def run(task: str, policy_dir: str, trials: int) -> dict:
-    """Stage counts, closest approaches and successes of one policy (or the expert) over ``trials`` seeds."""
+    """Stage counts, closest approaches and successes of one policy (or the expert) over ``trials`` seeds, on one
+    torch thread as ``evaluate`` runs (a run's final evaluation and this one agree episode by episode)."""
+    with one_thread():
+        return _run(task, policy_dir, trials)
+
+
+def _run(task: str, policy_dir: str, trials: int) -> dict:
     policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
     env = make_env(task, env_config(policy))  # cameras only for a policy that reads them
     expert = make_expert(env)

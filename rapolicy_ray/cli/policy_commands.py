@@ -60,11 +60,15 @@ def _render(args) -> None:
 def _pretrain(args) -> None:
     from ..policy.config import preset
     from ..workflows.pretrain import pretrain_encoder
+    from ..workflows.readout import READOUT_TASKS, fit_readouts
 
     p = preset(args.preset)
     if p.policy.encoder.kind == "state":
         raise ValueError(f"preset {args.preset!r} uses the state encoder: there is nothing to pretrain")
-    pretrain_encoder(args.out, p.policy.encoder, p.pretrain, progress=not args.quiet)
+    if not args.readouts_only:
+        pretrain_encoder(args.out, p.policy.encoder, p.pretrain, progress=not args.quiet)
+    if p.policy.state_readout is not None:  # the preset's read-out of each task, kept beside the weights
+        fit_readouts(args.out, p.policy, READOUT_TASKS)
 
 
 def _sft(args) -> None:
@@ -157,6 +161,8 @@ def add_policy_commands(sub) -> None:
     e = sub.add_parser("pretrain-encoder", help="pretrain the frozen vision encoder on frames of all five scenes")
     e.add_argument("--preset", default="default", help=f"one of {', '.join(PRESETS)}")
     e.add_argument("--out", required=True, help="directory for encoder.json + encoder.safetensors")
+    e.add_argument("--readouts-only", action="store_true",
+                   help="keep the encoder in --out; fit only the preset's state read-outs beside it")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_pretrain)
 

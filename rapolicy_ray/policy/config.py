@@ -212,11 +212,20 @@ class PolicyConfig:
     readout_episodes: int = 30
     #: The read-out also reads the squares and products of the task's keypoint channels and the proprio.
     readout_keypoint_terms: bool = False
+    #: The read-out's ridge, per frame on standardised inputs (``readout.ridge_fit``; RESULTS section 22.1).
+    readout_ridge: float = 1e-2
+    #: The actor and critic read the read-out's state features alone, not the encoder's beside them (as a
+    #: spatial-autoencoder policy reads its feature points; docs/RESULTS.md section 22).
+    readout_only: bool = False
 
     def __post_init__(self) -> None:
         if self.state_readout is not None and (self.encoder.kind != "vision" or not self.state_readout > 0):
             raise ValueError(f"PolicyConfig.state_readout {self.state_readout} needs the vision encoder and a scale "
                              "above 0 (metres, e.g. 0.005); the state encoder reads the state itself")
+        if not self.readout_ridge > 0:
+            raise ValueError(f"PolicyConfig.readout_ridge must be above 0 (e.g. 1e-4), got {self.readout_ridge}")
+        if self.readout_only and self.state_readout is None:
+            raise ValueError("PolicyConfig.readout_only needs a state read-out: set state_readout (e.g. 0.005) too")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -226,7 +235,8 @@ class PolicyConfig:
         selector = d.get("selector")
         return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})),
                    selector=None if selector is None else _build(CriticConfig, selector),
-                   **{k: d[k] for k in ("state_readout", "readout_episodes", "readout_keypoint_terms") if k in d})
+                   **{k: d[k] for k in ("state_readout", "readout_episodes", "readout_keypoint_terms",
+                                                  "readout_ridge", "readout_only") if k in d})
 
 
 def encoder_config(values: dict) -> EncoderConfig:
@@ -287,9 +297,12 @@ PRESETS: dict[str, Preset] = {
     # The state preset with the goal-relative geometry a wrist camera gives (policy/state_features.py), at 5 mm.
     "state-rel": dataclasses.replace(_STATE, policy=dataclasses.replace(
         _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005))),
-    # The shipped encoder, its features ending with the frozen state read-out (keypoint terms, 150 expert episodes):
-    # the 10-demo plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (RESULTS §21).
-    "default": Preset(PolicyConfig(state_readout=0.005, readout_episodes=150, readout_keypoint_terms=True),
+    # The shipped encoder, its features ending with the frozen state read-out (keypoint terms): the 10-demo
+    # plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (RESULTS §21); fitted on 600 expert
+    # episodes at ridge 1e-4 it reads charger to socket to 1.8 mm held out (2.9 at 150 and 1e-2; RESULTS §22.1).
+    # The fitted read-outs ship beside the encoder (rapolicy pretrain-encoder --readouts-only).
+    "default": Preset(PolicyConfig(state_readout=0.005, readout_episodes=600, readout_keypoint_terms=True,
+                                   readout_ridge=1e-4),
                       SFTConfig(), PretrainConfig()),
 }
 

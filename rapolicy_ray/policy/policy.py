@@ -88,7 +88,7 @@ class Policy:
             encoder = (StateEncoder(state_dim, task, config.encoder.relative_scale) if config.encoder.kind == "state"
                        else VisionLanguageEncoder(config.encoder))
         if config.state_readout is not None and not isinstance(encoder, ReadoutEncoder):
-            encoder = with_readout(encoder, task, state_dim, config.state_readout)  # unfitted: zeros until fit
+            encoder = with_readout(encoder, task, state_dim, config)  # unfitted: zeros until fit
         dims = (encoder.feature_dim, PROPRIO_DIM, config.actor.chunk_len or chunk_len, ACTION_DIM, config.actor)
         if config.actor.kind == "expo":
             if config.selector is None:
@@ -160,11 +160,13 @@ class Policy:
         return policy
 
 
-def with_readout(encoder, task: str, state_dim: int, scale: float, columns: tuple[int, ...] = ()) -> ReadoutEncoder:
-    """``encoder`` with an (unfitted) ``StateReadout`` of ``task``'s state appended."""
+def with_readout(encoder, task: str, state_dim: int, config: PolicyConfig,
+                 columns: tuple[int, ...] = ()) -> ReadoutEncoder:
+    """``encoder`` with an (unfitted) ``StateReadout`` of ``task``'s state as ``config`` asks."""
     if not state_dim:
         raise ValueError(f"a state read-out needs the task's state size; got state_dim={state_dim} for {task!r}")
-    return ReadoutEncoder(encoder, StateReadout(encoder.feature_dim, state_dim, task, scale, columns))
+    readout = StateReadout(encoder.feature_dim, state_dim, task, config.state_readout, columns)
+    return ReadoutEncoder(encoder, readout, config.readout_only)
 
 
 def read_json(path: Path, what: str) -> dict:
@@ -197,7 +199,7 @@ def load_encoder(path, config: PolicyConfig, prompts: list[str], task: str = "",
     encoder = VisionLanguageEncoder(config.encoder, bank)
     if config.state_readout is not None:
         columns = tensors.get("net.readout.columns", torch.zeros(0, dtype=torch.long))
-        encoder = with_readout(encoder, task, state_dim, config.state_readout, tuple(columns.tolist()))
+        encoder = with_readout(encoder, task, state_dim, config, tuple(columns.tolist()))
     check_and_load(encoder, {k[4:]: v for k, v in tensors.items() if k.startswith("net.")}, path)
     return encoder
 

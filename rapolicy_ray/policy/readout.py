@@ -78,16 +78,18 @@ class StateReadout(nn.Module):
 
 
 class ReadoutEncoder(nn.Module):
-    """A vision-language encoder whose features end with the ``StateReadout`` of them (both frozen)."""
+    """A vision-language encoder whose features end with the ``StateReadout`` of them (both frozen); with
+    ``readout_only``, the features are the read-out's alone (``PolicyConfig.readout_only``)."""
 
-    def __init__(self, base: nn.Module, readout: StateReadout):
+    def __init__(self, base: nn.Module, readout: StateReadout, readout_only: bool = False):
         super().__init__()
-        self.base, self.readout = base, readout
+        self.base, self.readout, self.readout_only = base, readout, readout_only
         self.config, self.prompts = base.config, base.prompts
-        self.feature_dim = base.feature_dim + readout.feature_dim
+        self.feature_dim = readout.feature_dim + (0 if readout_only else base.feature_dim)
 
     def _with_readout(self, features: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        return np.concatenate([features, self.readout.features(features, proprio)], axis=1).astype(np.float32)
+        state = self.readout.features(features, proprio)
+        return (state if self.readout_only else np.concatenate([features, state], axis=1)).astype(np.float32)
 
     def encode(self, observations: list[dict]) -> np.ndarray:
         proprio = np.stack([np.asarray(o["proprio"], np.float32) for o in observations])

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from ..core.progress import bar as progress_bar
 from ..core.stats import rate_text
@@ -51,6 +53,20 @@ def env_config(policy: VLAPolicy | None) -> EnvConfig:
     return EnvConfig(render=size is not None, **({"image_size": size} if size is not None else {}))
 
 
+@contextmanager
+def one_thread():
+    """torch on one CPU thread for the block, then as it was. A camera policy's CNN sums in another order on two
+    threads than on one; contact turns that last bit into another episode, so the same vision policy scored 0/20
+    on one thread and 1/20 on two (docs/RESULTS.md section 22.2). On one thread an evaluation is the same in any
+    process: a run's own, ``rapolicy eval``'s, a benchmark's."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def sim_env(task: str, policy: VLAPolicy):
     """The simulated task, as ``policy`` reads it."""
     return make_sim(task, env_config(policy))
@@ -71,18 +87,19 @@ def evaluate(policy: VLAPolicy, task: str, trials: int, *, seed: int = EVAL_SEED
     result = EvalResult(env.task.name)
     bar = progress_bar(total=trials * len(env.task.prompts), desc=f"eval {env.task.name}", unit="ep", enabled=progress)
     try:
-        for p, prompt in enumerate(env.task.prompts):
-            wins = 0
-            for i in range(trials):
-                s = seed + 1000 * p + i
-                rng = np.random.default_rng(s)
-                obs, _ = env.reset(seed=s, options={"prompt": p})
-                r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng), steps))
-                wins += bool(r.info["success"])
-                result.episode_lengths.append(r.info["step"])
-                bar.update(1)
-            result.rows.append((prompt, wins, trials))
-            bar.set_postfix(success=f"{result.successes}/{len(result.episode_lengths)}")
+        with one_thread():
+            for p, prompt in enumerate(env.task.prompts):
+                wins = 0
+                for i in range(trials):
+                    s = seed + 1000 * p + i
+                    rng = np.random.default_rng(s)
+                    obs, _ = env.reset(seed=s, options={"prompt": p})
+                    r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng), steps))
+                    wins += bool(r.info["success"])
+                    result.episode_lengths.append(r.info["step"])
+                    bar.update(1)
+                result.rows.append((prompt, wins, trials))
+                bar.set_postfix(success=f"{result.successes}/{len(result.episode_lengths)}")
     finally:
         bar.close()
         env.close()

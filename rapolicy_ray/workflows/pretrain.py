@@ -299,9 +299,12 @@ def load_pretrained_encoder(directory) -> VisionLanguageEncoder:
         raise ValueError(f"{weights} does not match the checksum recorded in {d / 'encoder.json'} "
                          f"(corrupt, truncated or replaced); {hint}")
     try:
-        return load_encoder(weights, config, meta["prompts"])
+        encoder = load_encoder(weights, config, meta["prompts"])
     except (ValueError, KeyError, OSError) as e:  # read_tensors turns safetensors' own error into ValueError
         raise ValueError(f"{weights} cannot be read as the encoder its encoder.json describes ({e}); {hint}") from e
+    # Where it came from: the read-outs its directory keeps are keyed by these weights (workflows/readout.py).
+    encoder.directory, encoder.sha256 = d, meta.get("sha256") or sha256(weights)
+    return encoder
 
 
 #: The pretrained encoder that ships with the package (docs/ENCODER.md is its model card).

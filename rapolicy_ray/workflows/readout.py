@@ -1,23 +1,31 @@
-"""Fitting a policy's frozen state read-out (``policy/readout.py``) on expert frames of its own seeds."""
+"""Fitting a policy's frozen state read-out (``policy/readout.py``) on expert frames of its own seeds, and the
+read-outs an encoder directory keeps beside its weights (``readouts/TASK.safetensors``), each with the recipe it
+was fitted by: the shipped encoder ships them, so an SFT does not spend minutes gathering 600 expert episodes."""
 
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
 
 from ..envs import PROPRIO_DIM, TASKS
-from ..policy.config import PretrainConfig
+from ..policy.config import PolicyConfig, PretrainConfig
+from ..policy.policy import check_and_load, read_tensors, with_readout
 from ..policy.readout import ReadoutEncoder, StateReadout
-from .pretrain import KEYPOINT_CHANNELS, gather_corpus
+from .pretrain import KEYPOINT_CHANNELS, SHIPPED_ENCODER, gather_corpus, load_pretrained_encoder
 
 #: Reset seeds of the read-out's expert episodes: apart from the encoder's corpus (100,000+), the held-out probes of
 #: benchmarks/encoder_error.py (200,000+ and 300,000+), the demos (0+) and the evaluation seeds.
 READOUT_SEED = 400_000
+#: The tasks whose read-outs ``rapolicy pretrain-encoder`` keeps with the encoder (five-task's are fitted at SFT).
+READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard")
 
 
 def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int, keypoint_terms: bool = False,
-                      seed: int = READOUT_SEED, log=print) -> dict:
+                      ridge: float = 1e-2, seed: int = READOUT_SEED, log=print) -> dict:
     """Fit ``encoder.readout`` (replaced by one that reads the task's keypoint terms with ``keypoint_terms``) on
     ``episodes`` expert episodes of ``task`` (noise cycling 0 / 0.3 / 0.6, every second frame); returns what it was fitted on and its error on those frames (the
     held-out error is benchmarks/encoder_error.py's to measure)."""
@@ -30,8 +38,88 @@ def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int, keypoin
     columns = tuple(encoder.base.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
                     ) if keypoint_terms else ()
     encoder.readout = StateReadout(encoder.base.feature_dim, state.shape[1], old.task, old.scale, columns)
-    encoder.readout.fit(feats, proprio, state)
+    encoder.readout.fit(feats, proprio, state, ridge)
     rmse = float(np.sqrt(((encoder.readout.state(feats, proprio) - state) ** 2).mean()))
     log(f"state read-out fitted on {len(feats)} frames of {episodes} expert episodes (seeds {seed}+): "
         f"RMS error {rmse:.4f} on them")
-    return {"frames": len(feats), "episodes": episodes, "seed": seed, "keypoint_terms": keypoint_terms, "rmse": rmse}
+    return {"frames": len(feats), "episodes": episodes, "seed": seed, "keypoint_terms": keypoint_terms, "ridge": ridge,
+            "rmse": rmse}
+
+
+def readout_recipe(encoder, task: str, config: PolicyConfig) -> dict[str, str] | None:
+    """What a read-out of ``task`` is fitted by under ``config``, for an encoder loaded from a directory (its
+    weights' checksum included: a rebuilt encoder's read-outs are fitted again); None for one made in memory."""
+    sha = getattr(encoder, "sha256", None)
+    if sha is None:
+        return None
+    return {"task": task, "episodes": str(config.readout_episodes), "seed": str(READOUT_SEED),
+            "keypoint_terms": str(config.readout_keypoint_terms), "ridge": repr(config.readout_ridge),
+            "encoder_sha256": sha}
+
+
+def readout_path(encoder_dir, task: str) -> Path:
+    return Path(encoder_dir) / "readouts" / f"{task}.safetensors"
+
+
+def save_readout(readout: StateReadout, path: Path, recipe: dict[str, str]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in readout.state_dict().items()}, str(path), metadata=recipe)
+    return path
+
+
+def read_readout(path: Path, base, task: str, scale: float) -> tuple[StateReadout, dict[str, str]]:
+    """The read-out kept at ``path`` for ``base``'s features, and the recipe it was fitted by. A corrupt file is
+    refused, named, with the command that rebuilds it."""
+    hint = (f"delete it, or rebuild the encoder's read-outs with `rapolicy pretrain-encoder --readouts-only "
+            f"--out {path.parent.parent}`")
+    try:
+        with safe_open(str(path), "pt") as f:
+            recipe = f.metadata() or {}
+        tensors = read_tensors(path)
+        readout = StateReadout(base.feature_dim, tensors["weight"].shape[1], task, scale,
+                               tuple(tensors["columns"].tolist()))
+        check_and_load(readout, tensors, path)
+    except (SafetensorError, ValueError, KeyError, OSError, RuntimeError) as e:
+        raise ValueError(f"{path} is not a state read-out this encoder can use ({e}); {hint}") from None
+    return readout, recipe
+
+
+def load_readout(encoder: ReadoutEncoder, path: Path, recipe: dict[str, str]) -> bool:
+    """Put the read-out kept at ``path`` into ``encoder`` if it was fitted by ``recipe``; False if absent or
+    fitted otherwise (``read_readout`` refuses a corrupt one)."""
+    if not path.exists():
+        return False
+    readout, kept = read_readout(path, encoder.base, encoder.readout.task, encoder.readout.scale)
+    if kept != recipe:
+        return False
+    encoder.readout = readout
+    return True
+
+
+def ensure_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, log=print) -> dict:
+    """The read-out its encoder's directory keeps for ``task`` under ``config``'s recipe, else one fitted now
+    (and kept there for the next SFT, unless the directory is the package's own)."""
+    recipe, directory = readout_recipe(encoder.base, task, config), getattr(encoder.base, "directory", None)
+    if recipe is not None and load_readout(encoder, readout_path(directory, task), recipe):
+        log(f"state read-out: the one {readout_path(directory, task)} keeps ({config.readout_episodes} expert "
+            f"episodes, ridge {config.readout_ridge:g})")
+        return {"loaded": str(readout_path(directory, task)), **recipe}
+    info = fit_state_readout(encoder, task, config.readout_episodes, config.readout_keypoint_terms,
+                             config.readout_ridge, log=log)
+    if recipe is not None and Path(directory).resolve() != SHIPPED_ENCODER:
+        save_readout(encoder.readout, readout_path(directory, task), recipe)
+    return info
+
+
+def fit_readouts(encoder_dir, config: PolicyConfig, tasks, log=print) -> list[Path]:
+    """Fit and keep in ``encoder_dir`` the read-out of each of ``tasks`` under ``config``'s recipe."""
+    base = load_pretrained_encoder(encoder_dir)
+    out = []
+    for task in tasks:
+        encoder = with_readout(base, task, TASKS[task].state_dim, config)
+        fit_state_readout(encoder, task, config.readout_episodes, config.readout_keypoint_terms,
+                          config.readout_ridge, log=log)
+        out.append(save_readout(encoder.readout, readout_path(encoder_dir, task),
+                                readout_recipe(base, task, config)))
+        log(f"kept {out[-1]}")
+    return out

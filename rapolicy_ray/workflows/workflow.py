@@ -15,7 +15,7 @@ from ..policy.policy import Policy
 from ..policy.readout import ReadoutEncoder
 from .evaluate import EvalResult, evaluate
 from .pretrain import load_pretrained_encoder, pretrain_encoder, shipped_encoder
-from .readout import fit_state_readout
+from .readout import ensure_state_readout
 from .sft import demo_dataset, one_step_error, train_sft
 
 #: The stages of run_sft: encoder, demos, SFT, evaluation.
@@ -98,8 +98,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
         policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim,
                               seed=preset.sft.seed)
         if isinstance(policy.encoder, ReadoutEncoder):
-            fit_state_readout(policy.encoder, task, preset.policy.readout_episodes,
-                              preset.policy.readout_keypoint_terms, log=log)
+            ensure_state_readout(policy.encoder, task, preset.policy, log=log)
         data = demo_dataset(read_demos(demo_path), policy)
         before = one_step_error(policy, data)
         losses = train_sft(policy, data, preset.sft, progress)
