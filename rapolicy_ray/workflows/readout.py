@@ -20,9 +20,9 @@ from .pretrain import KEYPOINT_CHANNELS, SHIPPED_ENCODER, gather_corpus, load_pr
 #: Reset seeds of the read-out's expert episodes: apart from the encoder's corpus (100,000+), the held-out probes of
 #: benchmarks/encoder_error.py (200,000+ and 300,000+), the demos (0+) and the evaluation seeds.
 READOUT_SEED = 400_000
-#: The tasks whose read-outs ``rapolicy pretrain-encoder`` keeps with the encoder and the package ships; the others'
-#: (wipe-whiteboard's, five-task's) are fitted at every SFT on the shipped encoder (once on a user's own).
-READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks")
+#: The tasks whose read-outs ``rapolicy pretrain-encoder`` keeps with the encoder and the package ships; five-task's
+#: is fitted at every SFT on the shipped encoder (once on a user's own).
+READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard")
 
 
 def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int, keypoint_terms: bool = False,
