@@ -92,8 +92,14 @@ def with_keypoint_terms(encoder, task: str, x: np.ndarray) -> np.ndarray:
     if encoder.config.keypoint_features == 0:
         raise ValueError("--probe keypoints needs an encoder whose features carry its keypoint channels "
                          "(EncoderConfig.keypoint_features > 0); use --probe ridge for this one")
+    return np.c_[x, quadratic_terms(keypoint_inputs(encoder, task, x))]
+
+
+def keypoint_inputs(encoder, task: str, x: np.ndarray) -> np.ndarray:
+    """The task's keypoint channels (both cameras) and the proprio of [features, proprio] ``x``: what the quadratic
+    terms are made of."""
     cols = encoder.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
-    return np.c_[x, quadratic_terms(np.c_[x[:, cols], x[:, -PROPRIO_DIM:]])]
+    return np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
 
 
 def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):

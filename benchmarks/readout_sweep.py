@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from encoder_error import QUANTITIES, TEST_SEED, errors, features, mlp_probe, probe_corpus  # noqa: E402
+from encoder_error import (QUANTITIES, TEST_SEED, errors, features, keypoint_inputs, mlp_probe,  # noqa: E402
+                           probe_corpus, ridge, with_keypoint_terms)
 
-from rapolicy_ray.envs import PROPRIO_DIM, TASKS  # noqa: E402
-from rapolicy_ray.policy.readout import quadratic_terms, ridge_fit  # noqa: E402
-from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, load_pretrained_encoder  # noqa: E402
+from rapolicy_ray.envs import PROPRIO_DIM  # noqa: E402
+from rapolicy_ray.workflows.pretrain import load_pretrained_encoder  # noqa: E402
 from rapolicy_ray.workflows.readout import READOUT_SEED  # noqa: E402
 
 
@@ -46,12 +46,6 @@ def gather_blocks(encoder, task: str, episodes: int, cache: Path) -> list[dict[s
             for k in range(-(-episodes // BLOCK))]
 
 
-def keypoint_inputs(encoder, task: str, x: np.ndarray) -> np.ndarray:
-    """The task's keypoint channels (both cameras) and the proprio: what the quadratic terms are made of."""
-    cols = encoder.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
-    return np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
-
-
 def report(task: str, name: str, pred: np.ndarray, true: np.ndarray) -> None:
     cells = [f"{med:.1f} / {p90:.1f}" + (f" (near {near:.1f})" if near is not None else "")
              for med, p90, near, _ in errors(task, pred, true).values()]
@@ -71,20 +65,15 @@ def main() -> None:
     cache = Path(args.cache)
     blocks = gather_blocks(encoder, args.task, max(args.episodes), cache)
     test = gather(encoder, args.task, 15, TEST_SEED, cache / f"{args.task}-test-15.npz")
-    pairs = None
-    def inputs(x):  # [features, proprio, quadratic terms of the keypoint channels and proprio]
-        return np.c_[x, quadratic_terms(keypoint_inputs(encoder, args.task, x), pairs)]
-    x_test = inputs(test["x"])
+    x_test = with_keypoint_terms(encoder, args.task, test["x"])
     print(f"{args.task}: held-out error (15 episodes, seeds {TEST_SEED}+) of read-outs fitted on expert episodes "
           f"of seeds {READOUT_SEED}+; columns: " + ", ".join(QUANTITIES[args.task](test["y"]).keys()))
     for n in args.episodes:
         used = blocks[:-(-n // BLOCK)]
         raw, y = np.concatenate([b["x"] for b in used]), np.concatenate([b["y"] for b in used])
-        x = inputs(raw)
+        x = with_keypoint_terms(encoder, args.task, raw)
         for lam in args.ridges:
-            mu, sd, w = ridge_fit(x.astype(np.float64), y.astype(np.float64), lam)
-            def predict(q):
-                return np.c_[(q - mu) / sd, np.ones(len(q))] @ w
+            predict = ridge(x.astype(np.float64), y.astype(np.float64), lam)
             report(args.task, f"{n} episodes ({len(y)} frames), ridge {lam:g}", predict(x_test), test["y"])
             if args.mlp_steps and lam == args.ridges[-1]:
                 k_train, k_test = keypoint_inputs(encoder, args.task, raw), keypoint_inputs(encoder, args.task,

@@ -31,7 +31,8 @@ def observations(n=3, size=32, with_state=False):
 @pytest.fixture(scope="module", params=[False, True], ids=["linear", "keypoint-terms"])
 def fitted(request):
     policy = Policy.build(TASK, 5, CONFIG, state_dim=TASKS[TASK].state_dim)
-    info = fit_state_readout(policy.encoder, TASK, episodes=3, keypoint_terms=request.param, log=lambda *_: None)
+    config = dataclasses.replace(CONFIG, readout_episodes=3, readout_keypoint_terms=request.param)
+    info = fit_state_readout(policy.encoder, TASK, config, log=lambda *_: None)
     return policy, info
 
 

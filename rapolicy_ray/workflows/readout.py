@@ -25,11 +25,13 @@ READOUT_SEED = 400_000
 READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard")
 
 
-def fit_state_readout(encoder: ReadoutEncoder, task: str, episodes: int, keypoint_terms: bool = False,
-                      ridge: float = 1e-2, seed: int = READOUT_SEED, log=print) -> dict:
-    """Fit ``encoder.readout`` (replaced by one that reads the task's keypoint terms with ``keypoint_terms``) on
-    ``episodes`` expert episodes of ``task`` (noise cycling 0 / 0.3 / 0.6, every second frame); returns what it was fitted on and its error on those frames (the
-    held-out error is benchmarks/encoder_error.py's to measure)."""
+def fit_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, seed: int = READOUT_SEED,
+                      log=print) -> dict:
+    """Fit ``encoder.readout`` (replaced by one that reads the task's keypoint terms with
+    ``config.readout_keypoint_terms``) on ``config.readout_episodes`` expert episodes of ``task`` (noise cycling
+    0 / 0.3 / 0.6, every second frame) at ``config.readout_ridge``; returns what it was fitted on and its error on
+    those frames (the held-out error is benchmarks/encoder_error.py's to measure)."""
+    episodes, keypoint_terms, ridge = config.readout_episodes, config.readout_keypoint_terms, config.readout_ridge
     frames = replace(PretrainConfig(), episodes_per_task=episodes, seed=seed, noises=(0.0, 0.3, 0.6),
                      frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
     corpus = gather_corpus(task, frames, encoder.config.image_size, task_index=0)
@@ -100,15 +102,15 @@ def load_readout(encoder: ReadoutEncoder, path: Path, recipe: dict[str, str]) ->
 def ensure_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, log=print) -> dict:
     """The read-out its encoder's directory keeps for ``task`` under ``config``'s recipe, else one fitted now
     (and kept there for the next SFT, unless the directory is the package's own)."""
-    recipe, directory = readout_recipe(encoder.base, task, config), getattr(encoder.base, "directory", None)
-    if recipe is not None and load_readout(encoder, readout_path(directory, task), recipe):
-        log(f"state read-out: the one {readout_path(directory, task)} keeps ({config.readout_episodes} expert "
-            f"episodes, ridge {config.readout_ridge:g})")
-        return {"loaded": str(readout_path(directory, task)), **recipe}
-    info = fit_state_readout(encoder, task, config.readout_episodes, config.readout_keypoint_terms,
-                             config.readout_ridge, log=log)
-    if recipe is not None and Path(directory).resolve() != SHIPPED_ENCODER:
-        save_readout(encoder.readout, readout_path(directory, task), recipe)
+    recipe = readout_recipe(encoder.base, task, config)
+    path = None if recipe is None else readout_path(encoder.base.directory, task)
+    if path is not None and load_readout(encoder, path, recipe):
+        log(f"state read-out: the one {path} keeps ({config.readout_episodes} expert episodes, "
+            f"ridge {config.readout_ridge:g})")
+        return {"loaded": str(path), **recipe}
+    info = fit_state_readout(encoder, task, config, log=log)
+    if path is not None and path.parent.parent.resolve() != SHIPPED_ENCODER:
+        save_readout(encoder.readout, path, recipe)
     return info
 
 
@@ -118,8 +120,7 @@ def fit_readouts(encoder_dir, config: PolicyConfig, tasks, log=print) -> list[Pa
     out = []
     for task in tasks:
         encoder = with_readout(base, task, TASKS[task].state_dim, config)
-        fit_state_readout(encoder, task, config.readout_episodes, config.readout_keypoint_terms,
-                          config.readout_ridge, log=log)
+        fit_state_readout(encoder, task, config, log=log)
         out.append(save_readout(encoder.readout, readout_path(encoder_dir, task),
                                 readout_recipe(base, task, config)))
         log(f"kept {out[-1]}")
