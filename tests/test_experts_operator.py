@@ -259,3 +259,56 @@ def test_no_progress_takes_over_at_the_same_control_step_whatever_chunk_the_poli
         assert op.reasons[:1] == ["no progress"], (h, op.reasons)
         first[h] = r.intervened.argmax() + step - r.n_steps  # the control step of the first take-over
     assert first[1] == first[env.task.chunk_len], first
+
+
+def _low_off_axis_steps(env, misaim) -> int:
+    """Steps of four plug-charger expert episodes with the prong at the rim but off the hole's axis."""
+    from rapolicy_ray.envs.tasks.plug import SEAT_XY
+    n = 0
+    for seed in range(100, 104):
+        env.reset(seed=seed)
+        expert = make_expert(env)
+        expert.reset(seed)
+        if misaim:
+            expert.misaim((0.0, 0.006), 0.0, 15)
+        for _ in range(env.task.max_steps):
+            _, term, trunc, _ = env.advance(expert.act())
+            depth, xy, _, _ = env.task.alignment(env.sim)
+            n += depth > -0.002 and xy > SEAT_XY
+            if term or trunc:
+                break
+    return n
+
+
+def test_a_misaimed_expert_jams_the_prong_on_the_rim_where_the_clean_one_never_does(state_env):
+    """PickPlaceExpert.misaim: the frames of a learning policy's jams for the encoder's corpus (RESULTS §23)."""
+    env = state_env("plug-charger")
+    assert _low_off_axis_steps(env, misaim=False) == 0
+    assert _low_off_axis_steps(env, misaim=True) >= 8
+
+
+def test_the_corpus_misaims_the_share_of_episodes_it_is_asked_to():
+    from dataclasses import replace
+
+    from rapolicy_ray.envs import make_env
+    from rapolicy_ray.policy.config import PretrainConfig
+    from rapolicy_ray.workflows.pretrain import misaim
+
+    env = make_env("plug-charger", render=False)
+    expert = make_expert(env)
+    aimed = []
+    for share in (0.0, 0.5, 1.0):
+        cfg = replace(PretrainConfig(), misaim_share=share)
+        n = 0
+        for seed in range(200):
+            expert.reset(seed)
+            misaim(expert, cfg, seed)
+            n += expert._aim_steps == cfg.misaim_steps
+            if expert._aim_steps:
+                assert cfg.misaim_xy[0] - 1e-9 <= np.linalg.norm(expert._aim[0]) <= cfg.misaim_xy[1] + 1e-9
+                assert abs(expert._aim[1]) <= cfg.misaim_yaw
+        aimed.append(n)
+    env.close()
+    assert aimed[0] == 0 and aimed[2] == 200 and 70 <= aimed[1] <= 130
+    with pytest.raises(ValueError, match="misaim_share"):
+        PretrainConfig(misaim_share=1.5)

@@ -110,6 +110,9 @@ def test_an_encoder_directory_keeps_its_readouts_and_refits_for_another_recipe(t
     assert "keeps" in logs[-1] and torch.equal(again.weight, first.weight) and torch.equal(again.columns, first.columns)
     other = readout_of(dataclasses.replace(config, readout_ridge=1.0))  # another recipe: fitted again, kept instead
     assert "fitted on" in logs[-1] and not torch.allclose(other.weight, first.weight)
+    misaimed = readout_of(dataclasses.replace(config, readout_misaim_episodes=2))  # its own recipe: fitted again
+    assert "and 2 misaimed ones" in logs[-1] and not torch.allclose(misaimed.weight, first.weight)
+    assert "and 2 misaimed ones" not in " ".join(logs[:-1])
     path.write_bytes(path.read_bytes()[:200])
     with pytest.raises(ValueError, match="rapolicy pretrain-encoder --readouts-only"):
         readout_of(dataclasses.replace(config, readout_ridge=1.0))

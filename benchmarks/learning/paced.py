@@ -108,6 +108,10 @@ EXPERIMENTS = {
     "readout600": Experiment("readout600", "vision_readout600_jobs.txt", "runs/s22", "runs/s22/readout600-sft",
                              ("readout600-plug-s0", "readout600-banana-s0"), sft_preset="default",
                              sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),
+    "misaim": Experiment("misaim", "vision_misaim_jobs.txt", "runs/s23", "runs/s23/misaim-sft",
+                         ("misaim-plug-s0", "misaim-banana-s0"), sft_preset="default",
+                         sft_args=tuple((t, ("--trials", "20", "--set", "policy.readout_misaim_episodes=300"))
+                                        for t in ("plug-charger", "pick-banana"))),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/s22", "runs/s22/readout600-only-sft",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

@@ -52,7 +52,19 @@ class PickPlaceExpert(Expert):
         self.lower_speed = lower_speed
         self.release = release
         self.correcting = False
+        self._aim, self._aim_steps = (np.zeros(3), 0.0), 0
         super().__init__(env, noise, seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._aim_steps = 0
+        super().reset(seed)
+
+    def misaim(self, xy, yaw: float, steps: int) -> None:
+        """Aim the placement ``xy`` (m) and ``yaw`` (rad) off until ``steps`` steps of lowering have passed, then
+        at the placement again: the jams a learning policy makes at the goal (a prong pressed on the rim off its
+        axis, tilting in the grip) and a recovery from them, as frames for an encoder's corpus, which a clean
+        expert never shows (docs/RESULTS.md section 23)."""
+        self._aim, self._aim_steps = (np.array([xy[0], xy[1], 0.0]), float(yaw)), int(steps)
 
     def set_target(self, obj: str, place: Callable[[Sim], Placement], grasp_period: float, grasp_z: float):
         """Re-aim the expert (five-task: the commanded object changes per episode)."""
@@ -89,10 +101,11 @@ class PickPlaceExpert(Expert):
         """TCP pose that brings the held object to its placement (uses the in-hand offset)."""
         target = self.place(self.sim)
         offset = self.sim.tcp - self.sim.pos(self.obj)
+        aim_xy, aim_yaw = self._aim if self._aim_steps > 0 else (0.0, 0.0)
         yaw = self.sim.tcp_yaw
         if target.yaw is not None:
-            yaw = clamp_yaw(yaw + wrap_angle(target.yaw - self.sim.yaw(self.obj), target.period))
-        return target.pos + offset, yaw
+            yaw = clamp_yaw(yaw + wrap_angle(target.yaw + aim_yaw - self.sim.yaw(self.obj), target.period))
+        return target.pos + aim_xy + offset, yaw
 
     # -- the state machine --------------------------------------------------
     def policy(self) -> np.ndarray:
@@ -142,6 +155,7 @@ class PickPlaceExpert(Expert):
 
     def _lower(self, holding):
         p, yaw = self.place_pose()
+        self._aim_steps = max(0, self._aim_steps - 1)
         if self.release and self.near(p, 0.004):
             self.set_phase(6)
         # Slow for the last 2 cm: touching down at speed makes the object slip in the grip.

@@ -192,9 +192,24 @@ class PretrainConfig:
     #: Also regress each task's goal-relative positions in the hand's frame (what the wrist camera sees linearly;
     #: RESULTS.md section 1.2 (h)); False: the world-frame state alone (the encoders of sessions 1-17).
     hand_frame: bool = False
+    #: Share of episodes whose expert aims its placement off (``PickPlaceExpert.misaim``) through its first
+    #: ``misaim_steps`` steps of lowering: the jams at the goal a learning policy makes (a prong pressed on the rim,
+    #: the charger tilted in the grip), which a clean expert never shows (RESULTS.md section 23). 0: none.
+    misaim_share: float = 0.0
+    #: The aim's xy error (m): uniform in this range, in a uniform direction.
+    misaim_xy: tuple[float, float] = (0.003, 0.010)
+    #: The aim's heading error (rad): uniform in +- this.
+    misaim_yaw: float = 0.2
+    #: Steps of lowering the aim stays off before the expert aims at the placement again.
+    misaim_steps: int = 15
     #: Weight (per squared pixel) of a keypoint head: one soft-argmax channel per body of each task's
     #: ``keypoint_bodies`` placed where the cameras see it (RESULTS.md section 1.2 (k)); 0: none.
     keypoint_weight: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.misaim_share <= 1 or not 0 <= self.misaim_xy[0] <= self.misaim_xy[1]:
+            raise ValueError(f"PretrainConfig.misaim_share must be in [0, 1] (got {self.misaim_share}) and misaim_xy "
+                             f"a range (low, high) of metres with 0 <= low <= high (got {self.misaim_xy})")
 
 
 @dataclass(frozen=True)
@@ -214,6 +229,9 @@ class PolicyConfig:
     readout_keypoint_terms: bool = False
     #: The read-out's ridge, per frame on standardised inputs (``readout.ridge_fit``; RESULTS section 22.1).
     readout_ridge: float = 1e-2
+    #: Further expert episodes the read-out is fitted on, whose expert misaims its placement
+    #: (``PretrainConfig.misaim_share``): the jams a learning policy makes at the goal (RESULTS section 23). 0: none.
+    readout_misaim_episodes: int = 0
     #: The actor and critic read the read-out's state features alone, not the encoder's beside them (as a
     #: spatial-autoencoder policy reads its feature points; docs/RESULTS.md section 22).
     readout_only: bool = False
@@ -222,6 +240,9 @@ class PolicyConfig:
         if self.state_readout is not None and (self.encoder.kind != "vision" or not self.state_readout > 0):
             raise ValueError(f"PolicyConfig.state_readout {self.state_readout} needs the vision encoder and a scale "
                              "above 0 (metres, e.g. 0.005); the state encoder reads the state itself")
+        if self.readout_misaim_episodes < 0:
+            raise ValueError(f"PolicyConfig.readout_misaim_episodes must be >= 0 (0: none), got "
+                             f"{self.readout_misaim_episodes}")
         if not self.readout_ridge > 0:
             raise ValueError(f"PolicyConfig.readout_ridge must be above 0 (e.g. 1e-4), got {self.readout_ridge}")
         if self.readout_only and self.state_readout is None:
@@ -236,7 +257,8 @@ class PolicyConfig:
         return cls(encoder=encoder_config(d.get("encoder", {})), actor=_build(ActorConfig, d.get("actor", {})),
                    selector=None if selector is None else _build(CriticConfig, selector),
                    **{k: d[k] for k in ("state_readout", "readout_episodes", "readout_keypoint_terms",
-                                                  "readout_ridge", "readout_only") if k in d})
+                                                  "readout_ridge", "readout_misaim_episodes", "readout_only")
+                                                  if k in d})
 
 
 def encoder_config(values: dict) -> EncoderConfig:

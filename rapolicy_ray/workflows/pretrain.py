@@ -61,6 +61,7 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
             expert.noise = cfg.noises[ep % len(cfg.noises)]
             obs, info = env.reset(seed=seed, options={"prompt": ep % len(env.task.prompts)})
             expert.reset(seed)
+            misaim(expert, cfg, seed)
             t = 0
             while True:
                 near = cfg.near_goal_m > 0 and goal_distance(task, info["privileged"]) < cfg.near_goal_m
@@ -87,6 +88,17 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
         xy, seen = project(camera, np.stack(points), targets[:, -PROPRIO_DIM:])
         keypoints[name] = (xy.astype(np.float32), seen)
     return Corpus(task, np.stack(wrist), np.stack(scene), instr, targets, keypoints or None)
+
+
+def misaim(expert, cfg: PretrainConfig, seed: int) -> None:
+    """With probability ``cfg.misaim_share`` (a draw of the episode's own seed), aim ``expert``'s placement off
+    (``PickPlaceExpert.misaim``; experts without a placement are left alone)."""
+    rng = np.random.default_rng((seed, 7))  # apart from the reset's and the expert's streams
+    if cfg.misaim_share <= 0 or not hasattr(expert, "misaim") or rng.random() >= cfg.misaim_share:
+        return
+    angle, r = rng.uniform(0, 2 * np.pi), rng.uniform(*cfg.misaim_xy)
+    expert.misaim((r * np.cos(angle), r * np.sin(angle)), rng.uniform(-cfg.misaim_yaw, cfg.misaim_yaw),
+                  cfg.misaim_steps)
 
 
 def goal_distance(task: str, state: np.ndarray) -> float:

@@ -20,9 +20,17 @@ from .pretrain import KEYPOINT_CHANNELS, SHIPPED_ENCODER, gather_corpus, load_pr
 #: Reset seeds of the read-out's expert episodes: apart from the encoder's corpus (100,000+), the held-out probes of
 #: benchmarks/encoder_error.py (200,000+ and 300,000+), the demos (0+) and the evaluation seeds.
 READOUT_SEED = 400_000
+#: Reset seeds of its misaimed episodes (``PolicyConfig.readout_misaim_episodes``).
+MISAIM_SEED = READOUT_SEED + 50_000
 #: The tasks whose read-outs ``rapolicy pretrain-encoder`` keeps with the encoder and the package ships; five-task's
 #: is fitted at every SFT on the shipped encoder (once on a user's own).
 READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard")
+
+
+def task_keypoint_columns(base, task: str) -> tuple[int, ...]:
+    """Where ``base``'s features carry the keypoint channels of ``task``'s bodies (wrist, then scene x, y): the
+    columns whose squares and products the read-out reads."""
+    return tuple(base.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies]))
 
 
 def fit_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, seed: int = READOUT_SEED,
@@ -34,19 +42,24 @@ def fit_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, 
     episodes, keypoint_terms, ridge = config.readout_episodes, config.readout_keypoint_terms, config.readout_ridge
     frames = replace(PretrainConfig(), episodes_per_task=episodes, seed=seed, noises=(0.0, 0.3, 0.6),
                      frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
-    corpus = gather_corpus(task, frames, encoder.config.image_size, task_index=0)
-    feats = encoder.base.encode_arrays(corpus.wrist, corpus.scene, corpus.instructions)
-    proprio, state = corpus.targets[:, -PROPRIO_DIM:], corpus.targets[:, :-PROPRIO_DIM]
+    parts = [frames]
+    if config.readout_misaim_episodes:
+        parts.append(replace(frames, episodes_per_task=config.readout_misaim_episodes,
+                             seed=seed + MISAIM_SEED - READOUT_SEED, misaim_share=1.0))
+    corpora = [gather_corpus(task, f, encoder.config.image_size, task_index=0) for f in parts]
+    feats = np.concatenate([encoder.base.encode_arrays(c.wrist, c.scene, c.instructions) for c in corpora])
+    targets = np.concatenate([c.targets for c in corpora])
+    proprio, state = targets[:, -PROPRIO_DIM:], targets[:, :-PROPRIO_DIM]
     old = encoder.readout
-    columns = tuple(encoder.base.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
-                    ) if keypoint_terms else ()
+    columns = task_keypoint_columns(encoder.base, task) if keypoint_terms else ()
     encoder.readout = StateReadout(encoder.base.feature_dim, state.shape[1], old.task, old.scale, columns)
     encoder.readout.fit(feats, proprio, state, ridge)
     rmse = float(np.sqrt(((encoder.readout.state(feats, proprio) - state) ** 2).mean()))
-    log(f"state read-out fitted on {len(feats)} frames of {episodes} expert episodes (seeds {seed}+): "
-        f"RMS error {rmse:.4f} on them")
+    misaimed = config.readout_misaim_episodes
+    log(f"state read-out fitted on {len(feats)} frames of {episodes} expert episodes (seeds {seed}+)"
+        + (f" and {misaimed} misaimed ones" if misaimed else "") + f": RMS error {rmse:.4f} on them")
     return {"frames": len(feats), "episodes": episodes, "seed": seed, "keypoint_terms": keypoint_terms, "ridge": ridge,
-            "rmse": rmse}
+            "misaim_episodes": misaimed, "rmse": rmse}
 
 
 def readout_recipe(encoder, task: str, config: PolicyConfig) -> dict[str, str] | None:
@@ -55,9 +68,12 @@ def readout_recipe(encoder, task: str, config: PolicyConfig) -> dict[str, str] |
     sha = getattr(encoder, "sha256", None)
     if sha is None:
         return None
-    return {"task": task, "episodes": str(config.readout_episodes), "seed": str(READOUT_SEED),
-            "keypoint_terms": str(config.readout_keypoint_terms), "ridge": repr(config.readout_ridge),
-            "encoder_sha256": sha}
+    recipe = {"task": task, "episodes": str(config.readout_episodes), "seed": str(READOUT_SEED),
+              "keypoint_terms": str(config.readout_keypoint_terms), "ridge": repr(config.readout_ridge),
+              "encoder_sha256": sha}
+    if config.readout_misaim_episodes:  # only when used: the read-outs fitted before it keep their recipe
+        recipe["misaim_episodes"] = str(config.readout_misaim_episodes)
+    return recipe
 
 
 def readout_path(encoder_dir, task: str) -> Path:
@@ -105,7 +121,8 @@ def ensure_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfi
     recipe = readout_recipe(encoder.base, task, config)
     path = None if recipe is None else readout_path(encoder.base.directory, task)
     if path is not None and load_readout(encoder, path, recipe):
-        log(f"state read-out: the one {path} keeps ({config.readout_episodes} expert episodes, "
+        misaimed = f" and {config.readout_misaim_episodes} misaimed" if config.readout_misaim_episodes else ""
+        log(f"state read-out: the one {path} keeps ({config.readout_episodes} expert episodes{misaimed}, "
             f"ridge {config.readout_ridge:g})")
         return {"loaded": str(path), **recipe}
     info = fit_state_readout(encoder, task, config, log=log)
