@@ -30,12 +30,12 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from rapolicy_ray.envs import PROPRIO_DIM, TASKS
+from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.policy.readout import ReadoutEncoder, quadratic_terms, ridge_fit
-from rapolicy_ray.workflows.pretrain import KEYPOINT_CHANNELS, gather_corpus, load_pretrained_encoder
-from rapolicy_ray.workflows.readout import read_readout, readout_path
+from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder
+from rapolicy_ray.workflows.readout import read_readout, readout_path, task_keypoint_columns
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
 #: The probes' frames: expert episodes at noise 0 / 0.3 / 0.6, every second frame, fixed here (not the encoder
@@ -43,9 +43,11 @@ TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, 
 PROBE_FRAMES = replace(PretrainConfig(), noises=(0.0, 0.3, 0.6), frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
 
 
-def probe_corpus(task: str, episodes: int, seed: int, image_size: int, task_index: int = 0):
-    """``episodes`` expert episodes of ``task`` from reset seed ``seed`` on, as the probes read them."""
-    return gather_corpus(task, replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed), image_size, task_index)
+def probe_corpus(task: str, episodes: int, seed: int, image_size: int, task_index: int = 0, misaim: float = 0.0):
+    """``episodes`` expert episodes of ``task`` from reset seed ``seed`` on, as the probes read them (``misaim``:
+    the share whose expert aims its placement off, ``PretrainConfig.misaim_share``)."""
+    cfg = replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed, misaim_share=misaim)
+    return gather_corpus(task, cfg, image_size, task_index)
 
 
 def plug(t):   # charger pose (0:6), socket xy (6:8), socket yaw (sin, cos: 8:10)
@@ -98,8 +100,7 @@ def with_keypoint_terms(encoder, task: str, x: np.ndarray) -> np.ndarray:
 def keypoint_inputs(encoder, task: str, x: np.ndarray) -> np.ndarray:
     """The task's keypoint channels (both cameras) and the proprio of [features, proprio] ``x``: what the quadratic
     terms are made of."""
-    cols = encoder.keypoint_columns([KEYPOINT_CHANNELS[b] for b in TASKS[task].keypoint_bodies])
-    return np.c_[x[:, cols], x[:, -PROPRIO_DIM:]]
+    return np.c_[x[:, list(task_keypoint_columns(encoder, task))], x[:, -PROPRIO_DIM:]]
 
 
 def ridge(x: np.ndarray, y: np.ndarray, lam: float = 1e-2):
