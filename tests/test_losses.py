@@ -97,7 +97,7 @@ def test_ema_moves_targets_by_the_rate(nets):
     for p in critic.parameters():
         p.data.add_(1.0)
     before = [t.clone() for t in target.parameters()]
-    ema_update(target, critic, 0.1)
+    ema_update(list(target.parameters()), list(critic.parameters()), 0.1)
     for b, t, o in zip(before, target.parameters(), critic.parameters()):
         assert torch.allclose(t, 0.9 * b + 0.1 * o)
 

@@ -111,8 +111,13 @@ class Learner:
         self.critic = Critic(feature_dim, proprio_dim, actor.action_dim, config.critic).to(self.device)
         self.critic.copy_normalization(actor)
         self.target = make_target(self.critic)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr or config.lr)
+        # Kept lists: ``parameters()`` walks the module tree, at every step otherwise.
+        self.critic_params, self.actor_params = list(self.critic.parameters()), list(self.actor.parameters())
+        self.target_params = list(self.target.parameters())
+        # Fused Adam (one kernel over every tensor, CPU and CUDA): the per-tensor loop was a fifth of a state
+        # group on this CPU (docs/BENCHMARKS.md, "The cost of an update group").
+        self.opt_critic = torch.optim.Adam(self.critic_params, lr=config.lr, fused=True)
+        self.opt_actor = torch.optim.Adam(self.actor_params, lr=config.actor_lr or config.lr, fused=True)
         self.critic_steps = 0
         self.actor_steps = 0
         self.groups = 0
@@ -163,9 +168,9 @@ class Learner:
         lq, lv = q_loss(qs, y), v_loss(q_min_t, v, cfg.expectile)
         self.opt_critic.zero_grad(set_to_none=True)
         (lq + lv).backward()
-        allreduce_mean_(list(self.critic.parameters()))
+        allreduce_mean_(self.critic_params)
         self.opt_critic.step()
-        ema_update(self.target, self.critic, cfg.ema)
+        ema_update(self.target_params, self.critic_params, cfg.ema)
         self.critic_steps += 1
         return {"loss/q": float(lq.detach()), "loss/v": float(lv.detach()), "critic/v_mean": float(v.detach().mean()),
                 "critic/q_mean": float(qs[0].detach().mean())}
@@ -178,7 +183,7 @@ class Learner:
         loss, metrics = self.objective.loss(self.models, b)
         self.opt_actor.zero_grad(set_to_none=True)
         loss.backward()
-        allreduce_mean_(list(self.actor.parameters()))
+        allreduce_mean_(self.actor_params)
         self.opt_actor.step()
         self.actor_steps += 1
         return {"loss/actor": float(loss.detach()), **metrics}

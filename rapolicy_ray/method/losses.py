@@ -177,7 +177,7 @@ def sac_temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target
 
 
 @torch.no_grad()
-def ema_update(target: torch.nn.Module, online: torch.nn.Module, rate: float) -> None:
-    """theta' <- (1 - rate) theta' + rate theta, after every critic step (SPEC §4)."""
-    for t, o in zip(target.parameters(), online.parameters()):
-        t.lerp_(o, rate)
+def ema_update(target: list[torch.Tensor], online: list[torch.Tensor], rate: float) -> None:
+    """theta' <- (1 - rate) theta' + rate theta, after every critic step (SPEC §4), on the two models' parameter
+    lists (kept by the caller: walking a module's tree at every step cost a tenth of a state group)."""
+    torch._foreach_lerp_(target, online, rate)  # one call over every tensor, not one per tensor
