@@ -115,7 +115,7 @@ class Learner:
         self.critic_params, self.actor_params = list(self.critic.parameters()), list(self.actor.parameters())
         self.target_params = list(self.target.parameters())
         # Fused Adam (one kernel over every tensor, CPU and CUDA): the per-tensor loop was a fifth of a state
-        # group on this CPU (docs/BENCHMARKS.md, "The cost of an update group").
+        # group on this CPU (docs/BENCHMARKS.md, "Fused optimiser and EMA steps"; benchmarks/fused_step.py).
         self.opt_critic = torch.optim.Adam(self.critic_params, lr=config.lr, fused=True)
         self.opt_actor = torch.optim.Adam(self.actor_params, lr=config.actor_lr or config.lr, fused=True)
         self.critic_steps = 0
