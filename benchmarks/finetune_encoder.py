@@ -15,6 +15,16 @@ recipe an SFT looks for), so `rapolicy sft --encoder OUT` and `rapolicy train --
 
 Session 24, 08:05, registered before its first run: 3,000 steps on plug-charger take charger to socket held out
 from the shipped encoder's 1.8 mm to 1.4 mm or below at the median; wrong at 1.7 mm or above.
+
+``--policy-dir DIR`` adds the frames a vision policy brings about itself (RESULTS §24.4's untested lead): its
+decisions over ``--policy-trials`` episodes from reset seed ``--policy-seed`` (apart from the evaluation's), each
+labelled by the sim's state and keypoints as an expert frame is, repeated ``--policy-weight`` times in the
+training frames; the read-out is still fitted on the expert frames alone (the recipe an SFT looks for).
+
+Session 25, 21:08, registered before its first run: ``--policy-dir`` the `default` preset's plug-charger SFT start
+(seed 0 on the 10 seed-0 demos, 7/50; `make run`'s), 50 of its episodes from seed 500,000, x 3, 3,000 steps; then
+benchmarks/learning/oracle_sft.py ``--features readout --encoder OUT`` at seeds 0-2: at least 12.7 of 50 (the
+shipped encoder's 9.7 + 3), wrong at or below 10.7; the expert frames' charger to socket held out at most 1.8 mm.
 """
 from __future__ import annotations
 
@@ -30,16 +40,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from encoder_error import PROBE_FRAMES, TEST_SEED, errors, probe_corpus  # noqa: E402
 
 from rapolicy_ray.core.progress import bar as progress_bar  # noqa: E402
-from rapolicy_ray.envs import PROPRIO_DIM, TASKS  # noqa: E402
+from rapolicy_ray.envs import PROPRIO_DIM, TASKS, make_env  # noqa: E402
+from rapolicy_ray.envs.cameras import camera_models, project  # noqa: E402
+from rapolicy_ray.envs.chunking import play_episode  # noqa: E402
 from rapolicy_ray.policy.config import PretrainConfig, preset  # noqa: E402
-from rapolicy_ray.policy.policy import with_readout  # noqa: E402
-from rapolicy_ray.workflows.pretrain import (SHIPPED_ENCODER, PretrainHeads, Standardise,  # noqa: E402
+from rapolicy_ray.policy.policy import Policy, evaluation_latent, with_readout  # noqa: E402
+from rapolicy_ray.workflows.evaluate import env_config, one_thread  # noqa: E402
+from rapolicy_ray.workflows.pretrain import (SHIPPED_ENCODER, Corpus, PretrainHeads, Standardise,  # noqa: E402
                                              gather_corpus, load_pretrained_encoder, save_pretrained, state_loss,
                                              validation_mse)
 from rapolicy_ray.workflows.readout import (READOUT_SEED, readout_path, readout_recipe,  # noqa: E402
                                             save_readout, task_keypoint_columns)
 
 VAL_SEED = 470_000  #: the stopping rule's episodes: apart from the read-out's, its misaimed ones and the probes'
+POLICY_SEED = 500_000  #: a policy's own episodes (readout_on_policy.py's --seed for fitting frames): apart from them
 
 
 def corpus(task: str, episodes: int, seed: int, image_size: int, bar):
@@ -48,6 +62,46 @@ def corpus(task: str, episodes: int, seed: int, image_size: int, bar):
     cfg = dataclasses.replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed,
                               keypoint_weight=PretrainConfig().keypoint_weight)
     return gather_corpus(task, cfg, image_size, 0, bar)
+
+
+def policy_corpus(policy_dir: str, trials: int, first_seed: int, bar=None) -> Corpus:
+    """The frames at a vision policy's own decisions (``trials`` episodes from reset seed ``first_seed``, acting as
+    `rapolicy eval` does), with the sim's state, proprio and keypoints as targets: the corpus of ``gather_corpus``."""
+    policy = Policy.load(policy_dir)
+    env = make_env(policy.task, env_config(policy))
+    wrist, scene, instr, targets, points = [], [], [], [], []
+
+    def act(o):
+        wrist.append(o["wrist_rgb"])
+        scene.append(o["scene_rgb"])
+        instr.append(o["instruction"])
+        targets.append(np.concatenate([env.task.privileged_state(env.sim), o["proprio"]]))
+        points.append(np.stack([env.sim.pos(b) for b in env.task.keypoint_bodies]))
+        return policy.act(o, evaluation_latent(policy, rng))
+
+    with one_thread():
+        for seed in range(first_seed, first_seed + trials):
+            rng = np.random.default_rng(seed)
+            obs, _ = env.reset(seed=seed)
+            play_episode(env, obs, act)
+            if bar is not None:
+                bar.update(1)
+    cameras = camera_models(env.sim.model)
+    env.close()
+    targets = np.stack(targets).astype(np.float32)
+    keypoints = {}
+    for name, camera in cameras.items():
+        xy, seen = project(camera, np.stack(points), targets[:, -PROPRIO_DIM:])
+        keypoints[name] = (xy.astype(np.float32), seen)
+    return Corpus(policy.task, np.stack(wrist), np.stack(scene), instr, targets, keypoints)
+
+
+def joined(parts: list[Corpus]) -> Corpus:
+    """One corpus of several of the same task's (the keypoints camera by camera)."""
+    keypoints = {name: tuple(np.concatenate([p.keypoints[name][i] for p in parts]) for i in (0, 1))
+                 for name in parts[0].keypoints}
+    return Corpus(parts[0].task, np.concatenate([p.wrist for p in parts]), np.concatenate([p.scene for p in parts]),
+                  [i for p in parts for i in p.instructions], np.concatenate([p.targets for p in parts]), keypoints)
 
 
 def encode(encoder, c) -> np.ndarray:
@@ -111,6 +165,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/ft-encoder/plug-charger")
+    ap.add_argument("--policy-dir", help="also train on this vision policy's own decisions' frames")
+    ap.add_argument("--policy-trials", type=int, default=50)
+    ap.add_argument("--policy-seed", type=int, default=POLICY_SEED)
+    ap.add_argument("--policy-weight", type=int, default=3, help="times its frames repeat in the training frames")
     args = ap.parse_args()
     encoder = load_pretrained_encoder(SHIPPED_ENCODER)
     size = encoder.config.image_size
@@ -122,7 +180,13 @@ def main() -> None:
     print(f"{len(train.targets)} training frames, {len(val.targets)} held-out check frames, "
           f"{len(test.targets)} test frames", flush=True)
     show("shipped encoder, read-out refitted", fit_and_score(encoder, args.task, train, test)[1])
-    step, v = finetune(encoder, train, val, args.steps, args.lr, args.batch, args.seed)
+    frames = train
+    if args.policy_dir:
+        own = policy_corpus(args.policy_dir, args.policy_trials, args.policy_seed,
+                            progress_bar(total=args.policy_trials, desc="policy episodes", unit="ep"))
+        print(f"{len(own.targets)} frames of {args.policy_dir}'s own decisions, x {args.policy_weight}", flush=True)
+        frames = joined([train] + [own] * args.policy_weight)
+    step, v = finetune(encoder, frames, val, args.steps, args.lr, args.batch, args.seed)
     readout, errs = fit_and_score(encoder, args.task, train, test)
     show(f"fine-tuned (kept step {step}, held-out {v:.3f})", errs)
     out = Path(args.out)
