@@ -112,6 +112,10 @@ EXPERIMENTS = {
                          ("misaim-plug-s0", "misaim-banana-s0"), sft_preset="default",
                          sft_args=tuple((t, ("--trials", "20", "--set", "policy.readout_misaim_episodes=300"))
                                         for t in ("plug-charger", "pick-banana"))),
+    "ftown": Experiment("ftown", "vision_ftown_jobs.txt", "runs/s25", "runs/s25/ft-own-sft",
+                        ("ftown-plug-s0",), sft_preset="default",
+                        sft_args=(("plug-charger", ("--trials", "20", "--encoder", "runs/s25/ft-own/plug-charger",
+                                                    "--demo-dir", "runs/oracle-sft/demos")),)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/s22", "runs/s22/readout600-only-sft",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
