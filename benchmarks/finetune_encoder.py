@@ -41,14 +41,14 @@ from encoder_error import PROBE_FRAMES, TEST_SEED, errors, probe_corpus  # noqa:
 
 from rapolicy_ray.core.progress import bar as progress_bar  # noqa: E402
 from rapolicy_ray.envs import PROPRIO_DIM, TASKS, make_env  # noqa: E402
-from rapolicy_ray.envs.cameras import camera_models, project  # noqa: E402
+from rapolicy_ray.envs.cameras import camera_models  # noqa: E402
 from rapolicy_ray.envs.chunking import play_episode  # noqa: E402
 from rapolicy_ray.policy.config import PretrainConfig, preset  # noqa: E402
 from rapolicy_ray.policy.policy import Policy, evaluation_latent, with_readout  # noqa: E402
 from rapolicy_ray.workflows.evaluate import env_config, one_thread  # noqa: E402
 from rapolicy_ray.workflows.pretrain import (SHIPPED_ENCODER, Corpus, PretrainHeads, Standardise,  # noqa: E402
-                                             gather_corpus, load_pretrained_encoder, save_pretrained, state_loss,
-                                             validation_mse)
+                                             gather_corpus, load_pretrained_encoder, project_keypoints, save_pretrained,
+                                             state_loss, validation_mse)
 from rapolicy_ray.workflows.readout import (READOUT_SEED, readout_path, readout_recipe,  # noqa: E402
                                             save_readout, task_keypoint_columns)
 
@@ -89,11 +89,8 @@ def policy_corpus(policy_dir: str, trials: int, first_seed: int, bar=None) -> Co
     cameras = camera_models(env.sim.model)
     env.close()
     targets = np.stack(targets).astype(np.float32)
-    keypoints = {}
-    for name, camera in cameras.items():
-        xy, seen = project(camera, np.stack(points), targets[:, -PROPRIO_DIM:])
-        keypoints[name] = (xy.astype(np.float32), seen)
-    return Corpus(policy.task, np.stack(wrist), np.stack(scene), instr, targets, keypoints)
+    return Corpus(policy.task, np.stack(wrist), np.stack(scene), instr, targets,
+                  project_keypoints(cameras, points, targets))
 
 
 def joined(parts: list[Corpus]) -> Corpus:

@@ -83,11 +83,18 @@ def gather_corpus(task: str, cfg: PretrainConfig, image_size: int, task_index: i
     finally:
         env.close()
     targets = np.stack(targets).astype(np.float32)
-    keypoints = {}
+    keypoints = project_keypoints(cameras, points, targets) if cameras else None
+    return Corpus(task, np.stack(wrist), np.stack(scene), instr, targets, keypoints)
+
+
+def project_keypoints(cameras: dict, points: list[np.ndarray], targets: np.ndarray) -> dict:
+    """Camera -> (image coordinates, in view) of each frame's keypoint bodies ``points`` (K, 3), posed by the
+    proprio that ends each row of ``targets``: a corpus's keypoints."""
+    out = {}
     for name, camera in cameras.items():
         xy, seen = project(camera, np.stack(points), targets[:, -PROPRIO_DIM:])
-        keypoints[name] = (xy.astype(np.float32), seen)
-    return Corpus(task, np.stack(wrist), np.stack(scene), instr, targets, keypoints or None)
+        out[name] = (xy.astype(np.float32), seen)
+    return out
 
 
 def misaim(expert, cfg: PretrainConfig, seed: int) -> None:
