@@ -154,6 +154,24 @@ def test_learner_worker_killed_restarts_from_the_checkpoint_in_the_same_mlflow_r
     assert {groups[restart - 1], 40} <= steps
 
 
+def _files_bytes(run) -> dict:
+    """Every file of a run's end (final policy, summary) by name, as bytes."""
+    return {p.relative_to(run): p.read_bytes() for p in [run / "summary.json", *(run / "final_policy").iterdir()]}
+
+
+def _one_line_refusal(argv) -> str:
+    import contextlib
+    import io
+
+    from rapolicy_ray.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(argv)
+    assert rc == 2 and len(err.getvalue().strip().splitlines()) == 1, (rc, err.getvalue())
+    return err.getvalue()
+
+
 def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(ray_local, tmp_path):
     from rapolicy_ray.experiment.job import train
 
@@ -167,19 +185,46 @@ def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(r
     r = subprocess.run([sys.executable, "-m", "rapolicy_ray.cli", "train", "--resume", str(run), "--seed", "5"],
                        check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "seed: run 0, flags 5" in r.stderr, r.stderr
-    second = train(cfg.replace(budget=Budget(online_minutes=3.0, groups=8)), run, resume=True, **quiet)
+    # A finished run resumed without new budget, or with less: refused in one line, its end untouched (issue 40).
+    end = _files_bytes(run)
+    assert "budget is already spent (4 update groups done, the budget is 4)" in _one_line_refusal(
+        ["train", "--resume", str(run)])
+    assert "--groups N (N > 4)" in _one_line_refusal(["train", "--resume", str(run), "--groups", "2"])
+    assert _files_bytes(run) == end
+    # A damaged replay file: said on the driver's console, counted, kept aside; every other episode loaded.
+    damaged = sorted((run / "replay" / "open").glob("episode_*.arrow"))[0]
+    lost_seed = recorded_seeds_of(damaged)
+    damaged.write_bytes(damaged.read_bytes()[:200])
+    lines: list[str] = []
+    second = train(cfg.replace(budget=Budget(online_minutes=3.0, groups=8)), run, resume=True,
+                   **{**quiet, "log": lines.append})
     after = recorded_seeds(run / "replay")
     print(f"resume: groups {first['groups']} -> {second['groups']} (restored from "
-          f"{second['learner_restored_from']}), replay episodes {len(before)} -> {len(after)}")
+          f"{second['learner_restored_from']}), version {first['final_version']} -> {second['final_version']}, "
+          f"replay episodes {len(before)} -> {len(after)}; damaged: {[x for x in lines if 'damaged' in x]}")
+    assert any(str(damaged) in x and "unreadable" in x for x in lines), lines
+    assert (run / "replay" / "damaged" / f"open_{damaged.name}").is_file()
+    assert second["replay_damaged_files"] == 1 and second["replay_episodes_skipped"] == 1
+    kept = [x for x in before if x != lost_seed]
     assert first["groups"] == 4 and second["groups"] == 8 and second["learner_restored_from"] == [4]
-    assert second["episodes_before"] == len(before) and len(after) == len(before) + second["episodes"]
-    assert set(before) <= set(after) and len(set(after)) == len(after)  # the resumed rollout used fresh seeds
+    assert second["final_version"] > first["final_version"]
+    assert second["episodes_before"] == len(kept) and len(after) == len(kept) + second["episodes"]
+    assert set(kept) <= set(after) and len(set(after)) == len(after)  # the resumed rollout used fresh seeds
     mlflow.set_tracking_uri(sqlite_uri(tmp_path))
     runs = mlflow.search_runs(experiment_names=["resume"])
     assert len(runs) == 1 and second["mlflow_run_id"] == first["mlflow_run_id"]
     assert runs.iloc[0]["status"] == "FINISHED"
+    assert runs.iloc[0]["metrics.replay/episodes_skipped"] == 1
     steps = [m.step for m in mlflow.tracking.MlflowClient().get_metric_history(first["mlflow_run_id"], "loss/q")]
     assert max(steps) == 8 and min(steps) <= 4
+
+
+def recorded_seeds_of(episode_file) -> int:
+    """The reset seed of one recorded episode file."""
+    import pyarrow as pa
+
+    with pa.memory_map(str(episode_file)) as src:
+        return int(pa.ipc.open_file(src).read_all().column("seed")[0].as_py())
 
 
 class RaisingOperator(NoOperator):

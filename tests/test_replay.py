@@ -106,6 +106,14 @@ def test_corrupt_shard_is_named_and_skipped(tmp_path, caplog):
         back = ReplayBuffer.recover(tmp_path)
     assert shard.name in caplog.text
     assert 0 < back.online_size < buf.online_size
+    # Kept, set aside (a later resume does not meet it again), and its shard number never reused.
+    assert not shard.exists() and (tmp_path / "damaged" / shard.name).is_file()
+    assert [d["set_aside"] for d in back.damaged] == [str(tmp_path / "damaged" / shard.name)]
+    assert back.episodes_read == len(back._order) == 4  # the first shard held two 5-step episodes
+    for i in range(6):
+        back.add_episode(episode(5, seed=10 + i))
+    assert (tmp_path / "damaged" / shard.name).read_bytes() != b"" and shard.name not in {
+        p.name for p in tmp_path.glob("shard_*.arrow")}
 
 
 def test_capacity_evicts_oldest_episodes_first():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from ..core.choices import pick, unknown
@@ -32,8 +33,8 @@ class Budget:
     def __post_init__(self) -> None:
         for name in ("online_minutes", "robot_minutes", "groups"):
             v = getattr(self, name)
-            if v is not None and v <= 0:
-                raise ValueError(f"budget {name} must be > 0 (or None for no limit), got {v}")
+            if v is not None and not (v > 0 and math.isfinite(v)):  # NaN compares false: refused too
+                raise ValueError(f"budget {name} must be > 0 and finite (or None for no limit), got {v}")
         if self.online_minutes is None and self.robot_minutes is None and self.groups is None:
             raise ValueError("the budget needs at least one limit: online minutes, robot minutes or groups")
 
@@ -44,6 +45,9 @@ class Budget:
                  f"{self.groups} groups" if self.groups else ""]
         return " or ".join(p for p in parts if p)
 
+
+#: The largest run seed: its episodes' reset seeds (seed + 1000 r + k) stay 32-bit for a long run of many robots.
+MAX_SEED = 2**31 - 1 - 10**8
 
 #: Valid ``TrainConfig.mode`` values.
 MODES = ("concurrent", "sequential", "none")
@@ -124,6 +128,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise unknown("mode", self.mode, MODES)
+        policy_preset(self.policy_preset)  # an unknown name fails here, before demos are recorded for it
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {self.seed} (episode k of robot r "
+                             "resets with seed + 1000 r + k, a 32-bit reset seed)")
         if self.learner_workers < 1 or self.rollout_actors < 1:
             raise ValueError("learner_workers and rollout_actors must be >= 1")
         if min(self.rollout_max_restarts, self.learner_max_failures, self.replay_max_restarts) < 0:

@@ -25,7 +25,7 @@ from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
 from .remote import ray_actors, start_periodic_eval
-from .run_files import read_progress, write_json, write_progress
+from .run_files import damage_report, read_progress, write_json, write_progress
 
 #: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
 PERIODIC_POLL_S = 0.5
@@ -61,7 +61,10 @@ class OnlineRun:
         self.counts: dict[str, int] = {}
         #: The periodic evaluation's driver side (made by start(); None when the config turns it off).
         self.periodic = None
-        self.before = {"online_s": 0.0, "robot_s": 0.0, "episodes": 0}
+        self.before = {"online_s": 0.0, "robot_s": 0.0, "episodes": 0, "groups": 0}
+        #: Episodes the replay files held when rollout started (offline demos, a resumed run's): the progress
+        #: file counts the recorded episodes from it, which a later resume checks the files against.
+        self.recorded_base = 0
 
     def start(self, dims: Dims, initial: list | None = None) -> None:
         """Actors up and rollout going; ``initial`` episodes (offline demos) are in replay before rollout starts."""
@@ -81,14 +84,25 @@ class OnlineRun:
                  cfg.fastest_successes, self.root.mirror("replay"))
         first = {}
         if self.resume:
-            self.before.update(read_progress(self.run_dir))
+            progress = read_progress(self.run_dir)
+            self.before.update(progress)
             self.before["episodes"] = ray.get(self.replay.sizes.remote())["episodes"]
+            recovery = ray.get(self.replay.recovery.remote())
+            self.recorded_base = recovery["episodes_read"]
+            counts, lines = damage_report(recovery, progress.get("episodes"))
+            self.counts.update(counts)
+            for line in lines:  # the driver's console, not only a replay worker's log
+                self.log(line)
+            if self.tracker and counts["replay_damaged_files"]:
+                self.tracker.metric("replay/damaged_files", counts["replay_damaged_files"], 0)
+                self.tracker.metric("replay/episodes_skipped", counts["replay_episodes_skipped"] or 0, 0)
             # Episode k of robot r resets with seed + 1000 r + k: carry on after the last recorded k.
             first = {r: s - cfg.seed - 1000 * r + 1 for r, s in ray.get(self.replay.last_seeds.remote()).items()}
             self.log(f"resuming: {self.before['episodes']} episodes in replay, "
                      f"{self.before['online_s'] / 60:.1f} online minutes so far")
         if initial and not self.resume:  # on resume they are in the recovered replay already
             ray.get([self.replay.add_episode.remote(ep) for ep in initial])
+            self.recorded_base = len(initial)
             self.log(f"replay initialised with {len(initial)} offline demonstrations")
         rows = ray.get(self.replay.online_size.remote())  # offline demos, or a resumed run's replay
         limit = cfg.budget.robot_minutes * 60 if cfg.budget.robot_minutes is not None else None
@@ -143,7 +157,8 @@ class OnlineRun:
 
         thread = threading.Thread(target=fit, name="torchtrainer-fit", daemon=True)
         thread.start()
-        totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": 0, "version": 0}
+        # groups: the learner's own counter (a restored learner goes on from its checkpoint's), never below the run's.
+        totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": self.before["groups"], "version": 0}
         budget = self.cfg.budget
         next_log = time.time() + self.cfg.log_every_s
         while thread.is_alive():
@@ -172,6 +187,9 @@ class OnlineRun:
         clock = ray.get(self.coordinator.clock_snapshot.remote())
         # Every executed decision, the budget's last (unrecorded) partial episode included.
         totals["robot_s"] = max(totals["robot_s"], clock["robot_s"])
+        # The clocks as the run ends (a resume reads them to know what budget is spent).
+        write_progress(self.run_dir, totals["online_s"], totals["robot_s"], totals["groups"],
+                       self.recorded_base + totals["episodes"])
         totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
         # Learning overlaps the robot: the simulated wall is robot time (core/clock.py; issue 16).
         totals["sim_wall_s"] = simulated_wall_s("concurrent", totals["robot_s"], clock["groups"],
@@ -223,7 +241,7 @@ class OnlineRun:
             totals["groups"] = int(m["learner/groups"])
             self.learner_history.append({**m, "online_s": m["time"] - t_start})
         self._log_window(now, totals, win, learner)
-        write_progress(self.run_dir, now, totals["robot_s"])
+        write_progress(self.run_dir, now, totals["robot_s"], totals["groups"], self.recorded_base + totals["episodes"])
         if self.root.remote and time.time() >= self._next_sync:
             self.root.sync()
             self._next_sync = time.time() + SYNC_EVERY_S

@@ -69,6 +69,10 @@ class ReplayService:
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)
 
+    def recovery(self) -> dict:
+        """What rebuilding from the shards found: the damaged files set aside, the episodes read."""
+        return {"damaged": list(self.buffer.damaged), "episodes_read": self.buffer.episodes_read}
+
     def seal(self) -> None:
         self.buffer.seal()
 

@@ -117,6 +117,8 @@ def _start_learner(config: dict, rank: int) -> Learner:
         learner.broadcast_parameters()
     if rank == 0:
         ray.get(config["coordinator"].resync_learner.remote(learner.groups))  # a restored learner goes on in step
+        if restored:  # rollout acts with, and the run ends on, the restored actor, never the SFT start's
+            ray.get(config["store"].publish.remote(learner.groups, learner.actor_numpy_state()))
     # The pid lets an operator (or a fault test) find this worker; restored_from shows a group restart.
     config["coordinator"].push_learner.remote({"learner/started": rank, "learner/pid": os.getpid(),
                                                "learner/device": str(device), "time": time.time(),

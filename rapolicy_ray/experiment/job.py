@@ -10,6 +10,7 @@ MLflow runs of all variants read alike.
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
 from collections.abc import Callable
@@ -231,9 +232,24 @@ def _run_none(s: Start) -> Outcome:
 MODES = {"concurrent": _run_concurrent, "sequential": _run_sequential, "none": _run_none}
 
 
+def check_not_older(summary_path: Path, o: Outcome) -> None:
+    """Never write an older policy over a newer one, nor a summary of fewer groups than the run has done: a
+    resumed job ends on at least the policy version and group count of the run's earlier end."""
+    if not summary_path.is_file():
+        return
+    before = json.loads(summary_path.read_text())
+    older = [f"{k} {o_v} < {before[k]}" for k, o_v in (("final_version", o.version),
+                                                      ("groups", o.totals.get("groups", 0)))
+             if k in before and o_v < before[k]]
+    if older:
+        raise RuntimeError(f"{summary_path.parent}: this job ended on an older policy than the run's last end "
+                           f"({', '.join(older)}); final_policy and summary.json are kept as they were")
+
+
 def _finish(s: Start, o: Outcome) -> dict:
     """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
     cfg, run, t = s.cfg, s.run, s.tracker
+    check_not_older(run / "summary.json", o)
     final_dir = o.final_dir or o.policy.save(run / "final_policy")
     with s.stages.stage(f"final evaluation ({cfg.eval_trials} trials per prompt, no exploration noise)"):
         result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,

@@ -19,8 +19,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config.train_config import TrainConfig
+from ..config.train_config import Budget, TrainConfig
 from ..core.storage import RunRoot
+from ..distributed.run_files import read_progress
 from ..workflows.evaluate import EvalResult
 
 CONFIG_FILE = "train_config.json"
@@ -122,6 +123,24 @@ def check_resume(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
     return dataclasses.replace(saved, **{k: getattr(given, k) for k in MUTABLE})
 
 
+def check_budget_left(run_dir, budget: Budget) -> None:
+    """Refuse a resume whose budget the run has already spent (a finished run resumed as it was, or with a lower
+    limit): it would train nothing, and its end would be written over the run's newer policy and summary."""
+    done = read_progress(run_dir)
+    if not done:
+        return
+    spent = [(what, flag, have, limit) for what, flag, have, limit in (
+        ("update groups", "--groups", done["groups"], budget.groups),
+        ("robot minutes", "--robot-minutes", done["robot_s"] / 60, budget.robot_minutes),
+        ("online minutes", "--budget-minutes", done["online_s"] / 60, budget.online_minutes))
+        if limit is not None and have >= limit]
+    if spent:
+        what = "; ".join(f"{have:g} {name} done, the budget is {limit:g}" for name, _, have, limit in spent)
+        fix = " and ".join(f"{flag} N (N > {have:g})" for _, flag, have, _ in spent)
+        raise ValueError(f"cannot resume {run_dir}: its budget is already spent ({what}); extend it with {fix}. "
+                         "Nothing was changed")
+
+
 def resume_job(run_dir, cfg: TrainConfig, mlflow_uri: str | None = None,
                sft_checkpoint=None) -> tuple[TrainConfig, RunRecord]:
     """(the config to run, the record) for ``job.train(..., resume=True)``; refuses what contradicts the run.
@@ -134,6 +153,7 @@ def resume_job(run_dir, cfg: TrainConfig, mlflow_uri: str | None = None,
     cfg = check_resume(record.config, cfg)
     if cfg.mode != "concurrent":
         raise ValueError(f"only the concurrent mode resumes; this run's mode is {cfg.mode!r}")
+    check_budget_left(run_dir, cfg.budget)
     if sft_checkpoint is not None and Path(sft_checkpoint).resolve() != Path(record.sft_checkpoint).resolve():
         raise ValueError(f"cannot resume: the run started from {record.sft_checkpoint}, not {sft_checkpoint}")
     if mlflow_uri is not None and mlflow_uri != record.mlflow_uri:

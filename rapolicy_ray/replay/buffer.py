@@ -90,6 +90,19 @@ class ColumnStore:
         return {name: a[local] for name, a in self.cols.items()}
 
 
+#: The replay folder's subfolder where a recovery sets aside the files it cannot read (kept, never deleted).
+DAMAGED = "damaged"
+
+
+def _set_aside(f: Path, where: Path, error: Exception) -> dict:
+    """Move an unreadable replay file into ``where`` (an open episode's name keeps its folder); say so."""
+    where.mkdir(exist_ok=True)
+    dest = where / (f.name if f.parent.name != "open" else f"open_{f.name}")
+    f.replace(dest)
+    log.warning("replay: skipping unreadable %s (%s); set aside as %s", f, error, dest)
+    return {"file": str(f), "set_aside": str(dest), "error": str(error)}
+
+
 class ReplayBuffer:
     def __init__(self, dims: Dims, directory=None, *, shard_rows: int = 8192, capacity: int | None = None,
                  top_k: int = 20, seed: int = 0, mirror=None, _recovering: bool = False):
@@ -112,6 +125,9 @@ class ReplayBuffer:
         self._frozen_online = (0, 0)
         self._frozen_demo = np.zeros(0, np.int64)
         self._frozen_episodes = 0
+        #: What ``recover`` found: the files it could not read (moved aside) and the episodes it read.
+        self.damaged: list[dict] = []
+        self.episodes_read = 0
         if self.dir is not None:
             if not _recovering and (any(self.dir.glob("shard_*.arrow")) or any(self.dir.glob("open/episode_*"))):
                 raise FileExistsError(f"{self.dir} already holds recorded replay; recover it "
@@ -261,7 +277,10 @@ class ReplayBuffer:
             if fetched:
                 log.warning("replay: %d sealed shards fetched from the run root's store into %s", fetched, d)
         files = sorted(d.glob("shard_*.arrow")) + sorted((d / "open").glob("episode_*.arrow"))
-        tables = []
+        # Shard numbers go on after every shard ever written, a damaged one set aside included (never reused).
+        numbers = [int(p.stem.rsplit("_", 1)[1]) for p in [*files, *(d / DAMAGED).glob("shard_*.arrow")]
+                   if p.name.startswith("shard_") and p.stem.rsplit("_", 1)[1].isdigit()]
+        tables, damaged = [], []
         for f in files:
             try:
                 with pa.memory_map(str(f)) as src:
@@ -272,11 +291,13 @@ class ReplayBuffer:
                 dims = file_dims
                 tables.append((f, t))
             except (pa.ArrowInvalid, ValueError, KeyError, OSError) as e:
-                log.warning("replay: skipping unreadable %s (%s)", f, e)
+                damaged.append(_set_aside(f, d / DAMAGED, e))
         if dims is None:
-            raise FileNotFoundError(f"no readable replay shards or episodes in {d}")
+            raise FileNotFoundError(f"no readable replay shards or episodes in {d}"
+                                    + (f" ({len(damaged)} damaged, set aside in {d / DAMAGED})" if damaged else ""))
         buf = cls(dims, d, mirror=mirror, _recovering=True, **kwargs)
-        buf._shards = len(list(d.glob("shard_*.arrow")))
+        buf._shards = max(numbers, default=-1) + 1
+        buf.damaged = damaged
         stale = []
         for f, t in tables:
             cols = from_table(t, dims)
@@ -296,5 +317,6 @@ class ReplayBuffer:
                 mirror.put(d / name)
         for f in stale:
             f.unlink(missing_ok=True)
+        buf.episodes_read = len(buf._episodes)  # before eviction: what the files held
         buf._evict()
         return buf
