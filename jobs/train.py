@@ -8,7 +8,6 @@ URI is ``$MLFLOW_TRACKING_URI`` when set. The root may be an object store
 stopped run (its config, replay, learner checkpoint and MLflow run).
 """
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rapolicy_ray.cli import USER_ERRORS, add_train_arguments, run_dir_name, train_config_from_args  # noqa: E402
+from rapolicy_ray.core.numbers import OneLineParser  # noqa: E402
 from rapolicy_ray.core.storage import is_uri  # noqa: E402
 from rapolicy_ray.experiment.job import train  # noqa: E402
 from rapolicy_ray.experiment.resume import config_for_resume  # noqa: E402
@@ -23,7 +23,7 @@ from rapolicy_ray.experiment.tracking import default_uri  # noqa: E402
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = OneLineParser(prog="jobs/train.py", description=__doc__)
     add_train_arguments(p)
     args = p.parse_args(argv)
     try:

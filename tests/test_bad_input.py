@@ -30,10 +30,10 @@ TRAIN_S3 = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir",
 CASES = [
     ("unknown task", ["train", "--task", "plug-charge", "--preset", "debug"], ["unknown task", "'plug-charger'"]),
     ("unknown train preset", ["train", "--task", "plug-charger", "--preset", "debgu"], ["Did you mean 'debug'"]),
-    ("online budget of 0 minutes", TRAIN + ["--budget-minutes", "0"], ["online_minutes must be > 0"]),
-    ("negative online budget", TRAIN + ["--budget-minutes", "-3"], ["online_minutes must be > 0"]),
-    ("budget of 0 update groups", TRAIN + ["--groups", "0"], ["groups must be > 0"]),
-    ("no learner workers", TRAIN + ["--learner-workers", "0"], ["learner_workers", ">= 1"]),
+    ("online budget of 0 minutes", TRAIN + ["--budget-minutes", "0"], ["--budget-minutes: must be a finite number > 0"]),
+    ("negative online budget", TRAIN + ["--budget-minutes", "-3"], ["--budget-minutes: must be a finite number > 0"]),
+    ("budget of 0 update groups", TRAIN + ["--groups", "0"], ["--groups: must be an integer >= 1"]),
+    ("no learner workers", TRAIN + ["--learner-workers", "0"], ["--learner-workers: must be an integer >= 1"]),
     ("batch not divisible by the workers",
      ["train", "--task", "plug-charger", "--learner-workers", "3"], ["not divisible by 3 learner workers"]),
     ("misspelled config key", TRAIN + ["--set", "learner.lrr=1e-4"], ["unknown config key", "Did you mean 'lr'"]),
@@ -92,7 +92,7 @@ CASES = [
      ["eval", "--openpi", "127.0.0.1:9", "--checkpoint", "{plug}", "--task", "plug-charger"],
      ["either --checkpoint DIR", "or --openpi HOST:PORT"]),
     ("eval with 0 trials", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--trials", "0"],
-     ["--trials must be positive"]),
+     ["--trials: must be an integer >= 1"]),
     ("eval of a checkpoint on another task", ["eval", "--checkpoint", "{plug}", "--task", "stack-blocks"],
      ["is for task 'plug-charger', not 'stack-blocks'"]),
     ("demos into a directory that holds demos", ["demos", "--task", "plug-charger", "--n", "1", "--no-images",
@@ -106,6 +106,72 @@ CASES = [
     ("resume of a directory that is not a run", ["train", "--resume", "{tmp}/foreign"], ["cannot resume", "run.json"]),
     ("resume of a run from an incompatible version", ["train", "--resume", "{tmp}/old-run"],
      ["version 0", "start a new run directory"]),
+    # Issue 40: inputs that were accepted, crashed later, or gave an unclear message.
+    ("a NaN robot budget", TRAIN + ["--robot-minutes", "nan"], ["--robot-minutes: expected a finite number, got 'nan'"]),
+    ("an infinite robot budget", TRAIN + ["--robot-minutes", "inf"], ["--robot-minutes: expected a finite number"]),
+    ("a NaN budget through --set", TRAIN + ["--set", "budget.robot_minutes=nan"], ["finite float"]),
+    ("eval with 0 Euler steps", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--flow-steps", "0"],
+     ["--flow-steps: must be an integer >= 1, got 0"]),
+    ("eval with -2 Euler steps", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--flow-steps", "-2"],
+     ["--flow-steps: must be an integer >= 1, got -2"]),
+    ("SFT on 0 demos", ["sft", "--task", "plug-charger", "--preset", "debug-state", "--demos", "0",
+                        "--run-dir", "{tmp}/sft-run"], ["--demos: must be an integer >= 1, got 0"]),
+    ("SFT on -2 demos", ["sft", "--task", "plug-charger", "--preset", "debug-state", "--demos", "-2",
+                         "--run-dir", "{tmp}/sft-run"], ["--demos: must be an integer >= 1, got -2"]),
+    ("SFT from an empty demo directory", ["sft", "--task", "plug-charger", "--preset", "debug-state", "--demo-dir",
+                                          "{tmp}/empty", "--run-dir", "{tmp}/sft-run"],
+     ["--demo-dir", "empty holds no recorded demos", "rapolicy demos --task plug-charger --out DIR"]),
+    ("SFT from a demo directory without meta.json", ["sft", "--task", "plug-charger", "--preset", "debug-state",
+                                                     "--demo-dir", "{tmp}/no-meta", "--run-dir", "{tmp}/sft-run"],
+     ["holds 1 episode files but no meta.json"]),
+    ("SFT whose run holds an interrupted recording", ["sft", "--task", "plug-charger", "--preset", "debug-state",
+                                                      "--run-dir", "{tmp}/half-sft"],
+     ["half-sft/demos holds 1 episode files but no meta.json", "another --run-dir"]),
+    ("a demo file of another schema", ["sft", "--task", "plug-charger", "--preset", "debug-state", "--demo-dir",
+                                       "{tmp}/mixed-demos", "--run-dir", "{tmp}/sft-run"],
+     ["mixed-demos/episode_000001.arrow has another schema than episode_000000.arrow"]),
+    ("a negative run seed", TRAIN + ["--seed", "-1"], ["--seed: must be an integer in [0, "]),
+    ("a negative run seed through --set", TRAIN + ["--set", "seed=-1"], ["seed must be an integer in [0, "]),
+    ("a negative evaluation seed", ["eval", "--checkpoint", "{plug}", "--task", "plug-charger", "--seed", "-1"],
+     ["--seed: must be an integer in [0, "]),
+    ("a robot module that raises on import", TRAIN + ["--env", "tests.user_parts_broken:make_robot"],
+     ["module 'tests.user_parts_broken' raised RuntimeError: robot driver not found"]),
+    ("a policy module that raises on import", TRAIN + ["--policy-class", "tests.user_parts_broken:Policy"],
+     ["module 'tests.user_parts_broken' raised RuntimeError"]),
+    ("a robot factory that returns a str", TRAIN + ["--env", "tests.user_parts:make_str"],
+     ["factories.env 'tests.user_parts:make_str' returned a str, not a RobotEnv"]),
+    ("a policy class whose load returns a str", TRAIN + ["--sft-checkpoint", "{plug}", "--policy-class",
+                                                         "tests.user_parts:StrLoader"],
+     ["factories.policy 'tests.user_parts:StrLoader' returned a str, not a VLAPolicy"]),
+    ("a run directory that is a file", ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir",
+                                        "{tmp}/a-file"], ["--run-dir", "a-file is a file, not a directory"]),
+    ("a run directory under a file", ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir",
+                                      "{tmp}/a-file/run"], ["cannot be made", "a-file is a file"]),
+    ("a run directory that cannot be made", ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir",
+                                             "/sys/rapolicy-run"], ["/sys/rapolicy-run cannot be made", "refuses"]),
+    ("demos into a file", ["demos", "--task", "plug-charger", "--n", "1", "--no-images", "--out", "{tmp}/a-file"],
+     ["--out", "a-file is a file, not a directory"]),
+    ("a checkpoint whose config.json is not JSON", ["eval", "--checkpoint", "{tmp}/bad-config", "--task",
+                                                    "plug-charger"], ["bad-config/config.json is not valid JSON"]),
+    ("a LeRobot dataset whose meta/info.json is not JSON",
+     ["demos", "import", "--dataset", "{tmp}/lr-badinfo", "--task", "plug-charger", "--out", "{tmp}/imported"],
+     ["lr-badinfo/meta/info.json is not valid JSON"]),
+    ("resume of a run whose run.json is not JSON", ["train", "--resume", "{tmp}/bad-record"],
+     ["bad-record/run.json is not valid JSON"]),
+    ("an unknown policy preset through --set", TRAIN + ["--set", "policy_preset=bogus"], ["unknown policy preset 'bogus'"]),
+    ("a misspelled vision preset", ["train", "--task", "plug-charger", "--preset", "visio"],
+     ["Did you mean 'vision'", "vision"]),
+    ("an integer flag given a float", TRAIN + ["--groups", "1e12"], ["--groups: expected an integer, got '1e12'"]),
+    ("an image side past any camera", ["demos", "--task", "plug-charger", "--image-size", "100000", "--out",
+                                       "{tmp}/big"], ["--image-size: must be an image side of 16 to 2048 px"]),
+]
+
+#: Cases the local Ray of the tests (4 CPUs) must refuse: (what, argv, fragments).
+RAY_CASES = [
+    ("more learner workers than the cluster's CPUs", TRAIN + ["--learner-workers", "8"],
+     ["cannot place this run", "8 CPU (has 4)", "--learner-workers"]),
+    ("more robots than the cluster's CPUs", TRAIN + ["--rollout-actors", "1000000000000"],
+     ["cannot place this run", "1e+12 CPU (has 4)"]),
 ]
 
 #: Cases that need an environment: (what, argv, fragments, environment variables).
@@ -145,7 +211,28 @@ def make_fixtures(tmp: Path) -> dict[str, str]:
     data[-100] ^= 0xFF  # one flipped byte in the weights
     weights.write_bytes(bytes(data))
     _lerobot_fixtures(tmp)
+    _issue_40_fixtures(tmp, used / "episode_000000.arrow")
     return {"tmp": str(tmp), "plug": str(plug)}
+
+
+def _issue_40_fixtures(tmp: Path, foreign_episode: Path) -> None:
+    """An empty directory, a file, demo directories missing meta.json or mixing schemas, damaged JSON files."""
+    from rapolicy_ray.data.record import record_demos
+
+    (tmp / "empty").mkdir()
+    (tmp / "a-file").write_text("not a directory")
+    for d in (tmp / "no-meta", tmp / "half-sft" / "demos"):
+        d.mkdir(parents=True)
+        shutil.copy(foreign_episode, d / "episode_000000.arrow")
+    record_demos("plug-charger", 1, 0, tmp / "mixed-demos", image_size=None, progress=False)
+    shutil.copy(foreign_episode, tmp / "mixed-demos" / "episode_000001.arrow")
+    shutil.copytree(tmp / "plug", tmp / "bad-config")
+    (tmp / "bad-config" / "config.json").write_text('{"format": "rapolicy-policy", ')
+    shutil.copytree(tmp / "lr-7d", tmp / "lr-badinfo")
+    (tmp / "lr-badinfo" / "meta" / "info.json").write_text("{codebase_version: v3.0}")
+    (tmp / "bad-record").mkdir()
+    (tmp / "bad-record" / "run.json").write_text('{"format": "rapolicy-run", "format_version": 1')
+    (tmp / "bad-record" / "train_config.json").write_text("{}")
 
 
 def _lerobot_fixtures(tmp: Path) -> None:
@@ -193,8 +280,20 @@ def test_bad_environment_is_one_clear_line(what, argv, fragments, env, where, mo
     test_bad_input_is_one_clear_line(what, argv, fragments, where)
 
 
+@pytest.mark.parametrize("what,argv,fragments", RAY_CASES, ids=[c[0] for c in RAY_CASES])
+def test_a_run_the_cluster_cannot_place_is_one_clear_line(what, argv, fragments, where, ray_local):
+    test_bad_input_is_one_clear_line(what, argv, fragments, where)
+
+
+def test_the_help_lists_every_train_preset():
+    from rapolicy_ray.cli.train_args import PRESET_NAMES
+    from rapolicy_ray.config.train_config import TRAIN_PRESETS
+
+    assert sorted(PRESET_NAMES.split(", ")) == sorted(TRAIN_PRESETS)
+
+
 def test_there_are_at_least_25_cases():
-    names = [c[0] for c in CASES + ENV_CASES]
+    names = [c[0] for c in CASES + ENV_CASES + RAY_CASES]
     assert len(names) >= 25 and len(set(names)) == len(names)
 
 
@@ -205,7 +304,7 @@ def write_table(out: Path) -> None:
     rows = []
     with tempfile.TemporaryDirectory() as d:
         where = make_fixtures(Path(d))
-        for what, argv, _, env in [(*c, {}) for c in CASES] + ENV_CASES:
+        for what, argv, _, env in [(*c, {}) for c in CASES + RAY_CASES] + ENV_CASES:
             saved = {k: os.environ.get(k) for k in env}
             os.environ.update(env)
             try:
@@ -218,6 +317,7 @@ def write_table(out: Path) -> None:
                         os.environ[k] = v
             prefix = "".join(f"{k}={v} " for k, v in env.items())
             shown = " ".join(a.format(tmp="RUN", plug="PLUG_CKPT") for a in argv)
+            err = err.splitlines()[-1]  # the local Ray a RAY_CASE starts here logs its start on stderr first
             rows.append(f"| {what} | `{prefix}rapolicy {shown}` | {rc} | {err.replace(d, 'RUN').replace('|', '/')} |")
     out.write_text(TABLE_HEAD + "\n".join(rows) + "\n" + TABLE_TAIL)
 
@@ -235,9 +335,24 @@ traceback, nothing written or changed on disk. `RUN` is a scratch directory,
 """
 
 TABLE_TAIL = """
-Also covered elsewhere, with real files and processes: a truncated or foreign
-Arrow shard in a replay directory is named and skipped with a warning, the
-rest loaded (`tests/test_replay.py`); a truncated demo episode file is named
+The two cases that the cluster refuses ran here on a local Ray of this
+machine's CPUs (the suite's local Ray has 4).
+
+Also covered elsewhere, with real files and processes: a resume of a run whose
+budget is already spent (as it was, or with a lower limit) is refused in one
+line, "cannot resume RUN: its budget is already spent (4 update groups done,
+the budget is 4); extend it with --groups N (N > 4). Nothing was changed", its
+`final_policy` and `summary.json` byte-identical; resumed with a larger budget
+it goes on from the learner's checkpoint to a higher policy version; a damaged
+replay file met by a resume is named on the driver's console ("replay: FILE is
+unreadable (...); its episodes are skipped and the file is kept as
+replay/damaged/..."), counted in `summary.json` (`replay_damaged_files`,
+`replay_episodes_skipped`) and MLflow (`replay/episodes_skipped`), every other
+episode loaded (`tests/test_faults.py`); every numeric flag of `train`, `sft`,
+`eval` and `demos` given 0, -1, nan, inf or a huge value either runs or is
+refused in one line (`tests/test_cli_numbers.py`); a truncated or foreign
+Arrow shard in a replay directory is named and skipped with a warning, set
+aside in `replay/damaged`, the rest loaded (`tests/test_replay.py`); a truncated demo episode file is named
 (`tests/test_demos_cli.py`); a non-finite loss stops the learner with the last
 good checkpoint kept and the reason logged, and rollout keeps its last good
 weights (`tests/test_system.py`).

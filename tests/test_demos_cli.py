@@ -93,7 +93,7 @@ def test_cli_demos_records_and_bad_input_is_one_line(tmp_path):
     assert r.returncode == 2 and "Did you mean 'plug-charger'" in r.stderr and "Traceback" not in r.stderr
     r = subprocess.run(RAPOLICY + ["demos", "--task", "plug-charger", "--image-size", "0", "--out", str(tmp_path / "y")],
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "image_size must be a positive" in r.stderr
+    assert r.returncode == 2 and "argument --image-size: must be an image side of 16 to 2048 px, got 0" in r.stderr
 
 
 def test_clean_labels_execute_the_noise_and_record_the_experts_action(tmp_path):

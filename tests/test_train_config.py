@@ -45,7 +45,7 @@ def test_train_refuses_a_checkpoint_of_another_task_before_starting(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "pick-banana", "--preset", "debug",
                         "--budget-minutes", "0", "--run-dir", str(tmp_path / "run")],
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "budget online_minutes must be > 0" in r.stderr
+    assert r.returncode == 2 and "argument --budget-minutes: must be a finite number > 0, got 0" in r.stderr
 
 
 def test_set_overrides_reach_the_config_and_round_trip_through_json():

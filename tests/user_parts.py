@@ -168,3 +168,16 @@ class TinyVLA:
         policy.projection = tensors.pop("projection")
         policy.actor.load_state_dict({k[len("actor."):]: v for k, v in tensors.items()})
         return policy
+
+
+def make_str(task: str, config) -> str:
+    """A robot factory that returns the wrong kind of object (the bad-input case names it)."""
+    return f"not a robot: {task}"
+
+
+class StrLoader:
+    """A policy class whose ``load`` returns the wrong kind of object."""
+
+    @classmethod
+    def load(cls, directory, task=None) -> str:
+        return "not a policy"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..core.numbers import OneLineParser
 from .online_commands import add_online_commands
 from .policy_commands import add_policy_commands
 from .train_args import add_train_arguments, run_dir_name, train_config_from_args
@@ -13,7 +14,8 @@ USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, KeyError, Connect
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rapolicy", description="RAPolicy on Ray: tasks, demos, training.")
+    # Subparsers are of the parser's class: every subcommand's usage error is one line too.
+    p = OneLineParser(prog="rapolicy", description="RAPolicy on Ray: tasks, demos, training.")
     sub = p.add_subparsers(dest="command", required=True)
     add_policy_commands(sub)
     add_online_commands(sub)
@@ -21,7 +23,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # a usage error (one line, OneLineParser) or --help: its status, as the command's
+        return e.code if isinstance(e.code, int) else 2
     try:
         args.func(args)
     except USER_ERRORS as e:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from ..core.numbers import count, seed
 from .train_args import add_train_arguments, run_dir_name, train_config_from_args
 
 
@@ -83,7 +84,7 @@ def add_online_commands(sub) -> None:
                    "sqlite:///runs/sweep-<experiment>/mlflow.db)")
     c.add_argument("--sweep-id", default=None, help="only the runs of this sweep (default: every run)")
     c.add_argument("--out", default=None, help="output directory (default runs/compare-<experiment>)")
-    c.add_argument("--window", type=int, default=5, help="log intervals the rollout curves average over")
+    c.add_argument("--window", type=count, default=5, help="log intervals the rollout curves average over")
     c.add_argument("--tasks", default=None, help="only these tasks, comma-separated (default: all)")
     c.add_argument("--variants", default=None, help="only these variants, in this order (e.g. an ablation figure)")
     c.set_defaults(func=_compare)
@@ -94,14 +95,14 @@ def add_online_commands(sub) -> None:
     a.add_argument("--policy", default=None, help="policy directory (default: the run's final_policy, else its SFT "
                    "checkpoint); the actor acting is the checkpoint's unless --policy-actor")
     a.add_argument("--policy-actor", action="store_true", help="act with the policy directory's own actor")
-    a.add_argument("--rollouts", type=int, default=4, help="rollouts per panel (reset seeds seed, seed+1, ...)")
+    a.add_argument("--rollouts", type=count, default=4, help="rollouts per panel (reset seeds seed, seed+1, ...)")
     a.add_argument("--disturb", action="store_true", help="add a right panel: the same seeds, the object knocked away")
-    a.add_argument("--disturb-at", type=int, default=1, help="decision before which the object is knocked away")
+    a.add_argument("--disturb-at", type=count, default=1, help="decision before which the object is knocked away")
     a.add_argument("--disturb-shift", type=float, nargs=2, default=(0.06, 0.08), metavar=("DX", "DY"),
                    help="how far the object is moved on the table (m)")
     a.add_argument("--out", default=None, help="output directory (default <run dir>/values)")
-    a.add_argument("--seed", type=int, default=None, help="first reset seed (default: the evaluation seeds')")
-    a.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    a.add_argument("--seed", type=seed, default=None, help="first reset seed (default: the evaluation seeds')")
+    a.add_argument("--flow-steps", type=count, default=None, help="Euler steps (default: the actor's)")
     a.add_argument("--env", default="rapolicy_ray.envs:make_env", help="MODULE:FACTORY of the robot (default: the "
                    "sim; --disturb needs the sim)")
     a.add_argument("--policy-class", default="rapolicy_ray.policy.policy:Policy",

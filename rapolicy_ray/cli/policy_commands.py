@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 from ..policy.config import PRESETS
+from ..core.numbers import count, image_size, non_negative, seed
+from ..core.paths import check_directory
 
 
 def _demos(args) -> None:
@@ -13,6 +15,7 @@ def _demos(args) -> None:
     missing = [flag for flag, value in (("--task", args.task), ("--out", args.out)) if value is None]
     if missing:
         raise ValueError(f"recording demos needs {' and '.join(missing)} (or: rapolicy demos export|import ...)")
+    check_directory(args.out, "--out")
     if args.openpi is not None:
         _record_served(args)
         return
@@ -76,11 +79,9 @@ def _sft(args) -> None:
     from ..policy.config import preset
     from ..workflows.workflow import run_sft
 
-    run_dir = args.run_dir or f"runs/sft-{args.preset}/{args.task}"
+    run_dir = check_directory(args.run_dir or f"runs/sft-{args.preset}/{args.task}", "--run-dir")
     chosen = preset(args.preset)
     if args.steps is not None:  # more data wants more steps (the five-task start: RESULTS §13)
-        if args.steps <= 0:
-            raise ValueError(f"--steps must be a positive number of SFT steps, got {args.steps}")
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, steps=args.steps))
     if args.seed is not None:  # the actor's initialisation and batch order; the demos keep their own reset seeds
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, seed=args.seed))
@@ -122,13 +123,13 @@ def add_policy_commands(sub) -> None:
     d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files; export or import "
                                      "them as a LeRobotDataset (demos export|import)")
     d.add_argument("--task", help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
-    d.add_argument("--n", type=int, default=10, help="successful episodes per prompt (five-task: per prompt)")
-    d.add_argument("--seed", type=int, default=0, help="reset seed of the first episode; episode k uses seed+k")
+    d.add_argument("--n", type=count, default=10, help="successful episodes per prompt (five-task: per prompt)")
+    d.add_argument("--seed", type=seed, default=0, help="reset seed of the first episode; episode k uses seed+k")
     d.add_argument("--out", help="empty directory to write meta.json and episode_*.arrow into")
-    d.add_argument("--noise", type=float, default=0.0, help="expert action noise std (normalised units)")
+    d.add_argument("--noise", type=non_negative, default=0.0, help="expert action noise std (normalised units)")
     d.add_argument("--clean-labels", action="store_true",
                    help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
-    d.add_argument("--image-size", type=int, default=96, help="camera image side (px)")
+    d.add_argument("--image-size", type=image_size, default=96, help="camera image side (px)")
     d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--openpi", default=None, metavar="HOST:PORT",
@@ -153,8 +154,8 @@ def add_policy_commands(sub) -> None:
     r = sub.add_parser("render", help="write a PNG of both cameras per task and a GIF of an expert episode")
     r.add_argument("--task", default="all", help="a task name or 'all'")
     r.add_argument("--out", required=True, help="directory for the images")
-    r.add_argument("--size", type=int, default=256, help="image side (px)")
-    r.add_argument("--seed", type=int, default=0, help="reset seed")
+    r.add_argument("--size", type=image_size, default=256, help="image side (px)")
+    r.add_argument("--seed", type=seed, default=0, help="reset seed")
     r.add_argument("--no-gif", action="store_true", help="skip the expert-episode GIFs")
     r.set_defaults(func=_render)
 
@@ -168,18 +169,18 @@ def add_policy_commands(sub) -> None:
 
     s = sub.add_parser("sft", help="fine-tune the actor on demonstrations, save, evaluate")
     s.add_argument("--task", required=True, help="the task to fine-tune on")
-    s.add_argument("--demos", type=int, default=None, help="demos per prompt (default 10; five-task 30)")
+    s.add_argument("--demos", type=count, default=None, help="demos per prompt (default 10; five-task 30)")
     s.add_argument("--preset", default="default", help=f"one of {', '.join(PRESETS)}")
     s.add_argument("--run-dir", default=None, help="where demos, checkpoint and sft.json go")
     s.add_argument("--encoder", default=None, help="pretrained encoder directory, made if absent "
                    "(default: the one shipped with the package, docs/ENCODER.md)")
     s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
-    s.add_argument("--noise", type=float, default=0.0, help="expert noise when recording the demos")
+    s.add_argument("--noise", type=non_negative, default=0.0, help="expert noise when recording the demos")
     s.add_argument("--clean-labels", action="store_true",
                    help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
-    s.add_argument("--steps", type=int, default=None, help="SFT gradient steps (default: the preset's)")
-    s.add_argument("--trials", type=int, default=None, help="evaluation trials per prompt (20; five-task 10)")
-    s.add_argument("--seed", type=int, default=None, help="SFT seed: the actor's initialisation and batch order "
+    s.add_argument("--steps", type=count, default=None, help="SFT gradient steps (default: the preset's)")
+    s.add_argument("--trials", type=count, default=None, help="evaluation trials per prompt (20; five-task 10)")
+    s.add_argument("--seed", type=seed, default=None, help="SFT seed: the actor's initialisation and batch order "
                    "(default: the preset's, 0); the demos keep reset seeds 0, 1, ...")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of the preset, e.g. --set policy.actor.hidden=256 --set sft.lr=1e-3")
@@ -193,10 +194,10 @@ def add_policy_commands(sub) -> None:
     v.add_argument("--openpi-keys", choices=["libero", "droid"], default="libero",
                    help="the served policy's observation keys (openpi's examples)")
     v.add_argument("--task", required=True, help="the task to evaluate on")
-    v.add_argument("--trials", type=int, default=20, help="trials per prompt")
-    v.add_argument("--seed", type=int, default=None, help="reset seed of the first trial; trial k uses seed+k "
+    v.add_argument("--trials", type=count, default=20, help="trials per prompt")
+    v.add_argument("--seed", type=seed, default=None, help="reset seed of the first trial; trial k uses seed+k "
                    "(default: the project's evaluation seeds, 1000000..., unseen by demos and training)")
-    v.add_argument("--flow-steps", type=int, default=None, help="Euler steps (default: the actor's)")
+    v.add_argument("--flow-steps", type=count, default=None, help="Euler steps (default: the actor's)")
     v.add_argument("--env", default="rapolicy_ray.envs:make_env", help="MODULE:FACTORY of the robot (default: the sim)")
     v.add_argument("--policy-class", default="rapolicy_ray.policy.policy:Policy",
                    help="MODULE:CLASS whose load(directory, task) reads the checkpoint (docs/POLICY.md)")

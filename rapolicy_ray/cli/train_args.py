@@ -62,9 +62,15 @@ def run_dir_name(cfg) -> str:
     return cfg.task if cfg.variant == "rapolicy" else f"{cfg.task}-{cfg.variant}"
 
 
+#: The train presets' names for ``--help``, without importing torch to list them (a test keeps them equal).
+PRESET_NAMES = "debug, state, state-rel, vision, default"
+
+
 def add_train_arguments(t) -> None:
+    from ..core.numbers import count, positive, seed
+
     t.add_argument("--task", default=None, help="the task to train on (required unless --resume)")
-    t.add_argument("--preset", default="default", help="train preset: debug, state, state-rel, vision or default")
+    t.add_argument("--preset", default="default", help=f"train preset: {PRESET_NAMES}")
     t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
                    "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
     t.add_argument("--operator", default=None, help="simulated operator: perfect (the preset's), person or poor "
@@ -74,12 +80,12 @@ def add_train_arguments(t) -> None:
                    help="the robot: a callable (task, EnvConfig) -> RobotEnv (default: the MuJoCo simulation)")
     t.add_argument("--policy-class", default=None, metavar="MODULE:CLASS",
                    help="the VLA: a class whose load(directory, task=None) returns a VLAPolicy (docs/POLICY.md)")
-    t.add_argument("--budget-minutes", type=float, default=None, help="online wall-clock minutes")
-    t.add_argument("--robot-minutes", type=float, default=None, help="robot minutes (all robots)")
-    t.add_argument("--groups", type=int, default=None, help="update groups")
-    t.add_argument("--learner-workers", type=int, default=None, help="TorchTrainer workers")
-    t.add_argument("--rollout-actors", type=int, default=None, help="rollout actors (robots)")
-    t.add_argument("--seed", type=int, default=None, help="rollout seed")
+    t.add_argument("--budget-minutes", type=positive, default=None, help="online wall-clock minutes")
+    t.add_argument("--robot-minutes", type=positive, default=None, help="robot minutes (all robots)")
+    t.add_argument("--groups", type=count, default=None, help="update groups")
+    t.add_argument("--learner-workers", type=count, default=None, help="TorchTrainer workers")
+    t.add_argument("--rollout-actors", type=count, default=None, help="rollout actors (robots)")
+    t.add_argument("--seed", type=seed, default=None, help="rollout seed")
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
     t.add_argument("--sft-checkpoint", default=None, help="start from this policy (its folder, or the folder's s3:// URI: copied into the run) "
                    "instead of running SFT")

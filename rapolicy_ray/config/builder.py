@@ -20,6 +20,20 @@ if TYPE_CHECKING:
     from .train_config import TrainConfig
 
 
+#: What a robot factory's and a policy class's ``load`` must return at least (envs/robot.py, policy/policy.py).
+ENV_NEEDS = ("reset", "step", "task", "config")
+POLICY_NEEDS = ("act", "sample", "encode", "chunk_len", "actor", "save")
+
+
+def returned(ref: str, what: str, obj, needs: tuple[str, ...], kind: str):
+    """``obj`` when it has every attribute of ``needs``; else an error that names the factory and what is missing."""
+    missing = [n for n in needs if not hasattr(obj, n)]
+    if missing:
+        raise ValueError(f"{what} {ref!r} returned a {type(obj).__name__}, not {kind}: it has no "
+                         f"{', '.join(missing)}; return one from the factory")
+    return obj
+
+
 @dataclass(frozen=True)
 class Factories:
     """Where a run gets its robot, its operator and its policy class: ``MODULE:NAME``, importable on every node."""
@@ -60,14 +74,18 @@ class Builder:
         """The policy saved in ``directory`` (a checkpoint of the configured policy class); ``task`` is checked."""
         if self.root is not None:  # a rollout actor or train worker on a node without the driver's disk
             directory = self.root.ensure_local(directory)
-        return resolve(self.cfg.factories.policy, "factories.policy").load(directory, task=task)
+        ref = self.cfg.factories.policy
+        return returned(ref, "factories.policy", resolve(ref, "factories.policy").load(directory, task=task),
+                        POLICY_NEEDS, "a VLAPolicy (docs/POLICY.md)")
 
     def env(self, task: str, policy=None, **env_changes):
         """The robot for ``task``, rendering the cameras only when ``policy`` reads images (``camera_size``);
         ``env_changes`` set other ``EnvConfig`` fields (the value figure's shorter ``max_steps``)."""
         from ..workflows.evaluate import env_config
 
-        return resolve(self.cfg.factories.env, "factories.env")(task, env_config(policy).replace(**env_changes))
+        ref = self.cfg.factories.env
+        return returned(ref, "factories.env", resolve(ref, "factories.env")(task, env_config(policy).replace(**env_changes)),
+                        ENV_NEEDS, "a RobotEnv (rapolicy_ray/envs/robot.py)")
 
     def operator(self, env, seed: int = 0):
         """Who may take over ``env``: the factory given, else the simulated operator of ``cfg.operator``."""

@@ -7,11 +7,13 @@ import math
 from dataclasses import dataclass, field
 
 from ..core.choices import pick, unknown
+from ..core.numbers import MAX_SEED
 from ..experts.operator import OperatorConfig
 from ..learner.learner import LearnerConfig
 from ..policy.critic import CriticConfig
 from ..method.losses import LossConfig
 from ..policy.config import ActorConfig, Preset
+from ..policy.config import PRESETS as POLICY_PRESETS
 from ..policy.config import preset as policy_preset
 from ..rollout.worker import RolloutConfig
 from ..workflows.evaluate import PeriodicEval
@@ -45,9 +47,6 @@ class Budget:
                  f"{self.groups} groups" if self.groups else ""]
         return " or ".join(p for p in parts if p)
 
-
-#: The largest run seed: its episodes' reset seeds (seed + 1000 r + k) stay 32-bit for a long run of many robots.
-MAX_SEED = 2**31 - 1 - 10**8
 
 #: Valid ``TrainConfig.mode`` values.
 MODES = ("concurrent", "sequential", "none")
@@ -128,7 +127,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise unknown("mode", self.mode, MODES)
-        policy_preset(self.policy_preset)  # an unknown name fails here, before demos are recorded for it
+        pick(POLICY_PRESETS, self.policy_preset, "policy preset")  # fails here, before demos are recorded for it
         if not 0 <= self.seed <= MAX_SEED:
             raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {self.seed} (episode k of robot r "
                              "resets with seed + 1000 r + k, a 32-bit reset seed)")
@@ -150,8 +149,9 @@ class TrainConfig:
         if self.learner_slowdown_s < 0:
             raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
         if self.learner.batch_size % self.learner_workers:
-            raise ValueError(f"batch size {self.learner.batch_size} is not divisible by {self.learner_workers} "
-                             "learner workers; pick a worker count that divides it (112 = 2^4 x 7)")
+            b = self.learner.batch_size
+            raise ValueError(f"batch size {b} is not divisible by {self.learner_workers} learner workers; pick a "
+                             f"worker count that divides it: {', '.join(str(d) for d in range(1, b + 1) if b % d == 0)}")
 
     def check(self) -> "TrainConfig":
         """Checks across sections, once every override is applied (each ``--set`` alone re-validates its field)."""

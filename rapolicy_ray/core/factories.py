@@ -31,6 +31,9 @@ def resolve(ref: str, what: str):
     except ImportError as e:
         raise ValueError(f"{what} {ref!r}: module {module_name!r} cannot be imported ({e}); install it or put it "
                          "on PYTHONPATH (on a cluster: ray job submit --working-dir)") from e
+    except Exception as e:  # noqa: BLE001 - the user's module failed while importing: named, in one line
+        raise ValueError(f"{what} {ref!r}: importing module {module_name!r} raised {type(e).__name__}: {e}; "
+                         "fix the module (python -c 'import " + module_name + "' shows the traceback)") from e
     obj = module
     for part in attr.split("."):
         if not hasattr(obj, part):

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from ..core.paths import make_directory, read_json_file
 from ..envs.env import ACTION_DIM, PROPRIO_DIM
 
 SCHEMA_VERSION = 1
@@ -112,8 +113,7 @@ class DemoWriter:
                  append: bool = False):
         """``append``: continue after the episodes already there (a resumed or restarted rollout's recording),
         which must be of this task and shape; else an empty directory is required."""
-        self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        self.out = make_directory(out, "--out")
         existing = sorted(self.out.glob(EPISODE_GLOB))
         if existing and not append:
             raise FileExistsError(
@@ -170,7 +170,7 @@ def read_meta(directory: str | os.PathLike) -> dict:
     if not path.exists():
         raise FileNotFoundError(f"{directory} is not a demo directory (no meta.json); record one with "
                                 "`rapolicy demos --task TASK --out DIR`")
-    meta = json.loads(path.read_text())
+    meta = read_json_file(path, "the demo directory's meta.json is damaged: re-record the demos")
     if meta.get("schema_version") != SCHEMA_VERSION:
         raise ValueError(f"{directory} was written with demo schema version {meta.get('schema_version')}, "
                          f"this rapolicy reads version {SCHEMA_VERSION}; re-record the demos")
@@ -192,7 +192,14 @@ def read_demos(directory: str | os.PathLike) -> pa.Table:
     files = sorted(Path(directory).glob(EPISODE_GLOB))
     if not files:
         raise FileNotFoundError(f"{directory} holds no {EPISODE_GLOB} files")
-    return pa.concat_tables([read_episode(f) for f in files])
+    tables = [read_episode(f) for f in files]
+    for f, t in zip(files, tables):
+        if not t.schema.equals(tables[0].schema):
+            diff = sorted(set(map(str, t.schema)) ^ set(map(str, tables[0].schema)))
+            raise ValueError(f"{f} has another schema than {files[0].name} (they differ in {'; '.join(diff[:3])}): "
+                             "every episode of a demo directory comes from one recording; move it to its own "
+                             "directory")
+    return pa.concat_tables(tables)
 
 
 def column_numpy(table: pa.Table, name: str) -> np.ndarray:

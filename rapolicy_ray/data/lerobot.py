@@ -17,7 +17,6 @@ no field for (seed, expert noise, action limits) travels in ``meta/rapolicy.json
 from __future__ import annotations
 
 import io
-import json
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -27,6 +26,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from PIL import Image
+
+from ..core.paths import read_json_file
 
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000
@@ -98,7 +99,7 @@ def read_json(path, what: str) -> dict:
     if not path.exists():
         raise FileNotFoundError(f"{path.parent.parent} is not a LeRobot v3.0 dataset: {what} "
                                 f"{path.relative_to(path.parent.parent)} is missing")
-    return json.loads(path.read_text())
+    return read_json_file(path, "the dataset's metadata is damaged: export or download it again")
 
 
 def read_parquet(path) -> pa.Table:

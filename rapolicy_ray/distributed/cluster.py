@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 
 
 def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
@@ -20,3 +21,44 @@ def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
         ray.init(address=address, namespace=namespace, log_to_driver=False)
     else:
         ray.init(address="local", num_cpus=num_cpus, namespace=namespace, include_dashboard=False, log_to_driver=False)
+
+
+#: Seconds a run on a cluster (RAY_ADDRESS) waits for nodes to offer what it asks (an autoscaler adding them).
+RESOURCE_WAIT_S = float(os.environ.get("RAPOLICY_RESOURCE_WAIT_S", "120"))
+
+
+def needed_resources(cfg) -> dict[str, float]:
+    """What the run's learner workers and rollout actors ask Ray for, together (the other actors ask for none)."""
+    need: dict[str, float] = {}
+    per_worker = {**cfg.learner_placement.per_worker(), **({"GPU": 1.0} if cfg.use_gpu else {})}
+    rollout = cfg.rollout_placement
+    per_rollout = {"CPU": rollout.num_cpus, "GPU": rollout.num_gpus, **rollout.resources}
+    for per, n in ((per_worker, cfg.learner_workers), (per_rollout, cfg.rollout_actors)):
+        for k, v in per.items():
+            if v:
+                need[k] = need.get(k, 0.0) + v * n
+    return need
+
+
+def check_resources(cfg, log=print) -> None:
+    """Refuse, in one line, a run the cluster cannot place (it would wait for ever at "groups 0"); on a cluster,
+    first wait up to RESOURCE_WAIT_S for nodes to join. Every rollout actor (a robot) also needs a CPU of its own
+    somewhere: a run of more robots than the cluster has CPUs is refused."""
+    import ray
+
+    def short() -> list[str]:
+        have = ray.cluster_resources()
+        need = needed_resources(cfg)
+        need["CPU"] = max(need.get("CPU", 0.0), float(cfg.rollout_actors))
+        return [f"{v:g} {k} (has {have.get(k, 0):g})" for k, v in sorted(need.items()) if v > have.get(k, 0) + 1e-9]
+
+    missing, deadline = short(), time.time() + (RESOURCE_WAIT_S if os.environ.get("RAY_ADDRESS") else 0)
+    if missing and time.time() < deadline:
+        log(f"waiting up to {RESOURCE_WAIT_S:g} s for the cluster to offer {', '.join(missing)}")
+    while missing and time.time() < deadline:
+        time.sleep(2.0)
+        missing = short()
+    if missing:
+        raise ValueError(f"the Ray cluster cannot place this run: it needs {', '.join(missing)} for "
+                         f"{cfg.learner_workers} learner workers and {cfg.rollout_actors} rollout actors; ask for "
+                         "fewer (--learner-workers, --rollout-actors) or add nodes that offer them")

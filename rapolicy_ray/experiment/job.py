@@ -10,7 +10,6 @@ MLflow runs of all variants read alike.
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from collections.abc import Callable
@@ -18,13 +17,14 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..analysis.plots import rollout_curves
-from ..config.builder import Builder
+from ..config.builder import Builder, Factories
 from ..config.train_config import TrainConfig
 from ..core.clock import robot_utilisation
+from ..core.paths import check_directory, make_directory
 from ..core.stages import Stages
 from ..core.stats import wilson
 from ..core.storage import RunRoot, fetch_tree, is_uri
-from ..distributed.cluster import init_ray
+from ..distributed.cluster import check_resources, init_ray
 from ..distributed.launch import OnlineRun, write_json
 from ..envs import PROPRIO_DIM, resolve_task
 from ..policy.policy import Policy
@@ -32,7 +32,7 @@ from ..replay.schema import Dims
 from ..workflows.evaluate import EvalResult, evaluate
 from ..workflows.workflow import SFT_STAGES
 from .history import log_learner_history, log_periodic_evals, log_rollout_history
-from .resume import RunRecord, resume_job, write_run_record
+from .resume import RunRecord, check_not_older, resume_job, write_run_record
 from .start import check_start_actor, sft_start
 from .tracking import Tracker, default_uri
 
@@ -102,15 +102,9 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         sft_checkpoint, mlflow_uri, experiment, run_id = (record.sft_checkpoint, record.mlflow_uri, record.experiment,
                                                           record.mlflow_run_id)
     task = resolve_task(cfg.task)
-    if cfg.mode == "concurrent":
-        from ..distributed.ray_address import probe_environment
-
-        probe_environment()  # a dead RAY_ADDRESS fails now, not after the SFT start's evaluation
     build = Builder(cfg)
-    if sft_checkpoint is not None:
-        # A bad checkpoint, or one of another kind of actor than the run trains, fails before anything is written.
-        check_start_actor(cfg, build.policy(sft_checkpoint, task=task), Path(sft_checkpoint))
-    run.mkdir(parents=True, exist_ok=True)
+    check_before_work(cfg, task, build, sft_checkpoint, log)
+    make_directory(run, "--run-dir")
     # SFT made here (encoder, demos, SFT, its evaluation) or given (its evaluation), then online and final.
     stages = Stages(log, total=(0 if record else SFT_STAGES if sft_checkpoint is None else 1) + 2)
     if record is not None:  # resumed: the recorded SFT start, not evaluated again
@@ -140,11 +134,32 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         raise
 
 
+def check_before_work(cfg: TrainConfig, task: str, build: Builder, sft_checkpoint, log=print) -> None:
+    """What can refuse the run, checked before a file is written or a demo recorded: the cluster's address, a
+    user's robot factory, the SFT start, and whether the cluster can place the learner workers and robots."""
+    if cfg.mode == "concurrent":
+        from ..distributed.ray_address import probe_environment
+
+        probe_environment()  # a dead RAY_ADDRESS fails now, not after the SFT start's evaluation
+    if cfg.factories.env != Factories().env:
+        # A user's robot factory is called once now: one that returns the wrong kind of object fails here, by
+        # name, not after the demos and SFT (Builder.env checks what it returns).
+        probe = build.env(task)
+        getattr(probe, "close", lambda: None)()
+    if sft_checkpoint is not None:
+        # A bad checkpoint, or one of another kind of actor than the run trains, fails before anything is written.
+        check_start_actor(cfg, build.policy(sft_checkpoint, task=task), Path(sft_checkpoint))
+    if cfg.mode == "concurrent":  # more workers than the cluster has CPUs would wait at "groups 0" for ever
+        init_ray()
+        check_resources(cfg, log)
+
+
 def open_root(run_dir, resume: bool, log=print) -> RunRoot:
     """The run's root, checked before any work: a store that cannot be used, or a new run onto a recorded
     one, fails here with nothing written. Resumed from a store: its run copied here first (a fresh node)."""
     root = RunRoot.of(run_dir)
     root.check()
+    check_directory(root.local, "--run-dir")  # a file, or under one, or not writable: refused before any work
     if resume:
         if root.remote:
             log(f"resuming from {root.uri}: {root.pull()} files copied to {root.local}")
@@ -232,24 +247,10 @@ def _run_none(s: Start) -> Outcome:
 MODES = {"concurrent": _run_concurrent, "sequential": _run_sequential, "none": _run_none}
 
 
-def check_not_older(summary_path: Path, o: Outcome) -> None:
-    """Never write an older policy over a newer one, nor a summary of fewer groups than the run has done: a
-    resumed job ends on at least the policy version and group count of the run's earlier end."""
-    if not summary_path.is_file():
-        return
-    before = json.loads(summary_path.read_text())
-    older = [f"{k} {o_v} < {before[k]}" for k, o_v in (("final_version", o.version),
-                                                      ("groups", o.totals.get("groups", 0)))
-             if k in before and o_v < before[k]]
-    if older:
-        raise RuntimeError(f"{summary_path.parent}: this job ended on an older policy than the run's last end "
-                           f"({', '.join(older)}); final_policy and summary.json are kept as they were")
-
-
 def _finish(s: Start, o: Outcome) -> dict:
     """Final evaluation (exploration noise off), metrics, figure, eval.md, summary.json, artefacts; run FINISHED."""
     cfg, run, t = s.cfg, s.run, s.tracker
-    check_not_older(run / "summary.json", o)
+    check_not_older(run / "summary.json", o.version, o.totals.get("groups", 0))
     final_dir = o.final_dir or o.policy.save(run / "final_policy")
     with s.stages.stage(f"final evaluation ({cfg.eval_trials} trials per prompt, no exploration noise)"):
         result = o.final_eval or evaluate(o.policy, s.task, cfg.eval_trials, steps=cfg.rollout.flow_steps,

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config.train_config import Budget, TrainConfig
+from ..core.paths import read_json_file
 from ..core.storage import RunRoot
 from ..distributed.run_files import read_progress
 from ..workflows.evaluate import EvalResult
@@ -67,7 +68,7 @@ def write_run_record(run_dir, record: RunRecord) -> None:
     info.update(format=RUN_FORMAT, format_version=RUN_FORMAT_VERSION)
     for name, data in ((CONFIG_FILE, dataclasses.asdict(record.config)), (RUN_FILE, info)):
         tmp = run / (name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=2))
+        tmp.write_text(json.dumps(data, indent=2, allow_nan=False))  # a NaN is not JSON: a resume could not read it
         tmp.replace(run / name)
 
 
@@ -81,13 +82,14 @@ def read_run_record(run_dir) -> RunRecord:
         raise FileNotFoundError(f"cannot resume {run}: no {' or '.join(missing)} there (not a run directory, "
                                 "or a run started before runs recorded their configuration)")
     try:
-        info = json.loads((run / RUN_FILE).read_text())
+        fix = "the run record is damaged: restore it from a copy of the run, or start a new run directory"
+        info = read_json_file(run / RUN_FILE, fix)
         found = (info.get("format"), info.get("format_version"))
         if found != (RUN_FORMAT, RUN_FORMAT_VERSION):
             raise ValueError(f"cannot resume {run}: it was written as {found[0]!r} version {found[1]}, this rapolicy "
                              f"resumes {RUN_FORMAT!r} version {RUN_FORMAT_VERSION}; start a new run directory "
                              "(its replay shards can still be read with ReplayBuffer.recover)")
-        cfg = config_from_dict(TrainConfig, json.loads((run / CONFIG_FILE).read_text()))
+        cfg = config_from_dict(TrainConfig, read_json_file(run / CONFIG_FILE, fix))
         ev = info["sft_eval"]
         sft_eval = EvalResult(ev["task"], [tuple(r) for r in ev["rows"]], list(ev["episode_lengths"]))
         uri = info["mlflow_uri"]
@@ -139,6 +141,19 @@ def check_budget_left(run_dir, budget: Budget) -> None:
         fix = " and ".join(f"{flag} N (N > {have:g})" for _, flag, have, _ in spent)
         raise ValueError(f"cannot resume {run_dir}: its budget is already spent ({what}); extend it with {fix}. "
                          "Nothing was changed")
+
+
+def check_not_older(summary_path: Path, version: int, groups: int) -> None:
+    """Never write an older policy over a newer one, nor a summary of fewer groups than the run has done: a
+    resumed job ends on at least the policy version and group count of the run's earlier end."""
+    if not summary_path.is_file():
+        return
+    before = json.loads(summary_path.read_text())
+    older = [f"{k} {now} < {before[k]}" for k, now in (("final_version", version), ("groups", groups))
+             if k in before and now < before[k]]
+    if older:
+        raise RuntimeError(f"{summary_path.parent}: this job ended on an older policy than the run's last end "
+                           f"({', '.join(older)}); final_policy and summary.json are kept as they were")
 
 
 def resume_job(run_dir, cfg: TrainConfig, mlflow_uri: str | None = None,

@@ -17,6 +17,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from ..core.paths import read_json_file
 from ..core.spaces import ACTION_DIM, PROPRIO_DIM
 from .actor import FlowActor
 from .expo import ExpoActor
@@ -172,7 +173,7 @@ def with_readout(encoder, task: str, state_dim: int, config: PolicyConfig,
 def read_json(path: Path, what: str) -> dict:
     if not path.exists():
         raise FileNotFoundError(f"{path.parent} is not a {what}: {path.name} is missing")
-    return json.loads(path.read_text())
+    return read_json_file(path, f"the {what} is damaged: save it again, or restore it from a copy")
 
 
 def save_encoder(encoder: VisionLanguageEncoder, path) -> list[str]:

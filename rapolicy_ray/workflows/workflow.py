@@ -7,7 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..core.stages import Stages
-from ..data.demos import read_demos, read_meta
+from ..data.demos import EPISODE_GLOB, read_demos, read_meta
 from ..data.record import record_demos
 from ..envs import TASKS, resolve_task
 from ..policy.config import Preset
@@ -57,8 +57,19 @@ def ensure_encoder(preset: Preset, encoder_dir, progress: bool = True, log=print
 
 
 def ensure_demos(task: str, n: int, demo_dir, image_size: int | None, noise: float, progress: bool, log=print,
-                 clean_labels: bool = False):
+                 clean_labels: bool = False, given: bool = False):
+    """The demo directory: its recorded demos, or (not ``given``: the run's own) ``n`` per prompt recorded now.
+    A directory the user gave (``--demo-dir``) must hold demos: it is read, never recorded into."""
     d = Path(demo_dir)
+    held = len(list(d.glob(EPISODE_GLOB))) if d.is_dir() else 0
+    if given and not (d / "meta.json").exists():
+        what = (f"holds {held} episode files but no meta.json (an interrupted recording?)" if held else
+                "holds no recorded demos" if d.is_dir() else "does not exist")
+        raise ValueError(f"--demo-dir {d} {what}: record demos there with `rapolicy demos --task {task} --out DIR` "
+                         "(or import some: rapolicy demos import), or drop --demo-dir to record them in the run")
+    if held and not (d / "meta.json").exists():
+        raise ValueError(f"the run's demo directory {d} holds {held} episode files but no meta.json (an interrupted "
+                         "recording): move it away to record the demos again, or pass another --run-dir")
     if (d / "meta.json").exists():
         meta = read_meta(d)
         if meta["task"] != resolve_task(task):
@@ -91,9 +102,12 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
         encoder = ensure_encoder(preset, encoder_dir, progress, log,
                                  default_dir=default_encoder_dir or run.parent / "encoder")
     image_size = None if encoder is None else preset.policy.encoder.image_size
-    n = demos or default_demos(task)
+    n = default_demos(task) if demos is None else demos
+    if n < 1:
+        raise ValueError(f"demos per prompt must be >= 1, got {n}")
     with stages.stage(f"demonstrations ({n} per prompt)"):
-        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log, clean_labels)
+        demo_path = ensure_demos(task, n, demo_dir or run / "demos", image_size, noise, progress, log, clean_labels,
+                                 given=demo_dir is not None)
     with stages.stage("SFT of the actor"):
         policy = Policy.build(task, chunk_len, preset.policy, encoder=encoder, state_dim=state_dim,
                               seed=preset.sft.seed)
@@ -105,7 +119,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
         after = one_step_error(policy, data)
         ckpt = policy.save(run / "policy")
     log(f"SFT on {len(data)} chunks: one-step chunk MSE {before:.4f} -> {after:.4f}; checkpoint {ckpt}")
-    trials = trials or (10 if len(probe.prompts) > 1 else 20)
+    trials = (10 if len(probe.prompts) > 1 else 20) if trials is None else trials
     with stages.stage(f"evaluation of the SFT start ({trials} trials per prompt)"):
         result = evaluate(policy, task, trials, progress=progress, make_env=make_env)
     summary = {"task": task, "demos_dir": str(demo_path), "chunks": len(data), "sft": asdict(preset.sft),
