@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 RUN_DIR ?= runs/make-run
 
-.PHONY: venv run test bench results clean
+.PHONY: venv run test test-fast bench results clean
 
 $(BIN)/rapolicy: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -29,6 +29,10 @@ run: venv
 
 test: venv
 	$(BIN)/python -m pytest -q --durations=15
+
+# The fast tier: no Ray cluster, S3 server or training run (tests/conftest.py marks the rest `cluster`).
+test-fast: venv
+	$(BIN)/python -m pytest -q -m "not cluster" --durations=10
 
 bench: venv
 	$(BIN)/python benchmarks/env_speed.py

@@ -88,3 +88,16 @@ def ray_local(s3_server):
     ray.init(address="local", num_cpus=4, include_dashboard=False, log_to_driver=False, namespace="test")
     yield ray
     ray.shutdown()
+
+
+#: Fixtures that start a real cluster or server: a test that asks for one is in the whole suite, not the fast tier.
+CLUSTER_FIXTURES = {"ray_local", "s3_server"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """``-m "not cluster"`` (``make test-fast``): the tests that need no Ray cluster, S3 server or training run;
+    the learning check and tests marked ``slow`` (a run, a subprocess of minutes) are in the whole suite only."""
+    for item in items:
+        if CLUSTER_FIXTURES & set(item.fixturenames) or item.get_closest_marker("learning") \
+                or item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.cluster)

@@ -2,7 +2,8 @@
 command either is refused with exit status 2 and one line (no traceback), or gets to its work with values that
 work can use (finite, in range; a train config that is JSON). The work itself (the SFT start, the SFT, the
 evaluation, the recording) is replaced by a check of what reached it: a huge number of trials is valid, it would
-only take for ever. Runs on the suite's real local Ray (a train command checks the cluster can place it).
+only take for ever. The train cases run on the suite's real local Ray (a train command checks that the cluster can
+place it); the others are in the fast tier (make test-fast).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ COMMANDS = {
               ["--n", "--seed", "--noise", "--image-size"]),
 }
 CASES = [(cmd, flag, v) for cmd, (_, flags) in COMMANDS.items() for flag in flags for v in VALUES]
+#: train checks that the cluster can place it: its cases run on the suite's local Ray; the others need none.
+TRAIN_CASES, OTHER_CASES = [c for c in CASES if c[0] == "train"], [c for c in CASES if c[0] != "train"]
 
 
 class Accepted(Exception):
@@ -95,8 +98,13 @@ def accepting(monkeypatch):
     monkeypatch.setattr(rapolicy_ray.data.record, "record_demos", accept_demos)
 
 
-@pytest.mark.parametrize("command,flag,value", CASES, ids=[f"{c}{f}={v}" for c, f, v in CASES])
-def test_a_numeric_flag_runs_or_is_refused_in_one_line(command, flag, value, where, accepting, ray_local):
+@pytest.mark.parametrize("command,flag,value", TRAIN_CASES, ids=[f"{c}{f}={v}" for c, f, v in TRAIN_CASES])
+def test_a_numeric_train_flag_runs_or_is_refused_in_one_line(command, flag, value, where, accepting, ray_local):
+    test_a_numeric_flag_runs_or_is_refused_in_one_line(command, flag, value, where, accepting)
+
+
+@pytest.mark.parametrize("command,flag,value", OTHER_CASES, ids=[f"{c}{f}={v}" for c, f, v in OTHER_CASES])
+def test_a_numeric_flag_runs_or_is_refused_in_one_line(command, flag, value, where, accepting):
     head, _ = COMMANDS[command]
     argv = [a.format(tmp=where) for a in head] + [flag, value]
     err = io.StringIO()
@@ -110,7 +118,7 @@ def test_a_numeric_flag_runs_or_is_refused_in_one_line(command, flag, value, whe
     assert lines[0].startswith(f"rapolicy {command}: error: "), lines
 
 
-def test_the_sweep_covers_refusals_and_acceptances(where, accepting, ray_local):
+def test_the_sweep_covers_refusals_and_acceptances(where, accepting):
     """The sweep is not vacuous: 0 Euler steps are refused, a huge number of trials accepted."""
     head, _ = COMMANDS["eval"]
     with contextlib.redirect_stderr(io.StringIO()):

@@ -176,7 +176,9 @@ def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(r
     from rapolicy_ray.experiment.job import train
 
     policy_dir, _ = sft_start(tmp_path)
-    cfg = train_preset("debug").replace(task=TASK, budget=Budget(online_minutes=3.0, groups=4), eval_trials=1)
+    # Small shards: the first run seals some, and a sealed shard is what the damage below hits.
+    cfg = train_preset("debug").replace(task=TASK, budget=Budget(online_minutes=3.0, groups=4), eval_trials=1,
+                                        shard_rows=20)
     run = tmp_path / "run"
     quiet = {"progress": False, "log": lambda *a: None, "experiment": "resume"}
     first = train(cfg, run, sft_checkpoint=policy_dir, **quiet)
@@ -192,8 +194,8 @@ def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(r
     assert "--groups N (N > 4)" in _one_line_refusal(["train", "--resume", str(run), "--groups", "2"])
     assert _files_bytes(run) == end
     # A damaged replay file: said on the driver's console, counted, kept aside; every other episode loaded.
-    damaged = sorted((run / "replay" / "open").glob("episode_*.arrow"))[0]
-    lost_seed = recorded_seeds_of(damaged)
+    damaged = run / "replay" / "shard_000000.arrow"
+    lost = seeds_in(damaged)
     damaged.write_bytes(damaged.read_bytes()[:200])
     lines: list[str] = []
     second = train(cfg.replace(budget=Budget(online_minutes=3.0, groups=8)), run, resume=True,
@@ -203,9 +205,9 @@ def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(r
           f"{second['learner_restored_from']}), version {first['final_version']} -> {second['final_version']}, "
           f"replay episodes {len(before)} -> {len(after)}; damaged: {[x for x in lines if 'damaged' in x]}")
     assert any(str(damaged) in x and "unreadable" in x for x in lines), lines
-    assert (run / "replay" / "damaged" / f"open_{damaged.name}").is_file()
-    assert second["replay_damaged_files"] == 1 and second["replay_episodes_skipped"] == 1
-    kept = [x for x in before if x != lost_seed]
+    assert (run / "replay" / "damaged" / damaged.name).is_file()
+    assert second["replay_damaged_files"] == 1 and second["replay_episodes_skipped"] == len(lost) >= 1
+    kept = [x for x in before if x not in lost]
     assert first["groups"] == 4 and second["groups"] == 8 and second["learner_restored_from"] == [4]
     assert second["final_version"] > first["final_version"]
     assert second["episodes_before"] == len(kept) and len(after) == len(kept) + second["episodes"]
@@ -214,17 +216,17 @@ def test_stopped_job_resumes_from_checkpoint_and_replay_in_the_same_mlflow_run(r
     runs = mlflow.search_runs(experiment_names=["resume"])
     assert len(runs) == 1 and second["mlflow_run_id"] == first["mlflow_run_id"]
     assert runs.iloc[0]["status"] == "FINISHED"
-    assert runs.iloc[0]["metrics.replay/episodes_skipped"] == 1
+    assert runs.iloc[0]["metrics.replay/episodes_skipped"] == len(lost)
     steps = [m.step for m in mlflow.tracking.MlflowClient().get_metric_history(first["mlflow_run_id"], "loss/q")]
     assert max(steps) == 8 and min(steps) <= 4
 
 
-def recorded_seeds_of(episode_file) -> int:
-    """The reset seed of one recorded episode file."""
+def seeds_in(replay_file) -> set[int]:
+    """The reset seeds of the episodes one replay file holds (one seed per episode)."""
     import pyarrow as pa
 
-    with pa.memory_map(str(episode_file)) as src:
-        return int(pa.ipc.open_file(src).read_all().column("seed")[0].as_py())
+    with pa.memory_map(str(replay_file)) as src:
+        return set(pa.ipc.open_file(src).read_all().column("seed").to_pylist())
 
 
 class RaisingOperator(NoOperator):

@@ -19,8 +19,10 @@ import time
 from pathlib import Path
 
 import mlflow
+import pytest
 
 from tests.s3 import free_port
+
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -45,6 +47,7 @@ def agent_log_tail(temp_dir: Path) -> str:
     return logs[-1].read_text()[-2000:] if logs else "(no dashboard_agent.log)"
 
 
+@pytest.mark.slow  # a training run or its own Ray head: the whole suite, not make test-fast
 def test_ray_job_submit_runs_the_training_job_on_a_loopback_head(tmp_path):
     # The agent's HTTP port is fixed (52365) by default: with the test session's own local Ray already
     # holding it, the second cluster's job agent cannot bind and every submit says "No available agent".

@@ -10,7 +10,9 @@ import torch
 from rapolicy_ray.cli import build_parser, main, train_config_from_args
 from rapolicy_ray.config.placement import Placement
 from rapolicy_ray.workflows.evaluate import EvalResult
-from rapolicy_ray.experiment.resume import RunRecord, check_resume, config_for_resume, read_run_record, write_run_record
+from rapolicy_ray.distributed.run_files import damage_report, read_progress, write_progress
+from rapolicy_ray.experiment.resume import (RunRecord, check_budget_left, check_not_older, check_resume,
+                                            config_for_resume, read_run_record, write_run_record)
 from rapolicy_ray.distributed.services import Coordinator
 from rapolicy_ray.experiment.tracking import default_uri, sqlite_uri
 from rapolicy_ray.config.train_config import Budget, TrainConfig, train_preset
@@ -53,6 +55,43 @@ def test_resume_may_extend_the_budget_but_not_change_what_is_learnt(tmp_path):
         check_resume(cfg, cfg.replace(seed=3, learner_workers=2))
     with pytest.raises(ValueError, match="trains on task 'pick-banana', the flags say 'plug-charger'"):
         check_resume(cfg, cfg.replace(task="plug-charger"))
+
+
+def test_a_spent_budget_is_refused_by_each_limit_it_reached(tmp_path):
+    write_progress(tmp_path, online_s=90.0, robot_s=600.0, groups=16, episodes=7)
+    assert read_progress(tmp_path) == {"online_s": 90.0, "robot_s": 600.0, "groups": 16, "episodes": 7}
+    check_budget_left(tmp_path, Budget(online_minutes=3.0, groups=17))  # one group left: goes on
+    with pytest.raises(ValueError, match=r"16 update groups done, the budget is 5\); extend it with --groups N "
+                                         r"\(N > 16\)"):
+        check_budget_left(tmp_path, Budget(online_minutes=3.0, groups=5))
+    with pytest.raises(ValueError, match=r"10 robot minutes done, the budget is 10; 1.5 online minutes done, the "
+                                         r"budget is 1.5\); extend it with --robot-minutes N \(N > 10\) and "
+                                         r"--budget-minutes N \(N > 1.5\)"):
+        check_budget_left(tmp_path, Budget(online_minutes=1.5, robot_minutes=10.0))
+    check_budget_left(tmp_path / "never-ran", Budget(groups=1))  # no progress file: nothing spent
+    (tmp_path / "online_progress.json").write_text("{")
+    with pytest.raises(ValueError, match="online_progress.json is unreadable"):
+        read_progress(tmp_path)
+
+
+def test_an_older_end_is_never_written_over_a_newer_one(tmp_path):
+    check_not_older(tmp_path / "summary.json", 0, 0)  # no earlier end
+    (tmp_path / "summary.json").write_text('{"final_version": 12, "groups": 12}')
+    check_not_older(tmp_path / "summary.json", 12, 12)
+    with pytest.raises(RuntimeError, match=r"final_version 0 < 12, groups 0 < 12\); final_policy and summary.json "
+                                           "are kept"):
+        check_not_older(tmp_path / "summary.json", 0, 0)
+
+
+def test_a_damage_report_names_each_file_and_counts_the_episodes_lost():
+    damaged = [{"file": "replay/shard_000000.arrow", "set_aside": "replay/damaged/shard_000000.arrow",
+                "error": "Not an Arrow file"}]
+    counts, lines = damage_report({"damaged": damaged, "episodes_read": 3}, recorded=5)
+    assert counts == {"replay_damaged_files": 1, "replay_episodes_skipped": 2}
+    assert "replay/shard_000000.arrow is unreadable (Not an Arrow file)" in lines[0]
+    assert "kept as replay/damaged/shard_000000.arrow" in lines[0] and "(2 skipped)" in lines[1]
+    assert damage_report({"damaged": [], "episodes_read": 5}, recorded=5) == (
+        {"replay_damaged_files": 0, "replay_episodes_skipped": 0}, [])
 
 
 def test_resume_command_line_reads_the_run_config_and_refuses_contradictions(tmp_path, capsys):

@@ -1,5 +1,7 @@
 """Sequential (collect-then-train) mode: same components, rounds instead of concurrency."""
 
+import pytest
+
 from rapolicy_ray.data.record import record_demos
 from rapolicy_ray.envs import TASKS
 from rapolicy_ray.learner.learner import LearnerConfig
@@ -24,6 +26,7 @@ def test_rounds_alternate_collection_and_training(tmp_path):
     assert (tmp_path / "run" / "replay" / "open").exists()
 
 
+@pytest.mark.slow  # a training run or its own Ray head: the whole suite, not make test-fast
 def test_a_sequential_runs_wall_is_its_robot_time_plus_its_groups(tmp_path):
     """Issue 16: collect-then-train on the robot clock; rounds at the concurrent update-to-data ratio; the wall, the
     robot's share of it and the periodic evaluation against the three clocks, in the summary and in MLflow."""

@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 RAPOLICY = [sys.executable, "-m", "rapolicy_ray.cli"]
 
 
@@ -11,6 +13,7 @@ def run(*args, timeout=240):
     return subprocess.run(RAPOLICY + list(args), capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow  # a training run or its own Ray head: the whole suite, not make test-fast
 def test_sft_then_eval_on_the_debug_preset(tmp_path):
     run_dir = tmp_path / "sft" / "stack-blocks"
     r = run("sft", "--task", "stack-blocks", "--preset", "debug", "--demos", "2", "--run-dir", str(run_dir),

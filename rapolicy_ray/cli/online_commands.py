@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ..core.numbers import count, seed
+from ..core.numbers import count, finite, index, seed
 from .train_args import add_train_arguments, run_dir_name, train_config_from_args
 
 
@@ -97,8 +97,8 @@ def add_online_commands(sub) -> None:
     a.add_argument("--policy-actor", action="store_true", help="act with the policy directory's own actor")
     a.add_argument("--rollouts", type=count, default=4, help="rollouts per panel (reset seeds seed, seed+1, ...)")
     a.add_argument("--disturb", action="store_true", help="add a right panel: the same seeds, the object knocked away")
-    a.add_argument("--disturb-at", type=count, default=1, help="decision before which the object is knocked away")
-    a.add_argument("--disturb-shift", type=float, nargs=2, default=(0.06, 0.08), metavar=("DX", "DY"),
+    a.add_argument("--disturb-at", type=index, default=1, help="decision before which the object is knocked away")
+    a.add_argument("--disturb-shift", type=finite, nargs=2, default=(0.06, 0.08), metavar=("DX", "DY"),
                    help="how far the object is moved on the table (m)")
     a.add_argument("--out", default=None, help="output directory (default <run dir>/values)")
     a.add_argument("--seed", type=seed, default=None, help="first reset seed (default: the evaluation seeds')")

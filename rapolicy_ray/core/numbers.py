@@ -42,6 +42,11 @@ def _float(text: str) -> float:
     return value
 
 
+def finite(text: str) -> float:
+    """Any finite number (a shift in metres, which may be negative)."""
+    return _float(text)
+
+
 def _within(value, ok: bool, what: str):
     """``value`` when ``ok``; else the flag's one-line refusal (argparse adds the flag's name)."""
     if not ok:
@@ -53,6 +58,12 @@ def count(text: str) -> int:
     """An integer >= 1: episodes, trials, steps, groups, workers."""
     value = _int(text)
     return _within(value, value >= 1, "an integer >= 1")
+
+
+def index(text: str) -> int:
+    """An integer >= 0: a position (the decision a disturbance comes before)."""
+    value = _int(text)
+    return _within(value, value >= 0, "an integer >= 0")
 
 
 def seed(text: str) -> int:
