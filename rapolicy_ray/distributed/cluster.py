@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 
@@ -20,7 +21,9 @@ def init_ray(num_cpus: int | None = None, namespace: str = "rapolicy") -> None:
         probe(address)  # a dead address fails in seconds with the fix, not after minutes of retries
         ray.init(address=address, namespace=namespace, log_to_driver=False)
     else:
-        ray.init(address="local", num_cpus=num_cpus, namespace=namespace, include_dashboard=False, log_to_driver=False)
+        # Ray's own start line off: a run refused right after (check_resources) says one line, not two.
+        ray.init(address="local", num_cpus=num_cpus, namespace=namespace, include_dashboard=False, log_to_driver=False,
+                 logging_level=logging.WARNING)
 
 
 #: Seconds a run on a cluster (RAY_ADDRESS) waits for nodes to offer what it asks (an autoscaler adding them).
