@@ -285,11 +285,13 @@ def test_a_run_the_cluster_cannot_place_is_one_clear_line(what, argv, fragments,
     test_bad_input_is_one_clear_line(what, argv, fragments, where)
 
 
-def test_the_help_lists_every_train_preset():
-    from rapolicy_ray.cli.train_args import PRESET_NAMES
+def test_the_help_lists_every_train_preset_and_variant():
+    from rapolicy_ray.cli.train_args import PRESET_NAMES, VARIANT_NAMES
     from rapolicy_ray.config.train_config import TRAIN_PRESETS
+    from rapolicy_ray.config.variants import VARIANTS
 
     assert sorted(PRESET_NAMES.split(", ")) == sorted(TRAIN_PRESETS)
+    assert sorted(VARIANT_NAMES.split(", ")) == sorted(VARIANTS)
 
 
 def test_there_are_at_least_25_cases():

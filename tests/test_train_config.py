@@ -1,10 +1,13 @@
 """Bad input to the training job: a clear error before anything starts."""
 
+import dataclasses
+import json
 import subprocess
 import sys
 
 import pytest
 
+from rapolicy_ray.cli import build_parser, train_config_from_args
 from rapolicy_ray.learner.learner import LearnerConfig
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
@@ -74,3 +77,20 @@ def test_the_vision_train_preset_is_the_state_learner_on_the_cameras():
     assert vision.start_preset().policy == preset("default").policy
     assert vision.start_preset().policy.encoder != state.start_preset().policy.encoder
     assert vision.replace(policy_preset="state") == state
+
+
+def test_set_policy_edits_the_preset_the_start_is_made_with_and_a_resume_keeps_it(tmp_path):
+    from rapolicy_ray.config.overrides import config_from_dict
+
+    args = build_parser().parse_args(["train", "--task", "plug-charger", "--preset", "debug", "--set",
+                                      "policy.actor.hidden=48", "--set", "sft.steps=7", "--set", "learner.lr=2e-4"])
+    cfg = train_config_from_args(args)
+    assert cfg.start_preset().policy.actor.hidden == 48 and cfg.start_preset().sft.steps == 7
+    assert cfg.learner.lr == 2e-4 and cfg.preset_overrides == ("policy.actor.hidden=48", "sft.steps=7")
+    # The edits are part of the run's record: read back, the start is the same.
+    back = config_from_dict(TrainConfig, json.loads(json.dumps(dataclasses.asdict(cfg))))
+    assert back == cfg and back.start_preset() == cfg.start_preset()
+    # A key the preset does not have is refused by name, before any work.
+    with pytest.raises(ValueError, match="unknown config key in policy.actor 'hiden'. Did you mean 'hidden'"):
+        train_config_from_args(build_parser().parse_args(["train", "--task", "plug-charger", "--set",
+                                                          "policy.actor.hiden=48"]))

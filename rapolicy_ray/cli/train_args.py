@@ -22,10 +22,8 @@ def train_config_from_args(args, base=None):
         # Before --set, so `--operator person --set operator.attention=0.5` refines the person.
         cfg = cfg.replace(operator=pick(OPERATOR_PRESETS, args.operator, "operator"))
     if getattr(args, "set", None):
-        from ..config.overrides import apply_overrides
-
         # Before the flags: `--learner-workers 3 --set learner.batch_size=111` is valid once both apply.
-        cfg = apply_overrides(cfg, args.set)
+        cfg = cfg.with_overrides(args.set)
     b = cfg.budget
     if args.budget_minutes is not None or args.robot_minutes is not None or args.groups is not None:
         b = Budget(online_minutes=args.budget_minutes if args.budget_minutes is not None else b.online_minutes,
@@ -62,8 +60,11 @@ def run_dir_name(cfg) -> str:
     return cfg.task if cfg.variant == "rapolicy" else f"{cfg.task}-{cfg.variant}"
 
 
-#: The train presets' names for ``--help``, without importing torch to list them (a test keeps them equal).
+#: The train presets' and variants' names for ``--help``, without importing torch to list them (a test keeps them
+#: equal to TRAIN_PRESETS and VARIANTS).
 PRESET_NAMES = "debug, state, state-rel, vision, default"
+VARIANT_NAMES = ("rapolicy, flow-steps-2, flow-steps-3, predicted-action-target, flow-matching-actor, hg-dagger, "
+                 "sequential, sft, hil-serl, expo-ft, aloe")
 
 
 def add_train_arguments(t) -> None:
@@ -71,8 +72,8 @@ def add_train_arguments(t) -> None:
 
     t.add_argument("--task", default=None, help="the task to train on (required unless --resume)")
     t.add_argument("--preset", default="default", help=f"train preset: {PRESET_NAMES}")
-    t.add_argument("--variant", default="rapolicy", help="SPEC §5 comparison: rapolicy, flow-steps-2, flow-steps-3, "
-                   "predicted-action-target, flow-matching-actor, hg-dagger, sequential, sft")
+    t.add_argument("--variant", default="rapolicy", help=f"SPEC §5 comparison or published baseline (docs/BASELINES.md): "
+                   f"{VARIANT_NAMES}")
     t.add_argument("--operator", default=None, help="simulated operator: perfect (the preset's), person or poor "
                    "(docs/OPERATOR.md; --set operator.FIELD=... refines it), or MODULE:FACTORY, a callable "
                    "(env, seed) -> Operator: a person's teleop device")
@@ -94,7 +95,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--mlflow-uri", default=None, help="tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///<run root>/mlflow.db)")
     t.add_argument("--experiment", default="rapolicy", help="MLflow experiment")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any config field, e.g. --set learner.losses.beta=0.1 (repeatable)")
+                   help="override any config field, e.g. --set learner.losses.beta=0.1, or the policy preset's: "
+                   "--set policy.actor.hidden=128, sft.steps=2000 (repeatable)")
     t.add_argument("--use-gpu", action="store_true", help="one GPU per learner worker (NCCL); CPU and gloo otherwise")
     t.add_argument("--rollout-resources", default=None, metavar="RESOURCES",
                    help="custom Ray resources per rollout actor: sim=1 or '{\"sim\": 1}' (the CPU nodes advertise sim)")

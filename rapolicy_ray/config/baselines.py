@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..policy.config import ActorConfig
-from ..policy.config import preset as policy_preset
 from .train_config import TrainConfig
 
 #: ALOE's ensemble: "K critics" with a conservative aggregate (the paper gives neither K nor the rule):
@@ -58,7 +57,7 @@ def expo_ft(cfg: TrainConfig) -> TrainConfig:
     critic = replace(cfg.learner.critic, ensemble=EXPO_ENSEMBLE, aggregate="mean-minus-std", aggregate_k=EXPO_K)
     learner = replace(cfg.learner, actor_objective="expo", q_target="predicted-action", critic=critic,
                       actor_updates=1)
-    base = policy_preset(cfg.policy_preset).policy.actor  # the base keeps the SFT actor's sizes
+    base = cfg.base_preset().policy.actor  # the base keeps the SFT actor's sizes
     actor = replace(base, kind="expo", candidates=8, edit_scale=0.2, init_temperature=1.0)
     return cfg.replace(learner=learner, rollout=replace(cfg.rollout, sigma=0.0), start_actor=actor)
 

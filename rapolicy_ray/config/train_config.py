@@ -48,6 +48,9 @@ class Budget:
         return " or ".join(p for p in parts if p)
 
 
+#: ``--set`` sections that edit the policy preset (a Preset's fields), not the TrainConfig.
+PRESET_SECTIONS = ("policy", "sft", "pretrain")
+
 #: Valid ``TrainConfig.mode`` values.
 MODES = ("concurrent", "sequential", "none")
 
@@ -123,11 +126,15 @@ class TrainConfig:
     learner_slowdown_s: float = 0.0
     #: The robot, operator and policy class as MODULE:NAME references (config/builder.py; default: the sim).
     factories: Factories = field(default_factory=Factories)
+    #: Edits of the policy preset, ``KEY=VALUE`` in order (``train --set policy.actor.hidden=128``, ``sft.``,
+    #: ``pretrain.``): the start made here is built with them (``base_preset``).
+    preset_overrides: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise unknown("mode", self.mode, MODES)
         pick(POLICY_PRESETS, self.policy_preset, "policy preset")  # fails here, before demos are recorded for it
+        self.base_preset()  # an edit of the policy preset that does not apply fails here too, by its key
         if not 0 <= self.seed <= MAX_SEED:
             raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {self.seed} (episode k of robot r "
                              "resets with seed + 1000 r + k, a 32-bit reset seed)")
@@ -171,10 +178,25 @@ class TrainConfig:
         its own trained from scratch (HIL-SERL), which makes its start from the same demos in its run directory."""
         return self.start_actor is None or self.start_actor.wraps_flow_base
 
+    def with_overrides(self, assignments) -> "TrainConfig":
+        """This config with ``--set KEY=VALUE`` assignments applied in order: keys of PRESET_SECTIONS edit the
+        policy preset (kept in ``preset_overrides``: a resume makes the same start), the rest this config."""
+        from .overrides import apply_overrides
+
+        edits = [a for a in assignments if a.partition(".")[0].strip() in PRESET_SECTIONS]
+        cfg = self.replace(preset_overrides=(*self.preset_overrides, *edits)) if edits else self
+        return apply_overrides(cfg, [a for a in assignments if a not in edits])
+
+    def base_preset(self) -> Preset:
+        """The policy preset ``policy_preset`` with ``preset_overrides`` applied."""
+        from .overrides import apply_overrides
+
+        return apply_overrides(policy_preset(self.policy_preset), list(self.preset_overrides))
+
     def start_preset(self) -> Preset:
         """The policy preset a start made here is built with: ``policy_preset``, its actor and SFT steps
         replaced by ``start_actor`` and ``start_sft_steps`` where set (a baseline's own policy)."""
-        p = policy_preset(self.policy_preset)
+        p = self.base_preset()
         if self.start_actor is not None and not self.start_actor.wraps_flow_base:  # expo: SFT trains its base
             p = dataclasses.replace(p, policy=dataclasses.replace(p.policy, actor=self.start_actor))
         if self.start_sft_steps is not None:

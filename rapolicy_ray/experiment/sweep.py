@@ -132,7 +132,6 @@ class SftStarts:
         return self._got[task]
 
     def _make(self, task: str) -> Path:
-        from ..policy.config import preset as policy_preset
         from ..workflows.workflow import run_sft
 
         given = {resolve_task(t): p for t, p in self.cfg.sft_checkpoints}.get(task)
@@ -144,7 +143,7 @@ class SftStarts:
             return d / "policy"
         base = self.cfg.base
         self.log(f"sweep: making the SFT start of {task} in {d} (once: every variant and seed starts from it)")
-        ckpt, result = run_sft(task, policy_preset(base.policy_preset), d, demos=base.sft_demos,
+        ckpt, result = run_sft(task, base.base_preset(), d, demos=base.sft_demos,
                                encoder_dir=self.cfg.encoder_dir, default_encoder_dir=self.cfg.run_root / "encoder",
                                trials=base.eval_trials, progress=self.cfg.progress, log=self.log)
         self.log(f"sweep: SFT start of {task}: {result.successes}/{result.trials}")

@@ -62,9 +62,7 @@ def base_config(args):
 
     cfg = train_preset(args.preset)
     if getattr(args, "set", None):
-        from ..config.overrides import apply_overrides
-
-        cfg = apply_overrides(cfg, args.set)
+        cfg = cfg.with_overrides(args.set)
     b = cfg.budget
     limits = {"online_minutes": args.budget_minutes, "robot_minutes": args.robot_minutes, "groups": args.groups}
     b = Budget(**{k: v if v is not None else getattr(b, k) for k, v in limits.items()})
