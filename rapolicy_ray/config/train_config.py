@@ -56,6 +56,27 @@ MODES = ("concurrent", "sequential", "none")
 
 
 @dataclass(frozen=True)
+class SequentialConfig:
+    """Round shape of the sequential baseline."""
+
+    #: Episodes collected per round (about a minute of robot time on the single tasks: a batch-online round).
+    episodes_per_round: int = 10
+    #: Update groups trained per round; None: the round's robot seconds / ``robot_seconds_per_group``, the update-to-
+    #: data ratio of the concurrent run, so the two differ only in when the updates happen (40 when free running).
+    groups_per_round: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.episodes_per_round < 1 or (self.groups_per_round is not None and self.groups_per_round < 1):
+            raise ValueError(f"SequentialConfig.episodes_per_round ({self.episodes_per_round}) and groups_per_round "
+                             f"({self.groups_per_round}) must be >= 1")
+
+    def groups_for(self, round_robot_s: float, seconds_per_group: float | None) -> int:
+        if self.groups_per_round is not None:
+            return self.groups_per_round
+        return 40 if seconds_per_group is None else max(1, round(round_robot_s / seconds_per_group))
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """One online RAPolicy run (SPEC §1-§6)."""
 
@@ -118,6 +139,8 @@ class TrainConfig:
     log_every_s: float = 10.0
     #: "concurrent" (the method), "sequential" (collect-then-train rounds) or "none" (SFT start only).
     mode: str = "concurrent"
+    #: The rounds of mode "sequential" (``--set sequential.episodes_per_round=5``).
+    sequential: SequentialConfig = field(default_factory=SequentialConfig)
     #: Name of the SPEC §5 variant this config is (rapolicy_ray.config.variants); tags the MLflow run.
     variant: str = "rapolicy"
     #: The paced robot clock (SPEC §8): robot seconds per update group, enforced both ways (None: free running).

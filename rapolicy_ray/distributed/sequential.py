@@ -12,7 +12,7 @@ clock its simulated wall time is robot time plus every group's
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
@@ -23,30 +23,13 @@ from ..rollout.worker import RolloutWorker
 from .periodic_eval import Evaluator, record
 
 
-@dataclass(frozen=True)
-class SequentialConfig:
-    """Round shape of the sequential baseline."""
-
-    #: Episodes collected per round (about a minute of robot time on the single tasks: a batch-online round).
-    episodes_per_round: int = 10
-    #: Update groups trained per round; None: the round's robot seconds / ``robot_seconds_per_group``, the update-to-
-    #: data ratio of the concurrent run, so the two differ only in when the updates happen (40 when free running).
-    groups_per_round: int | None = None
-
-    def groups_for(self, round_robot_s: float, seconds_per_group: float | None) -> int:
-        if self.groups_per_round is not None:
-            return self.groups_per_round
-        return 40 if seconds_per_group is None else max(1, round(round_robot_s / seconds_per_group))
-
-
-def run_sequential(cfg: TrainConfig, seq: SequentialConfig, policy_dir, run_dir, log=print,
-                   initial: list | None = None) -> dict:
+def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: list | None = None) -> dict:
     """Rounds until the budget (online minutes, robot minutes or groups); returns the episode and learner histories.
 
     The simulated wall clock (``core/clock.py``) runs on with the robot's seconds while it collects and with
     ``robot_seconds_per_group`` per group while it stands still; the periodic evaluation follows robot time.
     """
-    build = Builder(cfg)
+    build, seq = Builder(cfg), cfg.sequential
     policy = build.policy(policy_dir, task=cfg.task)
     env = build.env(cfg.task, policy)
     replay = build.replay(Dims(policy.feature_dim, PROPRIO_DIM, policy.chunk_len, policy.action_dim),

@@ -13,7 +13,7 @@ from __future__ import annotations
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..analysis.plots import rollout_curves
@@ -224,11 +224,9 @@ def offline_start(s: Start) -> list:
 
 def _run_sequential(s: Start) -> Outcome:
     """Collect-then-train rounds in this process, same budget; its history is logged as the concurrent run's is."""
-    from ..distributed.sequential import SequentialConfig, run_sequential
+    from ..distributed.sequential import run_sequential
 
-    seq = SequentialConfig()
-    s.tracker.params({f"sequential.{k}": v for k, v in asdict(seq).items()})
-    out = run_sequential(s.cfg, seq, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
+    out = run_sequential(s.cfg, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
     log_rollout_history(s.tracker, out["history"], s.cfg.log_every_s)
     log_learner_history(s.tracker, out["learner_history"])
     log_periodic_evals(s.tracker, out["periodic_eval"])
