@@ -80,9 +80,7 @@ def _sizes_and_seeds(online: OnlineRun):
 
 
 def recorded_seeds(replay_dir) -> list[int]:
-    back = ReplayBuffer.recover(replay_dir)
-    cols, base = back.store.cols, back.store.base
-    return [int(cols["seed"][start - base]) for start, _ in back._episodes.values()]
+    return [e["seed"] for e in ReplayBuffer.recover(replay_dir).episode_starts().values()]
 
 
 def test_rollout_actor_killed_mid_episode_is_restarted_and_training_goes_on(ray_local, tmp_path):

@@ -109,7 +109,7 @@ def test_corrupt_shard_is_named_and_skipped(tmp_path, caplog):
     # Kept, set aside (a later resume does not meet it again), and its shard number never reused.
     assert not shard.exists() and (tmp_path / "damaged" / shard.name).is_file()
     assert [d["set_aside"] for d in back.damaged] == [str(tmp_path / "damaged" / shard.name)]
-    assert back.episodes_read == len(back._order) == 4  # the first shard held two 5-step episodes
+    assert back.episodes_read == back.episodes == 4  # the first shard held two 5-step episodes
     for i in range(6):
         back.add_episode(episode(5, seed=10 + i))
     assert (tmp_path / "damaged" / shard.name).read_bytes() != b"" and shard.name not in {
@@ -146,7 +146,7 @@ def test_foreign_arrow_file_is_named_and_skipped_and_the_rest_loads(tmp_path, ca
     with caplog.at_level(logging.WARNING):
         back = ReplayBuffer.recover(tmp_path, DIMS)
     assert foreign.name in caplog.text
-    assert back.online_size == buf.online_size and len(back._order) == 6
+    assert back.online_size == buf.online_size and back.episodes == 6
 
 
 def test_a_stop_between_sealing_and_removing_the_episode_files_recovers_each_episode_once(tmp_path):
@@ -159,7 +159,7 @@ def test_a_stop_between_sealing_and_removing_the_episode_files_recovers_each_epi
     for name, data in kept.items():  # as if stopped before the removal
         (tmp_path / "open" / name).write_bytes(data)
     back = ReplayBuffer.recover(tmp_path)
-    assert back.online_size == buf.online_size == 24 and back._unsealed == []
+    assert back.online_size == buf.online_size == 24 and not back.episode_ids(unsealed=True)
     assert np.array_equal(back.store.cols["episode_id"][:24], buf.store.cols["episode_id"][:24])
     assert not list((tmp_path / "open").glob("episode_*.arrow"))  # the shard holds them
 

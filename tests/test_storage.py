@@ -59,13 +59,13 @@ def test_sealed_shards_are_written_through_and_a_lost_disk_costs_only_unsealed_e
     buf = ReplayBuffer(DIMS, root.local / "replay", shard_rows=20, mirror=mirror)
     for i in range(23):
         buf.add_episode(episode(6, success=i % 2 == 0, length=60 - i, seed=i))
-    sealed = set(range(23)) - set(buf._unsealed)
+    sealed = buf.episode_ids(unsealed=False)
     assert mirror.names("shard_") == sorted(p.name for p in (root.local / "replay").glob("shard_*.arrow"))
-    assert len(mirror.names("shard_")) == 5 and buf._unsealed == [20, 21, 22]  # a shard per 4 episodes of 6 rows
+    assert len(mirror.names("shard_")) == 5 and buf.episode_ids(unsealed=True) == {20, 21, 22}  # a shard per 4 episodes of 6 rows
     # The node and its disk are gone: a fresh node rebuilds the sealed part from the store.
     other = RunRoot.of(root.uri, staging=tmp_path / "node-2")
     back = ReplayBuffer.recover(other.local / "replay", DIMS, mirror=other.mirror("replay"), shard_rows=20)
-    assert set(back._order) == sealed == set(range(20))
+    assert back.episode_ids() == sealed == set(range(20))
     assert back.add_episode(episode(6, seed=99)) == 20  # and goes on after the last sealed episode
     back.seal()
     assert mirror.names("shard_")[-1] == "shard_000005.arrow"
@@ -144,29 +144,28 @@ def test_the_replay_actor_killed_with_its_disk_rebuilds_from_the_store(ray_local
                      120, "a sealed shard on the store and an unsealed episode on the disk")
             ray.kill(o.replay, no_restart=False)  # the actor dies, and with it its node's disk:
             on_disk = ReplayBuffer.recover(root.local / "replay")  # (what the store holds, and what only the disk did)
-            if on_disk._unsealed:
+            if on_disk.episode_ids(unsealed=True):
                 break
             # On a loaded machine the restarted actor can seal the open episodes before this thread reads the disk:
             # that kill lost nothing, so wait for the next unsealed episode and kill again.
         shutil.rmtree(root.local / "replay")
-        return {"sealed": seeds(on_disk, set(on_disk._order) - set(on_disk._unsealed)),
-                "unsealed": seeds(on_disk, set(on_disk._unsealed))}
+        return {"sealed": seeds(on_disk, on_disk.episode_ids(unsealed=False)),
+                "unsealed": seeds(on_disk, on_disk.episode_ids(unsealed=True))}
 
     totals, fault = run_with(online, dims, lose_the_node)
     sizes = online.replay_sizes[0]
     back = ReplayBuffer.recover(tmp_path / "fresh", mirror=root.mirror("replay"))  # the store alone
-    kept = seeds(back, set(back._order))
+    kept = seeds(back, back.episode_ids())
     print(f"replay lost with its disk: {len(fault['sealed'])} sealed episodes kept, {len(fault['unsealed'])} unsealed "
           f"lost, {sizes['episodes']} at the end")
     assert fault["sealed"] and fault["sealed"] <= kept  # no sealed episode lost
     assert fault["unsealed"] and not fault["unsealed"] & kept  # the unsealed ones were, and only they
-    assert totals["groups"] == 24 and sizes["episodes"] == len(back._order)  # learning went on, all on the store
+    assert totals["groups"] == 24 and sizes["episodes"] == back.episodes  # learning went on, all on the store
 
 
 def seeds(buf: ReplayBuffer, ids: set[int]) -> set[int]:
     """The reset seeds of episodes ``ids`` (unique per episode in a run: ids are reused after a loss, seeds not)."""
-    cols, base = buf.store.cols, buf.store.base
-    return {int(cols["seed"][buf._episodes[e][0] - base]) for e in ids}
+    return {e["seed"] for e in buf.episode_starts(ids).values()}
 
 
 def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed(ray_local, s3_server, tmp_path):
@@ -200,7 +199,7 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
         driver.send_signal(signal.SIGKILL)
         driver.wait(timeout=30)
     sealed = ReplayBuffer.recover(tmp_path / "store-copy", mirror=RunRoot.of(uri).mirror("replay"))
-    before = set(sealed._order)
+    before = sealed.episode_ids()
     # A fresh node: nothing of node-1's disk, only the store.
     os.environ["RAPOLICY_STAGING"] = str(tmp_path / "node-2")
     try:
@@ -212,8 +211,8 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
         del os.environ["RAPOLICY_STAGING"]
     after = ReplayBuffer.recover(tmp_path / "after", mirror=RunRoot.of(uri).mirror("replay"))
     print(f"driver killed: {len(before)} sealed episodes on the store, resumed at group "
-          f"{s['learner_restored_from']}, {len(after._order)} episodes at the end")
-    assert before <= set(after._order)  # no sealed episode lost
+          f"{s['learner_restored_from']}, {after.episodes} episodes at the end")
+    assert before <= after.episode_ids()  # no sealed episode lost
     assert s["learner_restored_from"][0] is not None and s["learner_restored_from"][0] >= 4
     mlflow.set_tracking_uri(s["mlflow_uri"])
     assert str(tmp_path / "node-2") in s["mlflow_uri"]  # the run's own sqlite file, copied to the fresh node
@@ -227,7 +226,7 @@ def test_a_run_resumed_from_the_store_on_a_fresh_node_after_its_driver_is_killed
     for folder in ("final_policy/", "sft-start/", "ray_results/learner/", "mlflow-artifacts/"):
         assert any(r.startswith(folder) for r in rel), folder
     assert any(r.startswith("mlflow-artifacts/") and r.endswith("summary.json") for r in rel)
-    assert s["run_root"] == uri and len(after._order) == len(before) + s["episodes"]
+    assert s["run_root"] == uri and after.episodes == len(before) + s["episodes"]
     assert not any((tmp_path / "after").rglob("episode_*.arrow"))  # every episode sealed into the store's shards
 
 

@@ -64,7 +64,7 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     assert any((tmp_path / "artifacts").rglob("summary.json"))
     # Every finished episode is in the Arrow replay on disk, and whole (every step) in the rollout's recording.
     back = ReplayBuffer.recover(tmp_path / "run" / "replay")
-    assert len(back._order) == s["episodes"] + cfg.sft_demos
+    assert back.episodes == s["episodes"] + cfg.sft_demos
     recorded = read_demos(tmp_path / "run" / "episodes" / "robot-0")
     assert len(set(recorded.column("episode_id").to_pylist())) == s["episodes"]
     assert len(recorded) == sum(h["steps"] for h in s["episodes_history"])

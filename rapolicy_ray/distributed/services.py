@@ -92,15 +92,13 @@ class ReplayService:
 
     def sizes(self) -> dict[str, int]:
         return {"online": self.buffer.online_size, "demo": self.buffer.demo_size,
-                "episodes": len(self.buffer._order)}
+                "episodes": self.buffer.episodes}
 
     def last_seeds(self) -> dict[int, int]:
         """The highest reset seed recorded per robot: a resumed run's rollout starts after it."""
-        cols, base = self.buffer.store.cols, self.buffer.store.base
         out: dict[int, int] = {}
-        for start, _ in self.buffer._episodes.values():
-            robot, seed = int(cols["robot_id"][start - base]), int(cols["seed"][start - base])
-            out[robot] = max(seed, out.get(robot, seed))
+        for e in self.buffer.episode_starts().values():
+            out[e["robot_id"]] = max(e["seed"], out.get(e["robot_id"], e["seed"]))
         return out
 
 

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, Dims, Episode, arrow_schema, dims_of, episode_columns,
-                     from_table, to_record_batch)
+from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, Dims, Episode, arrow_schema, episode_columns,
+                     to_record_batch)
 
 log = logging.getLogger(__name__)
 ALL_FIELDS = ARRAY_FIELDS + EPISODE_FIELDS
@@ -88,19 +88,6 @@ class ColumnStore:
     def take(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         local = rows - self.base
         return {name: a[local] for name, a in self.cols.items()}
-
-
-#: The replay folder's subfolder where a recovery sets aside the files it cannot read (kept, never deleted).
-DAMAGED = "damaged"
-
-
-def _set_aside(f: Path, where: Path, error: Exception) -> dict:
-    """Move an unreadable replay file into ``where`` (an open episode's name keeps its folder); say so."""
-    where.mkdir(exist_ok=True)
-    dest = where / (f.name if f.parent.name != "open" else f"open_{f.name}")
-    f.replace(dest)
-    log.warning("replay: skipping unreadable %s (%s); set aside as %s", f, error, dest)
-    return {"file": str(f), "set_aside": str(dest), "error": str(error)}
 
 
 class ReplayBuffer:
@@ -229,6 +216,22 @@ class ReplayBuffer:
         return self.store.n
 
     @property
+    def episodes(self) -> int:
+        """Episodes held (after eviction)."""
+        return len(self._order)
+
+    def episode_ids(self, unsealed: bool | None = None) -> set[int]:
+        """Ids of the episodes held; ``unsealed`` True / False: only those not yet / already in a sealed shard."""
+        ids = set(self._order)
+        return ids if unsealed is None else ids & set(self._unsealed) if unsealed else ids - set(self._unsealed)
+
+    def episode_starts(self, ids=None) -> dict[int, dict[str, int]]:
+        """Per episode held (or of ``ids``): its reset seed and robot, read at its first row."""
+        cols, base = self.store.cols, self.store.base
+        return {e: {"seed": int(cols["seed"][s - base]), "robot_id": int(cols["robot_id"][s - base])}
+                for e, (s, _) in self._episodes.items() if ids is None or e in ids}
+
+    @property
     def demo_size(self) -> int:
         return len(self.demo_rows())
 
@@ -266,57 +269,8 @@ class ReplayBuffer:
     # -- recovery ---------------------------------------------------------------
     @classmethod
     def recover(cls, directory, dims: Dims | None = None, mirror=None, **kwargs) -> "ReplayBuffer":
-        """Rebuild a buffer from the shards and unsealed episodes in ``directory``.
+        """Rebuild a buffer from the shards and unsealed episodes in ``directory`` (replay/recovery.py): a file
+        that fails to read is set aside in ``directory/damaged`` and named (``damaged``); the rest loads."""
+        from .recovery import recover
 
-        A shard or episode file that fails to read is named in a warning and
-        skipped; the rest loads. ``mirror``: the store's shards the folder lacks are fetched first.
-        """
-        d = Path(directory)
-        if mirror is not None:
-            fetched = mirror.pull_missing(d, "shard_")
-            if fetched:
-                log.warning("replay: %d sealed shards fetched from the run root's store into %s", fetched, d)
-        files = sorted(d.glob("shard_*.arrow")) + sorted((d / "open").glob("episode_*.arrow"))
-        # Shard numbers go on after every shard ever written, a damaged one set aside included (never reused).
-        numbers = [int(p.stem.rsplit("_", 1)[1]) for p in [*files, *(d / DAMAGED).glob("shard_*.arrow")]
-                   if p.name.startswith("shard_") and p.stem.rsplit("_", 1)[1].isdigit()]
-        tables, damaged = [], []
-        for f in files:
-            try:
-                with pa.memory_map(str(f)) as src:
-                    t = pa.ipc.open_file(src).read_all()
-                file_dims = dims_of(t.schema)
-                if dims is not None and file_dims != dims:
-                    raise ValueError(f"shape {file_dims} differs from the run's {dims}")
-                dims = file_dims
-                tables.append((f, t))
-            except (pa.ArrowInvalid, ValueError, KeyError, OSError) as e:
-                damaged.append(_set_aside(f, d / DAMAGED, e))
-        if dims is None:
-            raise FileNotFoundError(f"no readable replay shards or episodes in {d}"
-                                    + (f" ({len(damaged)} damaged, set aside in {d / DAMAGED})" if damaged else ""))
-        buf = cls(dims, d, mirror=mirror, _recovering=True, **kwargs)
-        buf._shards = max(numbers, default=-1) + 1
-        buf.damaged = damaged
-        stale = []
-        for f, t in tables:
-            cols = from_table(t, dims)
-            for eid in np.unique(cols["episode_id"]):
-                if int(eid) in buf._episodes:
-                    # Sealed into a shard before its episode file went (a stop between the two, or a store that
-                    # refused the shard): the shard holds it once.
-                    if f.parent.name == "open":
-                        stale.append(f)
-                    continue
-                sel = cols["episode_id"] == eid
-                buf._index({k: v[sel] for k, v in cols.items()})
-                if f.parent.name == "open":
-                    buf._unsealed.append(int(eid))
-        if mirror is not None:  # shards the store refused before the stop go now, before their episode files
-            for name in sorted(set(p.name for p in d.glob("shard_*.arrow")) - set(mirror.names("shard_"))):
-                mirror.put(d / name)
-        for f in stale:
-            f.unlink(missing_ok=True)
-        buf.episodes_read = len(buf._episodes)  # before eviction: what the files held
-        buf._evict()
-        return buf
+        return recover(cls, directory, dims, mirror, **kwargs)
