@@ -24,7 +24,7 @@ venv: $(BIN)/rapolicy
 run: venv
 	$(BIN)/rapolicy render --task all --out $(RUN_DIR)/render --no-gif
 	$(BIN)/rapolicy train --task plug-charger --preset vision --robot-minutes $(or $(ROBOT_MIN),15) \
-	  --budget-minutes $(or $(BUDGET),60) --learner-workers 1 --set rollout.sigma=0.02 --set learner.losses.sigma=0.02 \
+	  --budget-minutes $(or $(BUDGET),60) --learner-workers 1 --set rollout.sigma=0.02 \
 	  --run-dir $(RUN_DIR)/plug-charger
 
 test: venv

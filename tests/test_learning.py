@@ -26,7 +26,7 @@ from rapolicy_ray.config.train_config import Budget, train_preset
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
     cfg = train_preset("state").replace(task="plug-charger", seed=0,
                                         budget=Budget(online_minutes=40.0, robot_minutes=30.0))
-    cfg = apply_overrides(cfg, ["rollout.sigma=0.02", "learner.losses.sigma=0.02",
+    cfg = apply_overrides(cfg, ["rollout.sigma=0.02",  # the likelihood's too (one value, SPEC §4)
                                 # No evaluation during the run (the final one is the check): paced, it changes
                                 # no group, and it is a twentieth of the check's wall time on 2 cores.
                                 "periodic_eval.every_robot_minutes=none"])

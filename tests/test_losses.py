@@ -6,13 +6,14 @@ import pytest
 import torch
 
 from rapolicy_ray.policy.critic import Critic, CriticConfig, make_target
-from rapolicy_ray.method.losses import (LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss,
+from rapolicy_ray.method.losses import (Behaviour, LossConfig, actor_loss, advantage_weights, ema_update, gaussian_log_prob, q_loss,
                                  q_target, v_loss)
 from rapolicy_ray.policy.actor import FlowActor
 from rapolicy_ray.policy.config import ActorConfig
 
 F, P, H, A, B = 12, 11, 5, 5, 16
 CFG = LossConfig()
+BEHAVIOUR = Behaviour()  # the rollout's sigma and discount (TrainConfig.rollout's defaults)
 
 
 @pytest.fixture
@@ -43,7 +44,7 @@ def has_grad(module, prefix=""):
 
 def test_q_loss_touches_only_q_side_of_the_critic(nets, batch):
     critic, target, actor = nets
-    y = q_target(batch["r"], batch["d"], target.v(batch["s2"], batch["p2"]), CFG.chunk_discount(H))
+    y = q_target(batch["r"], batch["d"], target.v(batch["s2"], batch["p2"]), BEHAVIOUR.chunk_discount(H))
     assert not y.requires_grad
     q_loss(critic.q(batch["s"], batch["p"], batch["a"]), y).backward()
     assert all(has_grad(critic, "q1").values()) and all(has_grad(critic, "q2").values())
@@ -66,7 +67,7 @@ def test_actor_loss_touches_only_the_actor_and_weights_carry_no_gradient(nets, b
     w = advantage_weights(target.q_lower(batch["s"], batch["p"], batch["a"]), critic.v(batch["s"], batch["p"]),
                           CFG.beta, CFG.weight_clip)
     assert not w.requires_grad and torch.all(w <= math.exp(CFG.weight_clip) + 1e-6)
-    lp = gaussian_log_prob(batch["a"], actor.sample(batch["s"], batch["p"], batch["z"], 1), CFG.sigma)
+    lp = gaussian_log_prob(batch["a"], actor.sample(batch["s"], batch["p"], batch["z"], 1), BEHAVIOUR.sigma)
     actor_loss(w, lp).backward()
     assert all(p.grad is not None for p in actor.parameters())
     assert all(p.grad is None for p in critic.parameters()) and all(p.grad is None for p in target.parameters())
@@ -112,7 +113,7 @@ def test_actor_loss_pulls_the_stored_latent_prediction_harder_for_higher_advanta
     opt = torch.optim.SGD(actor.parameters(), lr=1e-5)
     err0 = ((actor.sample(s, p, z, 1) - a_b) ** 2).flatten(1).sum(1).detach()
     for _ in range(30):
-        loss = actor_loss(w, gaussian_log_prob(a_b, actor.sample(s, p, z, 1), CFG.sigma))
+        loss = actor_loss(w, gaussian_log_prob(a_b, actor.sample(s, p, z, 1), BEHAVIOUR.sigma))
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -94,3 +94,35 @@ def test_set_policy_edits_the_preset_the_start_is_made_with_and_a_resume_keeps_i
     with pytest.raises(ValueError, match="unknown config key in policy.actor 'hiden'. Did you mean 'hidden'"):
         train_config_from_args(build_parser().parse_args(["train", "--task", "plug-charger", "--set",
                                                           "policy.actor.hiden=48"]))
+
+
+def test_one_sigma_one_discount_one_euler_count_for_rollout_and_learner():
+    """Issue 41: ``--set rollout.sigma=0.05`` is the rollout's noise and the likelihood's sigma at once (the learner the
+    run builds reads it), and so for the discount and the Euler steps; an old job file's second copy of the same value
+    is no change, another value is refused by the field's new name."""
+    from rapolicy_ray.config.builder import Builder
+
+    args = build_parser().parse_args(["train", "--task", "plug-charger", "--preset", "debug", "--set", "rollout.sigma=0.05",
+                                      "--set", "rollout.gamma_step=0.95", "--set", "rollout.flow_steps=2",
+                                      "--set", "learner.losses.sigma=0.05"])  # as the old job files wrote it
+    cfg = train_config_from_args(args).check()
+    policy = Policy.build("plug-charger", 5, preset("debug-state").policy, state_dim=10)
+    models = Builder(cfg).learner(policy).models
+    assert cfg.rollout.sigma == models.sigma == 0.05 and models.gamma_step == 0.95 and models.flow_steps == 2
+    assert models.discount == pytest.approx(0.95 ** 5)
+    for old in ("learner.losses.sigma=0.1", "learner.flow_steps=3"):
+        with pytest.raises(ValueError, match=rf"{old.split('=')[0]} is rollout\.\w+ now"):
+            train_config_from_args(build_parser().parse_args(["train", "--task", "plug-charger", "--preset", "debug",
+                                                              "--set", "rollout.sigma=0.05", "--set", old]))
+
+
+def test_a_run_record_of_before_the_one_value_still_loads():
+    from rapolicy_ray.config.train_config import TrainConfig as TC
+
+    data = dataclasses.asdict(train_preset("debug").replace(task="plug-charger"))
+    data["learner"]["losses"].update(sigma=0.1, gamma_step=0.99)  # the copies every old record holds
+    data["learner"]["flow_steps"] = 1
+    assert TC.from_dict(data) == train_preset("debug").replace(task="plug-charger")
+    data["learner"]["losses"]["sigma"] = 0.3  # a copy that disagrees: named, not silently dropped
+    with pytest.raises(ValueError, match="learner.losses.sigma is rollout.sigma now"):
+        TC.from_dict(data)

@@ -17,7 +17,7 @@ from rapolicy_ray.policy.actor import flow_matching_prediction
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Dims, Episode
 
-from tests.variant_parts import A, B, CFG, F, H, P, learner_for, make_actor, one, sample_like
+from tests.variant_parts import BEHAVIOUR, A, B, CFG, F, H, P, learner_for, make_actor, one, sample_like
 
 
 @pytest.fixture
@@ -106,9 +106,9 @@ def test_predicted_action_target_carries_no_gradient(nets, batch):
     a_next = actor.sample(b["next_features"], b["next_proprio"], torch.randn(B, H, A), 1)
     q_next = torch.minimum(*critic.q(b["next_features"], b["next_proprio"], a_next))  # even an online critic
     assert q_next.requires_grad
-    y = predicted_action_q_target(b["chunk_return"], b["done"], q_next, CFG.chunk_discount(H))
+    y = predicted_action_q_target(b["chunk_return"], b["done"], q_next, BEHAVIOUR.chunk_discount(H))
     assert not y.requires_grad
-    assert torch.allclose(y, q_target(b["chunk_return"], b["done"], q_next.detach(), CFG.chunk_discount(H)))
+    assert torch.allclose(y, q_target(b["chunk_return"], b["done"], q_next.detach(), BEHAVIOUR.chunk_discount(H)))
     assert torch.equal(y[b["done"] == 1], b["chunk_return"][b["done"] == 1])
     q_loss(critic.q(b["features"], b["proprio"], b["actions"]), y).backward()
     assert all(q.grad is None for q in actor.parameters()) and all(q.grad is None for q in target.parameters())
@@ -160,5 +160,5 @@ def test_stored_latent_actor_loss_is_still_eq_7(batch):
         w = advantage_weights(learner.target.q_lower(b["features"], b["proprio"], b["actions"]),
                               learner.critic.v(b["features"], b["proprio"]), CFG.beta, CFG.weight_clip)
     ref = actor_loss(w, gaussian_log_prob(b["actions"], learner.actor.sample(b["features"], b["proprio"],
-                                                                             b["latents"], 1), CFG.sigma))
+                                                                             b["latents"], 1), BEHAVIOUR.sigma))
     assert torch.equal(learner.objective.loss(learner.models, b)[0], ref)

@@ -56,8 +56,9 @@ def test_predicted_action_actor_copy_is_the_policy_of_the_last_update():
 @pytest.mark.parametrize("variant,steps", [("rapolicy", 1), ("flow-steps-2", 2), ("flow-steps-3", 3)])
 def test_flow_steps_variants_evaluate_the_velocity_net_k_times_per_sample(variant, steps):
     cfg = apply_variant(TrainConfig(learner=LearnerConfig(**SMALL)), variant)
-    assert cfg.learner.flow_steps == steps and (cfg.rollout.flow_steps or 1) == steps
-    learner = Learner(make_actor(), F, P, cfg.learner)
+    assert (cfg.rollout.flow_steps or 1) == steps  # one value: the learner's is the rollout's
+    learner = Learner(make_actor(), F, P, cfg.learner, behaviour=cfg.rollout.behaviour)
+    assert learner.models.flow_steps == steps
     calls = []
     count_calls(learner.actor, calls)
     learner.actor_step(one(sample_like(np.random.default_rng(3), 1)))
@@ -130,8 +131,8 @@ def test_variant_learner_state_round_trips(variant):
 # -- the named variants ---------------------------------------------------------------------------------
 EXPECTED_CHANGES = {
     "rapolicy": set(),
-    "flow-steps-2": {"learner.flow_steps", "rollout.flow_steps"},
-    "flow-steps-3": {"learner.flow_steps", "rollout.flow_steps"},
+    "flow-steps-2": {"rollout.flow_steps"},
+    "flow-steps-3": {"rollout.flow_steps"},
     "predicted-action-target": {"learner.q_target"},
     "flow-matching-actor": {"learner.actor_objective"},
     "hg-dagger": {"learner.actor_objective", "learner.critic_updates"},

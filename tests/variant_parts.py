@@ -7,7 +7,7 @@ import torch
 
 from rapolicy_ray.policy.critic import CriticConfig
 from rapolicy_ray.learner.learner import Learner, LearnerConfig, to_torch
-from rapolicy_ray.method.losses import LossConfig
+from rapolicy_ray.method.losses import Behaviour, LossConfig
 from rapolicy_ray.policy.actor import FlowActor
 from rapolicy_ray.policy.config import ActorConfig
 from rapolicy_ray.policy.expo import ExpoActor
@@ -17,6 +17,8 @@ from rapolicy_ray.config.variants import apply_variant
 
 F, P, H, A, B = 6, 4, 3, 2, 16
 CFG = LossConfig()
+#: The rollout's sigma, discount and Euler steps the losses use (TrainConfig.rollout's defaults).
+BEHAVIOUR = Behaviour()
 SMALL = {"critic": CriticConfig(hidden=32, chunk_hidden=16), "lr": 3e-3, "batch_size": B, "critic_updates": 4,
          "actor_updates": 2, "critic_warmup": 6}
 
@@ -35,7 +37,7 @@ def learner_for(variant: str) -> Learner:
         small = dataclasses.replace(cfg.start_actor, hidden=32, blocks=1, time_dim=8, chunk_len=None)
         actor = (ExpoActor(F, P, H, A, small, cfg.learner.critic) if small.kind == "expo"
                  else GaussianActor(F, P, H, A, small))
-    return Learner(actor, F, P, cfg.learner, seed=0)
+    return Learner(actor, F, P, cfg.learner, seed=0, behaviour=cfg.rollout.behaviour)
 
 
 def sample_like(rng, n, batch=B, demo=0.5):

@@ -20,7 +20,7 @@ import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.learner.learner import Learner
-from rapolicy_ray.config.overrides import apply_overrides, config_from_dict
+from rapolicy_ray.config.overrides import apply_overrides
 from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
@@ -37,7 +37,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     run = Path(args.run_dir)
-    cfg = apply_overrides(config_from_dict(TrainConfig, json.loads((run / "train_config.json").read_text())),
+    cfg = apply_overrides(TrainConfig.from_dict(json.loads((run / "train_config.json").read_text())),
                           args.overrides)
     policy = Policy.load(args.sft_policy)
     learner = Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, cfg.learner, seed=cfg.seed)

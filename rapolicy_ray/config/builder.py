@@ -129,4 +129,4 @@ class Builder:
         from ..learner.learner import Learner
 
         return Learner(policy.actor, policy.feature_dim, PROPRIO_DIM, self.cfg.learner, seed=self.cfg.seed,
-                       device=device)
+                       device=device, behaviour=self.cfg.rollout.behaviour)

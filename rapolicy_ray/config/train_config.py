@@ -51,6 +51,24 @@ class Budget:
 #: ``--set`` sections that edit the policy preset (a Preset's fields), not the TrainConfig.
 PRESET_SECTIONS = ("policy", "sft", "pretrain")
 
+#: Fields that were copies of another (issue 41: each value stored once) -> where the one value is now.
+MOVED = {"learner.losses.sigma": "rollout.sigma", "learner.losses.gamma_step": "rollout.gamma_step",
+         "learner.flow_steps": "rollout.flow_steps"}
+
+
+def moved(cfg: "TrainConfig", key: str, value) -> None:
+    """An old copy's ``key=value`` (a job file's ``--set``, an old run record): nothing when it is the run's value
+    (or, for Euler steps, 1 where the rollout uses the actor's own), else refused with the field's new name."""
+    new = MOVED[key]
+    section, name = new.split(".")
+    have = getattr(getattr(cfg, section), name)
+    got = value if not isinstance(value, str) else None if value.strip().lower() == "none" else float(value)
+    same = got == have or (name == "flow_steps" and have is None and got == 1)
+    if not same:
+        raise ValueError(f"{key} is {new} now (one value: the rollout's, which the learner uses too, SPEC §4): "
+                         f"set --set {new}={value} instead; this run has {new}={have}")
+
+
 #: Valid ``TrainConfig.mode`` values.
 MODES = ("concurrent", "sequential", "none")
 
@@ -186,10 +204,9 @@ class TrainConfig:
     def check(self) -> "TrainConfig":
         """Checks across sections, once every override is applied (each ``--set`` alone re-validates its field)."""
         self.factories.check()
-        if self.learner.losses.sigma != self.rollout.sigma and self.learner.actor_objective == "stored-latent":
-            raise ValueError(f"the likelihood's sigma (learner.losses.sigma={self.learner.losses.sigma}) and the rollout "
-                             f"noise (rollout.sigma={self.rollout.sigma}) are one value (SPEC §4): set both, e.g. "
-                             f"--set rollout.sigma={self.rollout.sigma} --set learner.losses.sigma={self.rollout.sigma}")
+        if self.learner.actor_objective == "stored-latent" and not self.rollout.sigma > 0:
+            raise ValueError(f"the stored-latent likelihood (eq. 4) is of the rollout's exploration noise: "
+                             f"rollout.sigma must be > 0, got {self.rollout.sigma}")
         return self
 
     def replace(self, **changes) -> "TrainConfig":
@@ -201,6 +218,27 @@ class TrainConfig:
         its own trained from scratch (HIL-SERL), which makes its start from the same demos in its run directory."""
         return self.start_actor is None or self.start_actor.wraps_flow_base
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrainConfig":
+        """A config read back from JSON (a run's train_config.json); a record written before a field moved
+        (MOVED) loads when its old copy agrees with the one value, and is refused by the field's name otherwise."""
+        import copy
+
+        from .overrides import config_from_dict
+
+        data, old = copy.deepcopy(data), {}
+        for key in MOVED:
+            *path, name = key.split(".")
+            section = data
+            for p in path:
+                section = section.get(p, {}) if isinstance(section, dict) else {}
+            if isinstance(section, dict) and name in section:
+                old[key] = section.pop(name)
+        cfg = config_from_dict(cls, data)
+        for key, value in old.items():
+            moved(cfg, key, value)
+        return cfg
+
     def with_overrides(self, assignments) -> "TrainConfig":
         """This config with ``--set KEY=VALUE`` assignments applied in order: keys of PRESET_SECTIONS edit the
         policy preset (kept in ``preset_overrides``: a resume makes the same start), the rest this config."""
@@ -208,7 +246,13 @@ class TrainConfig:
 
         edits = [a for a in assignments if a.partition(".")[0].strip() in PRESET_SECTIONS]
         cfg = self.replace(preset_overrides=(*self.preset_overrides, *edits)) if edits else self
-        return apply_overrides(cfg, [a for a in assignments if a not in edits])
+        for a in (a for a in assignments if a not in edits):
+            key, _, text = a.partition("=")
+            if key.strip() in MOVED:  # an old job file's second copy: the same value is no change, another refused
+                moved(cfg, key.strip(), text)
+            else:
+                cfg = apply_overrides(cfg, [a])
+        return cfg
 
     def base_preset(self) -> Preset:
         """The policy preset ``policy_preset`` with ``preset_overrides`` applied."""

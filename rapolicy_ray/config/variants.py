@@ -1,8 +1,8 @@
 """The comparisons of SPEC §5 as named edits of a TrainConfig: same budget, seeds and operator, one change each.
 
 Each variant is a small function ``TrainConfig -> TrainConfig`` that changes
-config fields only (``LearnerConfig.actor_objective`` / ``q_target`` /
-``flow_steps``, ``RolloutConfig.flow_steps``, ``TrainConfig.mode``); the
+config fields only (``LearnerConfig.actor_objective`` / ``q_target``,
+``RolloutConfig.flow_steps``, ``TrainConfig.mode``); the
 learner, rollout and losses read those fields, so no variant has code of its
 own. ``apply_variant`` also records the name in ``TrainConfig.variant`` (the
 MLflow tag). The published baselines (``baselines.py``: aloe; hil-serl and
@@ -31,7 +31,7 @@ def rapolicy(cfg: TrainConfig) -> TrainConfig:
 def flow_steps(k: int) -> Variant:
     """The actor unrolls k Euler steps from z_t, at rollout and in the loss alike."""
     def variant(cfg: TrainConfig) -> TrainConfig:
-        return cfg.replace(learner=replace(cfg.learner, flow_steps=k), rollout=replace(cfg.rollout, flow_steps=k))
+        return cfg.replace(rollout=replace(cfg.rollout, flow_steps=k))  # the learner's too (Behaviour)
     variant.__doc__ = f"The actor unrolls {k} Euler steps from z_t, at rollout and in the loss alike."
     return variant
 

@@ -74,8 +74,6 @@ def write_run_record(run_dir, record: RunRecord) -> None:
 
 def read_run_record(run_dir) -> RunRecord:
     """The record of the run in ``run_dir``; a clear error when there is none to resume."""
-    from ..config.overrides import config_from_dict
-
     run = Path(run_dir)
     missing = [n for n in (CONFIG_FILE, RUN_FILE) if not (run / n).is_file()]
     if missing:
@@ -89,7 +87,7 @@ def read_run_record(run_dir) -> RunRecord:
             raise ValueError(f"cannot resume {run}: it was written as {found[0]!r} version {found[1]}, this rapolicy "
                              f"resumes {RUN_FORMAT!r} version {RUN_FORMAT_VERSION}; start a new run directory "
                              "(its replay shards can still be read with ReplayBuffer.recover)")
-        cfg = config_from_dict(TrainConfig, read_json_file(run / CONFIG_FILE, fix))
+        cfg = TrainConfig.from_dict(read_json_file(run / CONFIG_FILE, fix))
         ev = info["sft_eval"]
         sft_eval = EvalResult(ev["task"], [tuple(r) for r in ev["rows"]], list(ev["episode_lengths"]))
         uri = info["mlflow_uri"]

@@ -36,7 +36,7 @@ import torch
 from ..core.choices import unknown
 from ..policy.critic import Critic, CriticConfig, make_target
 from ..method.instruments import latent_spread, valid_steps
-from ..method.losses import LossConfig, ema_update, q_loss, v_loss
+from ..method.losses import Behaviour, LossConfig, ema_update, q_loss, v_loss
 from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models, actor_mismatch
 from ..policy.actor import FlowActor
 from .collective import allreduce_mean_, allreduce_sum, allreduce_sum_tensor, process_rank, to_torch
@@ -65,8 +65,6 @@ class LearnerConfig:
     actor_updates: int = 5
     #: Critic steps before the first actor step.
     critic_warmup: int = 2560
-    #: Euler steps of the actor in the likelihood (1: the method; 2, 3: ablations).
-    flow_steps: int = 1
     #: Actor loss: "stored-latent" (eq. 7), "flow-matching" (ALOE, fresh noise) or "bc" (HG-DAgger, demo rows).
     actor_objective: str = "stored-latent"
     #: Bootstrap of y_Q: "recorded-next-value" (V'(s_{t+1}), eq. 1) or "predicted-action" (min Q'(s_{t+1}, a_hat)).
@@ -82,8 +80,6 @@ class LearnerConfig:
             raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
         if self.input_refit_every < 0:
             raise ValueError(f"LearnerConfig.input_refit_every must be >= 0 (0: never), got {self.input_refit_every}")
-        if self.flow_steps < 1:
-            raise ValueError(f"LearnerConfig.flow_steps must be >= 1, got {self.flow_steps}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
             raise unknown("actor objective", self.actor_objective, tuple(ACTOR_OBJECTIVES))
         if self.q_target not in Q_TARGETS:
@@ -101,9 +97,15 @@ class LearnerConfig:
 
 class Learner:
     def __init__(self, actor: FlowActor, feature_dim: int, proprio_dim: int, config: LearnerConfig, seed: int = 0,
-                 device: torch.device | str | None = None):
+                 device: torch.device | str | None = None, behaviour: Behaviour | None = None):
+        """``behaviour``: how the replay's chunks were made (the rollout's sigma, discount and Euler steps; the
+        Builder passes the run's), default ``Behaviour()``."""
         torch.manual_seed(seed)
         self.config = config
+        self.behaviour = behaviour = behaviour or Behaviour()
+        if config.actor_objective == "stored-latent" and not behaviour.sigma > 0:
+            raise ValueError(f"the stored-latent likelihood (eq. 4) needs exploration noise: rollout.sigma must be "
+                             f"> 0, got {behaviour.sigma}")
         #: Where the models and batches live (``ray.train.torch.get_device()`` in a train worker).
         self.device = torch.device(device) if device is not None else torch.device("cpu")
         self.actor = actor.to(self.device)
@@ -121,11 +123,12 @@ class Learner:
         self.critic_steps = 0
         self.actor_steps = 0
         self.groups = 0
-        self.discount = config.losses.chunk_discount(self.chunk_len)
+        self.discount = behaviour.chunk_discount(self.chunk_len)
+        flow_steps = behaviour.flow_steps or getattr(getattr(actor, "config", None), "flow_steps", 1)
         # Fresh noise of the variants (flow-matching z and tau, predicted-action z), apart from torch's global RNG.
         self.generator = torch.Generator().manual_seed(seed + 7919 * process_rank())
-        self.models = Models(self.actor, self.critic, self.target, self.generator, config.losses, config.flow_steps,
-                             self.device, self.discount)
+        self.models = Models(self.actor, self.critic, self.target, self.generator, config.losses, flow_steps,
+                             self.device, self.discount, behaviour.sigma, behaviour.gamma_step)
         self.objective = ACTOR_OBJECTIVES[config.actor_objective]()
         why = actor_mismatch(config.actor_objective, getattr(getattr(actor, "config", None), "kind", None))
         if why:  # HIL-SERL's Gaussian, EXPO-FT's edited flow: checked once here, not in every step's loss
@@ -245,7 +248,7 @@ class Learner:
             self.actor.eval()
             if cfg.actor_updates:  # the actor's spread over z at replay states, once a group
                 metrics["actor/latent_spread"] = [latent_spread(self.actor, batch["features"][:32],
-                                                                batch["proprio"][:32], cfg.flow_steps,
+                                                                batch["proprio"][:32], self.models.flow_steps,
                                                                 generator=torch.Generator().manual_seed(self.groups))]
             acted = cfg.trains_critic or "loss/actor" in metrics  # bc: some batch held demo rows
             self.policy_updated()

@@ -23,19 +23,39 @@ import torch
 
 
 @dataclass(frozen=True)
-class LossConfig:
-    """Constants of the losses (SPEC §4 defaults)."""
+class Behaviour:
+    """How the recorded chunks were made, which the learner must use too (SPEC §4): one value each, held by the
+    rollout's config (``TrainConfig.rollout``) and handed to the Learner by the Builder."""
 
-    #: Per-step discount; the chunk discount is gamma_step ** H.
+    #: Std of the exploration noise eps, normalised action units, and so of the likelihood of eq. (4).
+    sigma: float = 0.1
+    #: Per-step discount of a chunk's return; the chunk discount is gamma_step ** H.
     gamma_step: float = 0.99
+    #: Euler steps of the actor, at rollout and in the losses (None: the actor's own; 1: the method; 2, 3: ablations).
+    flow_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        bad = [f"{name}={getattr(self, name)} (must be {rule})" for name, ok, rule in (
+            ("sigma", self.sigma >= 0, ">= 0"), ("gamma_step", 0 < self.gamma_step <= 1, "in (0, 1]"),
+            ("flow_steps", self.flow_steps is None or self.flow_steps >= 1, "None or >= 1")) if not ok]
+        if bad:
+            raise ValueError(f"rollout: {'; '.join(bad)}")
+
+    def chunk_discount(self, horizon: int) -> float:
+        return self.gamma_step ** horizon
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Constants of the losses (SPEC §4 defaults); the likelihood's sigma and the discount are the rollout's
+    (``Behaviour``)."""
+
     #: Expectile of the V loss.
     expectile: float = 0.7
     #: Temperature of the advantage weights.
     beta: float = 0.5
     #: Clip of the log weight: w = exp(clip(A / beta, -c, c)).
     weight_clip: float = 3.0
-    #: Std of the Gaussian likelihood, normalised units: the rollout's exploration noise (TrainConfig checks they match).
-    sigma: float = 0.1
     #: Likelihood of a recorded entry at the action bound as the clipped Gaussian's mass there (eq. 4, censored).
     clip_aware: bool = True
     #: EMA rate of the target networks V' and Q'.
@@ -43,14 +63,10 @@ class LossConfig:
 
     def __post_init__(self) -> None:
         bad = [f"{name}={getattr(self, name)} (must be {rule})" for name, ok, rule in (
-            ("gamma_step", 0 < self.gamma_step <= 1, "in (0, 1]"), ("expectile", 0 < self.expectile < 1, "in (0, 1)"),
-            ("beta", self.beta > 0, "> 0"), ("weight_clip", self.weight_clip > 0, "> 0"),
-            ("sigma", self.sigma > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]")) if not ok]
+            ("expectile", 0 < self.expectile < 1, "in (0, 1)"), ("beta", self.beta > 0, "> 0"),
+            ("weight_clip", self.weight_clip > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]")) if not ok]
         if bad:
             raise ValueError(f"LossConfig: {'; '.join(bad)}")
-
-    def chunk_discount(self, horizon: int) -> float:
-        return self.gamma_step ** horizon
 
 
 def q_target(chunk_return: torch.Tensor, done: torch.Tensor, v_next_target: torch.Tensor,

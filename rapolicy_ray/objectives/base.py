@@ -29,11 +29,15 @@ class Models:
     #: Fresh noise of the variants (flow-matching z and tau, predicted-action z), apart from torch's global RNG.
     generator: torch.Generator
     losses: LossConfig
-    #: Euler steps of the actor in the loss and at s_{t+1} (1: the method).
+    #: Euler steps of the actor in the loss and at s_{t+1} (1: the method): the rollout's (Behaviour).
     flow_steps: int
     device: torch.device
     #: The discount between chunks, gamma = gamma_step^H (SPEC §4).
     discount: float
+    #: The rollout's exploration noise: the likelihood's sigma of eq. (4) (Behaviour.sigma).
+    sigma: float
+    #: The per-step discount of a chunk's return (Monte-Carlo returns of the instruments).
+    gamma_step: float
 
 
 class ActorObjective(Protocol):

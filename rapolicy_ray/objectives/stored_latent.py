@@ -15,5 +15,5 @@ class StoredLatent(Weighted):
         w, metrics = weights_and_instruments(m, b)
         a = b["actions"]
         pred = m.actor.sample(b["features"], b["proprio"], b["latents"], m.flow_steps)
-        log_p = gaussian_log_prob(a, pred, m.losses.sigma, b.get("valid"), m.losses.clip_aware)
+        log_p = gaussian_log_prob(a, pred, m.sigma, b.get("valid"), m.losses.clip_aware)
         return actor_loss(w, log_p), {**metrics, "actor/chunk_mse": float(((pred.detach() - a) ** 2).mean())}

@@ -27,7 +27,7 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
         is_demo, success = b["is_demo"].bool(), b["success"].bool()
         metrics.update(weight_instruments(q_min - v, w, m.losses.beta, m.losses.weight_clip, is_demo,
                                           b["intervened"].bool().any(1), success))
-        mc = monte_carlo_return(b["step"], b["length"], success, m.losses.gamma_step)
+        mc = monte_carlo_return(b["step"], b["length"], success, m.gamma_step)
         metrics.update(critic_instruments(v, mc, ~is_demo))
     return w, metrics
 
@@ -39,7 +39,7 @@ def critic_against_returns(m: Models, b: Batch) -> dict[str, float]:
         return {}
     with torch.no_grad():
         v = m.critic.v(b["features"], b["proprio"])
-        mc = monte_carlo_return(b["step"], b["length"], b["success"].bool(), m.losses.gamma_step)
+        mc = monte_carlo_return(b["step"], b["length"], b["success"].bool(), m.gamma_step)
     return critic_instruments(v, mc, ~b["is_demo"].bool())
 
 

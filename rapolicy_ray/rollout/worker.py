@@ -17,6 +17,7 @@ from typing import Callable
 import numpy as np
 
 from ..envs.chunking import execute_chunk
+from ..method.losses import Behaviour
 from ..replay.schema import Episode
 
 #: Returns (version, actor state dict of numpy arrays) when a version newer than the argument exists.
@@ -32,13 +33,14 @@ class BudgetSpent(Exception):
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    """How the rollout side acts."""
+    """How the rollout side acts. Its sigma, gamma_step and flow_steps are the run's only copy: the learner uses
+    them too (``behaviour``, SPEC §4)."""
 
-    #: Std of the exploration noise eps (normalised action units), SPEC §4.
+    #: Std of the exploration noise eps (normalised action units), SPEC §4, and so the likelihood's sigma (eq. 4).
     sigma: float = 0.1
-    #: Per-step discount inside a chunk (the chunk return's).
+    #: Per-step discount inside a chunk (the chunk return's; the learner's chunk discount is gamma_step ** H).
     gamma_step: float = 0.99
-    #: Euler steps of the actor at rollout (None: the actor's own).
+    #: Euler steps of the actor at rollout and in the learner's losses (None: the actor's own).
     flow_steps: int | None = None
     #: 0: as fast as the CPU allows; r > 0: each control step lasts control_period / r wall seconds.
     realtime_factor: float = 0.0
@@ -50,6 +52,12 @@ class RolloutConfig:
     def __post_init__(self) -> None:
         if self.sigma < 0 or self.realtime_factor < 0:
             raise ValueError("RolloutConfig.sigma and realtime_factor must be >= 0")
+        self.behaviour  # sigma, gamma_step and flow_steps checked once, where the learner reads them
+
+    @property
+    def behaviour(self) -> Behaviour:
+        """What the learner must use of how this rollout acts (its likelihood's sigma, discount, Euler steps)."""
+        return Behaviour(self.sigma, self.gamma_step, self.flow_steps)
 
 
 @dataclass
