@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 RUN_DIR ?= runs/make-run
 
-.PHONY: venv run test test-fast bench results clean
+.PHONY: venv run test test-fast bench results results-render clean
 
 $(BIN)/rapolicy: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -38,9 +38,10 @@ bench: venv
 	$(BIN)/python benchmarks/env_speed.py
 	$(BIN)/python benchmarks/expert_success.py
 
-# docs/RESULTS.md: section 5 (the free-running comparison sweeps), sections 6 and 8 (the paced runs of the job
-# files, the published baselines' rows included: those not finished run, hours from nothing), section 12
-# (concurrent against sequential, from section 8's runs), then the tables and figures.
+# The notebook's (docs/notebook/results-sessions-1-25.md) section 5 (the free-running comparison sweeps), sections 6
+# and 8 (the paced runs of the job files, the published baselines' rows included: those not finished run, hours from
+# nothing), section 12 (concurrent against sequential), its tables and figures; then docs/RESULTS.md and README's
+# table from the committed records (current.py, headline.py: seconds, no runs needed).
 results: venv
 	$(BIN)/python benchmarks/learning/results.py
 	$(BIN)/python benchmarks/learning/paced.py
@@ -48,6 +49,13 @@ results: venv
 	$(BIN)/python benchmarks/learning/operator_quality.py
 	$(BIN)/python benchmarks/learning/table_one.py
 	$(BIN)/python benchmarks/learning/table_two.py
+	$(BIN)/python benchmarks/learning/current.py
+	$(BIN)/python benchmarks/learning/headline.py
+
+# docs/RESULTS.md and README's table from the committed records alone (seconds; no run is started).
+results-render: venv
+	$(BIN)/python benchmarks/learning/current.py
+	$(BIN)/python benchmarks/learning/headline.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

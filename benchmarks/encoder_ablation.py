@@ -1,6 +1,6 @@
 """One task's encoder, trained from scratch on a chosen corpus, scored as encoder_error.py scores (held-out mm).
 
-A quick bench for what limits the frozen encoder (docs/RESULTS.md section 1): the CNN's keypoint map, the
+A quick bench for what limits the frozen encoder (the notebook section 1): the CNN's keypoint map, the
 number of distinct scenes (episodes) against the number of frames (stride), the training steps. Both camera
 CNNs and a linear head over [features, proprio] are trained on the task's corpus (seeds 100,000+), then a
 ridge probe is fitted on 30 other episodes (200,000+) and scored on 15 more (300,000+).

@@ -1,4 +1,4 @@
-"""The keypoint head's targets (docs/RESULTS.md section 1.2 (k)): where a task's objects are in each camera, in the
+"""The keypoint head's targets (the notebook section 1.2 (k)): where a task's objects are in each camera, in the
 soft-argmax's coordinates (-1..1 over the centres of the last map's cells), from a corpus frame's state and proprio.
 """
 from __future__ import annotations

@@ -7,7 +7,7 @@ charger within 2 cm of the socket in xy (the insertion: the episodes are decided
 points 1 mm beside it along x and y are projected into both cameras (``envs/cameras.py``, the pinhole models
 the keypoint head is trained against) at the encoder's image size. Printed per camera: the median millimetres per
 pixel (and its 10-90% range), against the 2.5 mm clearance of the hole: what a frozen encoder must resolve below
-one pixel. Session 25: the lead "a wrist view at a higher resolution" of docs/RESULTS.md section 24.4.
+one pixel. Session 25: the lead "a wrist view at a higher resolution" of the notebook section 24.4.
 """
 
 from __future__ import annotations

@@ -6,13 +6,13 @@ Ray, on the paced robot clock (SPEC §8: 2 robot seconds per update group, so a
 slower machine runs the same learning, only slower); both evaluated on the same
 50 unseen seeds. Exploration noise sigma 0.02 (the likelihood's sigma with it,
 SPEC §4): at this budget it read 32, 40 and 37 in 50 from the 11/50 start (seeds
-0, 1, 2; docs/RESULTS.md §9.1), and sigma 0.1, the SPEC's default, read 30, 38, 26,
-32 and 18 (docs/RESULTS.md §6.5), whose tail failed issue 11's 20 points. The
+0, 1, 2; the notebook §9.1), and sigma 0.1, the SPEC's default, read 30, 38, 26,
+32 and 18 (the notebook §6.5), whose tail failed issue 11's 20 points. The
 margin asked for, 10 more successes in 50 (20 points), is 11 below the lowest of the
 three sigma-0.02 runs and 3.4 standard deviations of the 50-trial evaluation above
 the start: a run that learnt nothing passes it about one time in 800. The seed fixes
 the data, not the interleaving of rollout and learner, so each run of this check is
-one more reading of the setting; docs/RESULTS.md §4 lists the check's readings.
+one more reading of the setting; the notebook §4 lists the check's readings.
 """
 
 import pytest

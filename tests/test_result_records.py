@@ -111,3 +111,28 @@ def test_table_two_has_a_row_per_prompt_and_the_start_every_cell_shares():
         ["lemon", "6 / 10", "—", "8.5 / 10 (8, 9)"], ["stack", "1 / 10", "—", "2.5 / 10 (2, 3)"],
         ["all", "7 / 20", "—", "11.0 / 20 (10, 12)"], ["take-overs a run", "", "—", "1"]]
     assert table_two.table({}) == "(no finished runs yet)"
+
+
+def test_the_results_page_is_what_the_records_give():
+    """docs/RESULTS.md's tables, verdicts and registered predictions are rendered from the records (current.py)."""
+    import current
+
+    assert current.main(["--check"]) == 0, "run: python benchmarks/learning/current.py"
+    page = current.RESULTS.read_text()
+    assert all(current.markers(name)[0] in page for name in current.BLOCKS)
+    assert page.count("**Held.**") + page.count("**Failed.**") == 4  # Table I, Table II, operators, vision
+    assert len(page.splitlines()) <= 400
+
+
+def test_readmes_results_table_is_what_the_records_give():
+    """README's table is rendered from the committed records (benchmarks/learning/headline.py): a number typed into
+    it by hand, or a record changed without re-rendering, fails here."""
+    import headline
+
+    assert headline.main(["--check"]) == 0, "run: python benchmarks/learning/headline.py"
+    block = headline.block_of((Path(__file__).resolve().parents[1] / "README.md").read_text())
+    assert block.count("\n| ") == 2 + len(headline.ROWS)  # header, rule and one line per comparison
+    # The rule itself: a difference within the larger seed spread is not a finding, nor anything of < 3 seeds.
+    assert headline.verdict((43.3, 2.5, 3), (42.7, 1.5, 3), "higher", "lower") == "within the seed spread"
+    assert headline.verdict((43.3, 2.5, 3), (33.3, 6.4, 3), "higher", "lower") == "higher"
+    assert headline.verdict((43.0, 0.1, 1), (33.0, 0.1, 3), "higher", "lower") == "within the seed spread"

@@ -1,4 +1,4 @@
-"""What the critic's advantages reward, read from a finished run (docs/RESULTS.md §6).
+"""What the critic's advantages reward, read from a finished run (the notebook §6).
 
     python benchmarks/learning/advantage_by_outcome.py RUN_DIR [--retrain STEPS [--hidden H]]
 

@@ -1,4 +1,4 @@
-"""A final policy evaluated twice on the same unseen seeds: z ~ N(0, I) (as always) and z = 0 (docs/RESULTS.md §6).
+"""A final policy evaluated twice on the same unseen seeds: z ~ N(0, I) (as always) and z = 0 (the notebook §6).
 
     python benchmarks/learning/latent_eval.py RUN_DIR [RUN_DIR ...] [--trials 50]
 

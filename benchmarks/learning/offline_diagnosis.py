@@ -1,4 +1,4 @@
-"""The offline diagnosis of docs/RESULTS.md §4: a fixed replay of SFT + operator episodes, actor trained on chosen rows.
+"""The offline diagnosis of the notebook §4: a fixed replay of SFT + operator episodes, actor trained on chosen rows.
 
     python benchmarks/learning/offline_diagnosis.py EPISODES VARIANTS [ROWS:MASK,...]
 

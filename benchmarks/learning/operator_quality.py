@@ -7,7 +7,7 @@ perfect operator's cells are the `rel` experiment's (rel_jobs.txt), the person-l
 `operator` experiment's (operator_jobs.txt). Beside each success, the take-overs the method received: the paper
 compares its methods at similar numbers of interventions, and an operator that helps one method more often is a
 different comparison. Writes docs/images/results/operator/operator_quality.png and the generated block of
-docs/RESULTS.md between its markers.
+the notebook between its markers.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def main() -> None:
     images = paced.ROOT / "docs" / "images" / "results" / "operator"
     images.mkdir(parents=True, exist_ok=True)
     figure(got, images / "operator_quality.png")
-    block = "\n".join([BEGIN, "", table(got), "", "![operator_quality](images/results/operator/operator_quality.png)",
+    block = "\n".join([BEGIN, "", table(got), "", "![operator_quality](../images/results/operator/operator_quality.png)",
                        "", END])
     records.write_block(paced.RESULTS, BEGIN, END, block)
     print(table(got))

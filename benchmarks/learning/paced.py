@@ -1,4 +1,4 @@
-"""The paced comparisons of docs/RESULTS.md sections 6-8 (issue 11): run what is missing, then render.
+"""The paced comparisons of the notebook sections 6-8 (issue 11): run what is missing, then render.
 
     python benchmarks/learning/paced.py                        # every experiment: queue.sh, then tables, figures
     python benchmarks/learning/paced.py --experiment clip      # one of them (EXPERIMENTS below)
@@ -31,7 +31,7 @@ import records
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
-RESULTS = ROOT / "docs" / "RESULTS.md"
+RESULTS = ROOT / "docs" / "notebook" / "results-sessions-1-25.md"  # the notebook holds the history's blocks
 
 
 @dataclass(frozen=True)
@@ -290,7 +290,7 @@ def render(exp: Experiment, runs: dict[str, dict]) -> None:
                   ""]
         block += [line for line in old.splitlines() if line.startswith("![")]
     else:
-        block += [f"![{p.stem}](images/results/{exp.name}/{p.name})" for p in figures(exp, runs)]
+        block += [f"![{p.stem}](../images/results/{exp.name}/{p.name})" for p in figures(exp, runs)]
     block += ["", exp.end]
     records.write_block(RESULTS, exp.begin, exp.end, "\n".join(block))
     print(main_table)

@@ -1,4 +1,4 @@
-"""Repeat the learning check from a fixed SFT checkpoint (docs/RESULTS.md §4).
+"""Repeat the learning check from a fixed SFT checkpoint (the notebook §4).
 
     python benchmarks/learning/repeat_check.py NAME GROUPS [KEY=VALUE ...]
 

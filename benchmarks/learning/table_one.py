@@ -6,7 +6,7 @@ The cells are the `table1` experiment's (benchmarks/learning/table1_jobs.txt, wr
 minutes paced (SPEC §8), sigma 0.02, the `state-rel` starts, three seeds, 50 unseen evaluation trials. Beside each
 method's success, the take-overs it received (the paper compares at similar numbers of interventions) and its
 intervention rate in the first and last five robot minutes. Writes docs/images/results/table1/table_one.png and the
-generated block of docs/RESULTS.md between its markers.
+generated block of the notebook between its markers.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def main() -> None:
     images = paced.EXPERIMENTS["table1"].images
     images.mkdir(parents=True, exist_ok=True)
     figure(got, images / "table_one.png")
-    block = "\n".join([BEGIN, "", table(got), "", "![table_one](images/results/table1/table_one.png)", "", END])
+    block = "\n".join([BEGIN, "", table(got), "", "![table_one](../images/results/table1/table_one.png)", "", END])
     records.write_block(paced.RESULTS, BEGIN, END, block)
     print(table(got))
 

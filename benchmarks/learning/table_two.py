@@ -5,7 +5,7 @@
 The cells are the `table2` experiment's (benchmarks/learning/table2_jobs.txt, written before they ran): one policy
 for the five prompts from the start of RESULTS §13, its demos in the buffers from the start, 120 robot minutes
 paced (SPEC §8), the person-like operator, 10 unseen trials per prompt. Beside each method, the take-overs it
-received. Writes the generated block of docs/RESULTS.md between its markers (the intervention curves are the
+received. Writes the generated block of the notebook between its markers (the intervention curves are the
 experiment's own block, by paced.py).
 """
 

@@ -128,7 +128,7 @@ def add_policy_commands(sub) -> None:
     d.add_argument("--out", help="empty directory to write meta.json and episode_*.arrow into")
     d.add_argument("--noise", type=non_negative, default=0.0, help="expert action noise std (normalised units)")
     d.add_argument("--clean-labels", action="store_true",
-                   help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
+                   help="with --noise: execute the noisy action, record the expert's own (DART; the notebook §13)")
     d.add_argument("--image-size", type=image_size, default=96, help="camera image side (px)")
     d.add_argument("--no-images", action="store_true", help="record proprio/state/actions only")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -177,7 +177,7 @@ def add_policy_commands(sub) -> None:
     s.add_argument("--demo-dir", default=None, help="recorded demos to use instead of recording new ones")
     s.add_argument("--noise", type=non_negative, default=0.0, help="expert noise when recording the demos")
     s.add_argument("--clean-labels", action="store_true",
-                   help="with --noise: execute the noisy action, record the expert's own (DART; docs/RESULTS.md §13)")
+                   help="with --noise: execute the noisy action, record the expert's own (DART; the notebook §13)")
     s.add_argument("--steps", type=count, default=None, help="SFT gradient steps (default: the preset's)")
     s.add_argument("--trials", type=count, default=None, help="evaluation trials per prompt (20; five-task 10)")
     s.add_argument("--seed", type=seed, default=None, help="SFT seed: the actor's initialisation and batch order "

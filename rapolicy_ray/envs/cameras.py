@@ -1,6 +1,6 @@
 """Where world points appear in the scene's two cameras: the pinhole models of the MJCF's cameras.
 
-What a keypoint head is trained against (docs/RESULTS.md section 1.2 (k)). The scene camera is fixed in the world;
+What a keypoint head is trained against (the notebook section 1.2 (k)). The scene camera is fixed in the world;
 the wrist camera rides on the hand, which turns only about z, so its pose is the TCP's position and yaw (the
 proprio's first five numbers) composed with the camera's pose on the hand: a frame's projections need only its
 privileged state and proprio, as a corpus stores them.

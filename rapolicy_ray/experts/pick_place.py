@@ -63,7 +63,7 @@ class PickPlaceExpert(Expert):
         """Aim the placement ``xy`` (m) and ``yaw`` (rad) off until ``steps`` steps of lowering have passed, then
         at the placement again: the jams a learning policy makes at the goal (a prong pressed on the rim off its
         axis, tilting in the grip) and a recovery from them, as frames for an encoder's corpus, which a clean
-        expert never shows (docs/RESULTS.md section 23)."""
+        expert never shows (the notebook section 23)."""
         self._aim, self._aim_steps = (np.array([xy[0], xy[1], 0.0]), float(yaw)), int(steps)
 
     def set_target(self, obj: str, place: Callable[[Sim], Placement], grasp_period: float, grasp_z: float):

@@ -43,7 +43,7 @@ def standardise(obs: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, clip: 
     Why the clip and the std floor: the statistics come from 10 clean demos, where some inputs barely
     move (the charger's tilt: std 0.002 rad), while online contact and exploration move them 10x more;
     unclipped, such states reached actor and critic as 80-sigma inputs (p99; up to 1,600 on one dim),
-    exactly at the socket where the task is decided (docs/RESULTS.md §8).
+    exactly at the socket where the task is decided (the notebook §8).
     """
     return ((obs - mean) / std).clamp(-clip, clip)
 

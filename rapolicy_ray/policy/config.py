@@ -149,7 +149,7 @@ class SFTConfig:
     #: Seed of batch sampling, the flow noise and the initialisation.
     seed: int = 0
     #: Gaussian noise added to each sampled demo's features (not its proprio), in units of each feature's std over
-    #: the demos: a ridge on what the actor may read from few demos (docs/RESULTS.md section 21). 0: off.
+    #: the demos: a ridge on what the actor may read from few demos (the notebook section 21). 0: off.
     feature_noise: float = 0.0
 
     def __post_init__(self) -> None:
@@ -221,7 +221,7 @@ class PolicyConfig:
     #: The critic an "expo" actor selects its chunks with (the learner's, copied in after each update); else None.
     selector: CriticConfig | None = None
     #: Vision only: append a frozen ridge read-out of the task's state from [features, proprio] and its
-    #: goal-relative geometry at this scale (m; ``policy/readout.py``, docs/RESULTS.md section 21); None: none.
+    #: goal-relative geometry at this scale (m; ``policy/readout.py``, the notebook section 21); None: none.
     state_readout: float | None = None
     #: Expert episodes the state read-out is fitted on (``workflows/readout.py``).
     readout_episodes: int = 30
@@ -233,7 +233,7 @@ class PolicyConfig:
     #: (``PretrainConfig.misaim_share``): the jams a learning policy makes at the goal (RESULTS section 23). 0: none.
     readout_misaim_episodes: int = 0
     #: The actor and critic read the read-out's state features alone, not the encoder's beside them (as a
-    #: spatial-autoencoder policy reads its feature points; docs/RESULTS.md section 22).
+    #: spatial-autoencoder policy reads its feature points; the notebook section 22).
     readout_only: bool = False
 
     def __post_init__(self) -> None:

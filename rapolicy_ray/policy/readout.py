@@ -1,7 +1,7 @@
 """A frozen read-out of the task's state from the vision features, and the encoder that appends it.
 
 The 10-demo vision SFT of plug-charger arrives at the socket 8.6 deg off its heading where the frozen features
-carry that heading to 2-4 deg (docs/RESULTS.md section 20): a heading spread thinly over 256 CNN features is one
+carry that heading to 2-4 deg (the notebook section 20): a heading spread thinly over 256 CNN features is one
 direction among hundreds that 10 demonstrations can fit around. A ridge regression of the task's privileged state
 from [features, proprio], fitted once on expert frames apart from every demo and evaluation seed and frozen like
 the encoder, puts that direction in front of the actor as the few numbers the state preset reads, with the same

@@ -57,7 +57,7 @@ def env_config(policy: VLAPolicy | None) -> EnvConfig:
 def one_thread():
     """torch on one CPU thread for the block, then as it was. A camera policy's CNN sums in another order on two
     threads than on one; contact turns that last bit into another episode, so the same vision policy scored 0/20
-    on one thread and 1/20 on two (docs/RESULTS.md section 22.2). On one thread an evaluation is the same in any
+    on one thread and 1/20 on two (the notebook section 22.2). On one thread an evaluation is the same in any
     process: a run's own, ``rapolicy eval``'s, a benchmark's."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
