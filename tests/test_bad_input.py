@@ -287,7 +287,7 @@ def test_a_run_the_cluster_cannot_place_is_one_clear_line(what, argv, fragments,
 
 
 def test_the_help_lists_every_train_preset_and_variant():
-    from rapolicy_ray.cli.train_args import PRESET_NAMES, VARIANT_NAMES
+    from rapolicy_ray.experiment.train_args import PRESET_NAMES, VARIANT_NAMES
     from rapolicy_ray.config.train_config import TRAIN_PRESETS
     from rapolicy_ray.config.variants import VARIANTS
 

@@ -52,9 +52,9 @@ ROWS = [
 ]
 
 
-def runs(pattern: str) -> list[dict]:
-    """The records a ``|``-separated list of globs names, in name order."""
-    files = sorted({f for p in pattern.split("|") for f in RECORDS.glob(p)})
+def runs(pattern: str, root: Path = RECORDS) -> list[dict]:
+    """The records under ``root`` a ``|``-separated list of globs names, in name order."""
+    files = sorted({f for p in pattern.split("|") for f in root.glob(p)})
     return [json.loads(f.read_text()) for f in files]
 
 

@@ -15,19 +15,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 RECORDS = HERE / "records"
 
-#: The summary's fields the renderers read (paced.py, async_table.py, instrument_table.py, table_two.py).
-FIELDS = ("seed", "mode", "final_success", "sft_success", "sft_per_prompt", "final_per_prompt", "groups", "robot_s",
-          "sim_wall_s", "robot_utilisation", "pace", "periodic_eval")
-#: Per episode: what the intervention and success curves and the take-over counts need.
-EPISODE_FIELDS = ("robot_total_s", "sim_wall_s", "intervened", "autonomous", "takeovers")
-
-
-def compact(summary: dict, instruments: dict) -> dict:
-    """The record of one run: ``summary``'s fields of FIELDS, its episodes cut to EPISODE_FIELDS."""
-    out = {k: summary[k] for k in FIELDS if k in summary}
-    out["episodes_history"] = [{k: h[k] for k in EPISODE_FIELDS if k in h} for h in summary["episodes_history"]]
-    out["instruments"] = instruments
-    return out
+# What a record holds is the package's (``rapolicy sweep --jobs`` writes records too): one definition.
+from rapolicy_ray.experiment.records import compact
 
 
 def path_of(experiment: str, cell: str) -> Path:

@@ -8,7 +8,7 @@ import sys
 from ..core.numbers import OneLineParser
 from .online_commands import add_online_commands
 from .policy_commands import add_policy_commands
-from .train_args import add_train_arguments, run_dir_name, train_config_from_args
+from ..experiment.train_args import add_train_arguments, run_dir_name, train_config_from_args
 
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, KeyError, ConnectionError)
 

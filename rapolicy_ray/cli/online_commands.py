@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..core.numbers import count, finite, index, seed
-from .train_args import add_train_arguments, run_dir_name, train_config_from_args
+from ..experiment.train_args import add_train_arguments, run_dir_name, train_config_from_args
 
 
 def _train(args) -> None:
@@ -33,8 +33,17 @@ def _add_sweep_arguments(w) -> None:
 
 def _sweep(args) -> None:
     from ..experiment.sweep import run_sweep
-    from ..experiment.sweep_args import sweep_config_from_args
+    from ..experiment.sweep_args import jobs_run_from_args, sweep_config_from_args
 
+    if args.jobs:
+        from ..experiment.jobs import run_jobs
+
+        got = run_jobs(jobs_run_from_args(args))
+        print(f"jobs {args.jobs}: {len(got['finished'])} finished, {len(got['skipped'])} skipped, "
+              f"{len(got['failed'])} failed")
+        if got["failed"]:
+            raise SystemExit(1)
+        return
     out = run_sweep(sweep_config_from_args(args))
     for name, error in out["failed"].items():
         print(f"failed: {name}: {error}", file=sys.stderr)

@@ -13,17 +13,21 @@ DEFAULT_EXPERIMENT = "rapolicy-sweep"
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
-    from ..core.numbers import count, positive
+    from ..core.numbers import count
+    from .train_args import add_budget_arguments
 
-    p.add_argument("--tasks", required=True, help="comma-separated tasks, e.g. plug-charger,pick-banana")
+    p.add_argument("--jobs", default=None, metavar="FILE", help="run a jobs file's cells instead (lines NAME TASK SEED "
+                   "ARGS; experiment/jobs.py): finished cells skipped, a record per cell for the results pages")
+    p.add_argument("--records", default=None, help="with --jobs: the records folder (default <run root>/records; the "
+                   "committed ones: benchmarks/learning/records)")
+    p.add_argument("--starts", default=None, help="with --jobs: SFT starts STARTS/<task>/policy for the cells that "
+                   "start from one and name none")
+    p.add_argument("--tasks", default=None, help="comma-separated tasks, e.g. plug-charger,pick-banana")
     p.add_argument("--variants", default="rapolicy", help="comma-separated SPEC §5 variants (rapolicy_ray.config.variants)")
     p.add_argument("--seeds", default="0", help="comma-separated rollout seeds, e.g. 0,1,2")
-    p.add_argument("--preset", default="default", help="train preset: debug, state or default")
-    p.add_argument("--budget-minutes", type=positive, default=None, help="online wall-clock minutes per cell")
-    p.add_argument("--robot-minutes", type=positive, default=None, help="robot minutes per cell")
-    p.add_argument("--groups", type=count, default=None, help="update groups per cell")
-    p.add_argument("--learner-workers", type=count, default=None, help="TorchTrainer workers per cell")
-    p.add_argument("--rollout-actors", type=count, default=None, help="rollout actors (robots) per cell")
+    p.add_argument("--preset", default=None, help="train preset: debug, state, state-rel, vision or default "
+                   "(default: default; with --jobs: each line's, else the train command's)")
+    add_budget_arguments(p, " per cell")
     p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="MLflow experiment holding every cell")
     p.add_argument("--sweep-id", default=None, help="tag of this sweep's cells (default: derived from --experiment)")
     p.add_argument("--run-root", default=None, help="cell runs, SFT starts, encoder (default runs/sweep-<experiment>)")
@@ -60,7 +64,7 @@ def base_config(args):
     """
     from ..config.train_config import Budget, train_preset
 
-    cfg = train_preset(args.preset)
+    cfg = train_preset(args.preset or "default")
     if getattr(args, "set", None):
         cfg = cfg.with_overrides(args.set)
     b = cfg.budget
@@ -75,6 +79,8 @@ def sweep_config_from_args(args, root: Path = Path("runs")):
     (jobs/sweep.py passes an absolute one)."""
     from .sweep import SweepConfig
 
+    if not args.tasks:
+        raise ValueError("a sweep needs --tasks (or --jobs FILE)")
     seeds = []
     for s in split(args.seeds):
         try:
@@ -86,3 +92,22 @@ def sweep_config_from_args(args, root: Path = Path("runs")):
                        run_root=Path(args.run_root or root / f"sweep-{args.experiment}"), mlflow_uri=args.mlflow_uri,
                        sweep_id=args.sweep_id, sft_checkpoints=parse_checkpoints(args.sft_checkpoints),
                        encoder_dir=args.encoder, concurrent=args.concurrent, progress=not args.quiet)
+
+
+def jobs_run_from_args(args, root: Path = Path("runs")):
+    """The ``JobsRun`` of ``sweep --jobs FILE``: the command line's budget, preset and ``--set``s are every cell's
+    defaults (a line's own flags win)."""
+    from .jobs import JobsRun
+
+    if args.tasks or args.variants != "rapolicy" or args.seeds != "0":
+        raise ValueError("--jobs names its cells itself: drop --tasks, --variants and --seeds")
+    flags = {"--preset": args.preset, "--budget-minutes": args.budget_minutes, "--robot-minutes": args.robot_minutes,
+             "--groups": args.groups, "--learner-workers": args.learner_workers, "--rollout-actors": args.rollout_actors}
+    defaults = [x for k, v in flags.items() if v is not None for x in (k, str(v))]
+    defaults += [x for s in args.set for x in ("--set", s)]
+    jobs = Path(args.jobs)
+    if not jobs.is_file():
+        raise FileNotFoundError(f"--jobs {jobs}: no such jobs file")
+    return JobsRun(jobs=jobs, run_root=Path(args.run_root or root / f"jobs-{jobs.stem}"),
+                   records=Path(args.records) if args.records else None, concurrent=args.concurrent,
+                   defaults=tuple(defaults), starts=Path(args.starts) if args.starts else None)

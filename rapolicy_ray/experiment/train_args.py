@@ -67,8 +67,19 @@ VARIANT_NAMES = ("rapolicy, flow-steps-2, flow-steps-3, predicted-action-target,
                  "sequential, sft, hil-serl, expo-ft, aloe")
 
 
+def add_budget_arguments(p, each: str = "") -> None:
+    """The budget and the worker counts (``train``; ``sweep``: ``each`` " per cell")."""
+    from ..core.numbers import count, positive
+
+    for flag, kind, what in (("--budget-minutes", positive, "online wall-clock minutes"),
+                             ("--robot-minutes", positive, "robot minutes (all robots)"),
+                             ("--groups", count, "update groups"), ("--learner-workers", count, "TorchTrainer workers"),
+                             ("--rollout-actors", count, "rollout actors (robots)")):
+        p.add_argument(flag, type=kind, default=None, help=what + each)
+
+
 def add_train_arguments(t) -> None:
-    from ..core.numbers import count, positive, seed
+    from ..core.numbers import seed
 
     t.add_argument("--task", default=None, help="the task to train on (required unless --resume)")
     t.add_argument("--preset", default="default", help=f"train preset: {PRESET_NAMES}")
@@ -81,11 +92,7 @@ def add_train_arguments(t) -> None:
                    help="the robot: a callable (task, EnvConfig) -> RobotEnv (default: the MuJoCo simulation)")
     t.add_argument("--policy-class", default=None, metavar="MODULE:CLASS",
                    help="the VLA: a class whose load(directory, task=None) returns a VLAPolicy (docs/POLICY.md)")
-    t.add_argument("--budget-minutes", type=positive, default=None, help="online wall-clock minutes")
-    t.add_argument("--robot-minutes", type=positive, default=None, help="robot minutes (all robots)")
-    t.add_argument("--groups", type=count, default=None, help="update groups")
-    t.add_argument("--learner-workers", type=count, default=None, help="TorchTrainer workers")
-    t.add_argument("--rollout-actors", type=count, default=None, help="rollout actors (robots)")
+    add_budget_arguments(t)
     t.add_argument("--seed", type=seed, default=None, help="rollout seed")
     t.add_argument("--run-dir", default=None, help="run directory (default runs/train-<preset>/<task>)")
     t.add_argument("--sft-checkpoint", default=None, help="start from this policy (its folder, or the folder's s3:// URI: copied into the run) "
