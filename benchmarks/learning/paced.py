@@ -1,6 +1,6 @@
 """The paced comparisons of the notebook sections 6-8 (issue 11): run what is missing, then render.
 
-    python benchmarks/learning/paced.py                        # every experiment: queue.sh, then tables, figures
+    python benchmarks/learning/paced.py                        # every experiment: rapolicy sweep --jobs, then tables
     python benchmarks/learning/paced.py --experiment clip      # one of them (EXPERIMENTS below)
     python benchmarks/learning/paced.py --render-only
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-import os
 import re
 import shutil
 import subprocess
@@ -138,9 +137,13 @@ def run_missing(exp: Experiment) -> None:
                 extra = dict(exp.sft_args).get(task, ("--trials", "50"))
                 subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sft", "--task", task, "--preset", sft_preset,
                                 "--run-dir", f"{sft}/{task}", "--quiet", *extra], cwd=ROOT, check=True)
-    subprocess.run(["bash", str(HERE / "queue.sh"), str(HERE / exp.jobs)], cwd=ROOT, check=True,
-                   env={**os.environ, "ROOT": str(ROOT / exp.runs), "SFT": exp.sft, "ROBOT_MIN": str(exp.robot_minutes),
-                        "WALL_MIN": str(max(90, 3 * exp.robot_minutes))})
+    # The package's runner (rapolicy sweep --jobs): the state preset unless a line names another, the experiment's
+    # SFT starts, two cells at once, each finished cell's record written where the renderers read it.
+    subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sweep", "--jobs", str(HERE / exp.jobs), "--preset", "state",
+                    "--robot-minutes", str(exp.robot_minutes), "--budget-minutes", str(max(90, 3 * exp.robot_minutes)),
+                    "--run-root", str(ROOT / exp.runs), "--starts", str(ROOT / exp.sft),
+                    "--records", str(records.RECORDS), "--experiment", exp.name, "--concurrent", "2"], cwd=ROOT,
+                   check=True)
 
 
 def row_of(name: str) -> str:

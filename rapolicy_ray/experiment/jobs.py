@@ -10,7 +10,8 @@ Every line is checked before anything runs (its task, its seed, its flags throug
 typo fails at once, by line. Cell NAME runs in ``RUN_ROOT/NAME/run`` with its own MLflow sqlite store
 (``RUN_ROOT/NAME/mlflow.db``: first writers of one sqlite file race on MLflow's schema migration) and its log in
 ``RUN_ROOT/NAME/log.txt``; a cell whose ``summary.json`` exists is finished and skipped. Each finished cell's
-record (records.py) is written to ``RECORDS/<jobs file stem>/NAME.json``, where the results pages read it. Cells
+record (records.py) is written to ``RECORDS/<experiment>/NAME.json`` (the experiment: the file's stem less
+``_jobs``, or ``--experiment``), where the results pages read it. Cells
 run as processes of their own (each with its own local Ray, or joining ``RAY_ADDRESS``), paced by the robot clock.
 """
 
@@ -52,10 +53,13 @@ class JobsRun:
     defaults: tuple[str, ...] = ()
     #: SFT starts: ``STARTS/<task>/policy`` for every cell whose variant starts from the SFT flow policy.
     starts: Path | None = None
+    #: The experiment's name: its records' folder and its cells' MLflow experiment (None: the file's stem, less a
+    #: ``_jobs`` suffix).
+    name: str | None = None
 
     @property
     def experiment(self) -> str:
-        return self.jobs.stem
+        return self.name or self.jobs.stem.removesuffix("_jobs")
 
 
 def read_jobs(path) -> tuple[str, list[Job]]:

@@ -110,4 +110,5 @@ def jobs_run_from_args(args, root: Path = Path("runs")):
         raise FileNotFoundError(f"--jobs {jobs}: no such jobs file")
     return JobsRun(jobs=jobs, run_root=Path(args.run_root or root / f"jobs-{jobs.stem}"),
                    records=Path(args.records) if args.records else None, concurrent=args.concurrent,
-                   defaults=tuple(defaults), starts=Path(args.starts) if args.starts else None)
+                   defaults=tuple(defaults), starts=Path(args.starts) if args.starts else None,
+                   name=None if args.experiment == DEFAULT_EXPERIMENT else args.experiment)
