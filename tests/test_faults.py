@@ -260,8 +260,8 @@ def test_operator_raising_inside_an_episode_drops_it_and_rollout_goes_on(ray_loc
     store_cls, replay_cls, coord_cls, rollout_cls = ray_actors()
     names = ServiceNames.for_new_run()
     coordinator, store = coord_cls.options(name=names.coordinator).remote(), store_cls.options(name=names.store).remote()
-    replay = replay_cls.options(name=names.replay).remote(dims, str(tmp_path / "replay"), 256, None, 0, False)
     builder = Builder(train_preset("debug").replace(task=TASK), operator_factory=RaisingOperatorFactory({1, 3}))
+    replay = replay_cls.options(name=names.replay).remote(builder, dims, str(tmp_path / "replay"))
     actor = rollout_cls.remote(builder, TASK, str(policy_dir), RolloutConfig(), names, 0)
     try:
         started = ray.get(actor.run.remote(max_episodes=5))

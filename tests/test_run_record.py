@@ -172,3 +172,18 @@ def test_learner_on_an_explicit_cpu_device_matches_the_default():
     batches = bandit_batches(np.random.default_rng(0), 25, 64)
     assert a.update_group(batches)["loss/q"] == b.update_group(batches)["loss/q"]
     assert all(isinstance(v, np.ndarray) for v in b.actor_numpy_state().values())
+
+
+def test_a_window_logs_the_same_values_in_every_mode():
+    """Window.values: what the concurrent run logs live and the sequential run from its history (one definition)."""
+    from rapolicy_ray.core.metrics import EPISODES, INTERVENTION_RATE, SUCCESS_RATE, Window
+
+    eps = [{"autonomous": True, "intervened": False, "robot_seconds": 10.0, "idle_s": 1.0, "steps": 100,
+            "operator_steps": 0, "takeovers": []},
+           {"autonomous": False, "intervened": True, "robot_seconds": 10.0, "idle_s": 0.0, "steps": 100,
+            "operator_steps": 30, "takeovers": ["no progress", "dropped", "no progress"], "sync_latency_s": 0.2}]
+    v = Window.of(eps).values(episodes=7)
+    assert v[SUCCESS_RATE] == v[INTERVENTION_RATE] == 0.5 and v[EPISODES] == 7
+    assert v["operator/step_share"] == 0.15 and v["operator/takeovers_per_episode"] == 1.5
+    assert v["operator/takeovers/no_progress"] == 1.0 and v["time/robot_idle_fraction"] == 0.05
+    assert v["sync/latency_s"] == 0.2

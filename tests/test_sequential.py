@@ -53,5 +53,7 @@ def test_a_sequential_runs_wall_is_its_robot_time_plus_its_groups(tmp_path):
     assert walls == sorted(walls) and walls[-1] < s["sim_wall_s"]
     assert s["periodic_eval"] and all(e["sim_wall_s"] >= e["robot_s"] for e in s["periodic_eval"])
     client = mlflow.tracking.MlflowClient(uri)
-    for name in ("sim_wall/rollout/success_rate", "sim_wall/eval/success_rate", "time/robot_utilisation"):
+    # The same window metrics as a concurrent run logs live (Window.values), the operator's among them.
+    for name in ("sim_wall/rollout/success_rate", "sim_wall/eval/success_rate", "time/robot_utilisation",
+                 "operator/step_share", "robot_time/operator/takeovers_per_episode"):
         assert client.get_metric_history(s["mlflow_run_id"], name), name

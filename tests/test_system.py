@@ -6,6 +6,7 @@ import mlflow
 import numpy as np
 import pytest
 
+from rapolicy_ray.config.builder import Builder
 from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.experiment.job import train
 from rapolicy_ray.replay.buffer import ReplayBuffer
@@ -83,7 +84,8 @@ def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
 
     _, replay_cls, _, _ = ray_actors()
     # As launch.OnlineRun makes it: Ray restarts it, and calls in flight are retried on the new one.
-    a = replay_cls.options(max_restarts=1, max_task_retries=-1).remote(DIMS, str(tmp_path), 20, None, 0, False)
+    build = Builder(train_preset("debug").replace(shard_rows=20, replay_capacity=None, fastest_successes=20))
+    a = replay_cls.options(max_restarts=1, max_task_retries=-1).remote(build, DIMS, str(tmp_path))
     ray.get([a.add_episode.remote(episode(6, success=i % 2 == 0, length=80 - i, intervene=[1] if i % 4 == 0 else (),
                                           seed=i)) for i in range(45)])
     before, fastest = ray.get(a.sizes.remote()), ray.get(a.fastest_episodes.remote())
@@ -94,7 +96,7 @@ def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
     batch = ray.get(a.sample.remote(2, 8))
     assert batch["features"].shape == (2, 8, DIMS.feature_dim) and batch["is_demo"].sum() == 8
     # A run directory opened again without recovery is refused: nothing recorded is overwritten.
-    b = replay_cls.remote(DIMS, str(tmp_path), 20, None, 0, False)
+    b = replay_cls.remote(build, DIMS, str(tmp_path))
     with pytest.raises(ray.exceptions.RayActorError, match="already holds recorded replay"):
         ray.get(b.sizes.remote())
     ray.kill(a)

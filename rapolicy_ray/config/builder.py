@@ -116,13 +116,15 @@ class Builder:
         return EpisodeRecorder(Path(run_dir) / "episodes" / f"robot-{robot_id}", env.task.name, env.task.state_dim,
                                meta)
 
-    def replay(self, dims, directory):
-        """The online and demo buffers of this run, sharded under ``directory``."""
+    def replay(self, dims, directory, recover: bool = False, mirror=None):
+        """The online and demo buffers of this run, sharded under ``directory`` (``recover``: rebuilt from the
+        shards there; ``mirror``: written through to, and fetched back from, a run root on an object store)."""
         from ..replay.buffer import ReplayBuffer
 
         c = self.cfg
-        return ReplayBuffer(dims, directory, shard_rows=c.shard_rows, capacity=c.replay_capacity,
-                            top_k=c.fastest_successes, seed=c.seed)
+        kwargs = {"shard_rows": c.shard_rows, "capacity": c.replay_capacity, "top_k": c.fastest_successes,
+                  "seed": c.seed, "mirror": mirror}
+        return ReplayBuffer.recover(directory, dims, **kwargs) if recover else ReplayBuffer(dims, directory, **kwargs)
 
     def learner(self, policy, device=None):
         """A Learner of ``policy``'s actor (what the VLAPolicy exposes to online learning)."""

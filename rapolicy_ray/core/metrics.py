@@ -65,6 +65,23 @@ class Window:
         """SR_i and IR_i of this window (needs at least one episode)."""
         return {SUCCESS_RATE: self.autonomous / self.episodes, INTERVENTION_RATE: self.intervened / self.episodes}
 
+    def values(self, episodes: int) -> dict[str, float]:
+        """What every mode logs of a window (needs one episode): SR_i and IR_i, ``episodes`` so far, the robot's
+        idle and pace-wait time, the operator's share of steps, take-overs (by reason) and let-passes per episode,
+        the weight-sync latency."""
+        n = self.episodes
+        vals = {**self.rates(), EPISODES: episodes, "time/robot_idle_s": self.idle_s,
+                "time/robot_idle_fraction": self.idle_s / max(self.robot_s, 1e-9),
+                "time/robot_pace_wait_s": self.pace_wait_s,
+                "operator/step_share": self.operator_steps / max(self.steps, 1),
+                "operator/takeovers_per_episode": sum(self.reasons.values()) / n,
+                "operator/let_pass_per_episode": self.let_pass / n}
+        for why, k in self.reasons.items():  # take-over reasons over time
+            vals[f"operator/takeovers/{why.replace(' ', '_')}"] = k / n
+        if self.latencies:
+            vals["sync/latency_s"] = sum(self.latencies) / len(self.latencies)
+        return vals
+
 
 def windows(history: list[dict], every_s: float, key: str = "online_s") -> list[tuple[dict, Window]]:
     """An episode history cut into windows of ``every_s`` seconds of ``key``: (last episode, window) each."""

@@ -20,7 +20,7 @@ from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import RobotClock, simulated_wall_s
 from ..core.storage import RunRoot
-from ..core.metrics import EPISODES, INTERVENTION_RATE, SUCCESS_RATE, Window, log_learner_group, log_on_clocks
+from ..core.metrics import INTERVENTION_RATE, SUCCESS_RATE, Window, log_learner_group, log_on_clocks
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
@@ -80,8 +80,7 @@ class OnlineRun:
         self.replay = replay_cls.options(
             name=names.replay, max_restarts=cfg.replay_max_restarts,
             max_task_retries=-1 if cfg.replay_max_restarts else 0,
-        ).remote(dims, str(self.run_dir / "replay"), cfg.shard_rows, cfg.replay_capacity, cfg.seed, self.resume,
-                 cfg.fastest_successes, self.root.mirror("replay"))
+        ).remote(self.builder, dims, str(self.run_dir / "replay"), self.resume, self.root.mirror("replay"))
         first = {}
         if self.resume:
             progress = read_progress(self.run_dir)
@@ -276,16 +275,7 @@ class OnlineRun:
         if t is None:
             return
         if win.episodes:
-            vals = {**win.rates(), EPISODES: self.before["episodes"] + totals["episodes"], "time/robot_idle_s": win.idle_s,
-                    "time/robot_idle_fraction": win.idle_s / max(win.robot_s, 1e-9),
-                    "time/robot_pace_wait_s": win.pace_wait_s,
-                    "operator/step_share": win.operator_steps / max(win.steps, 1),
-                    "operator/takeovers_per_episode": sum(win.reasons.values()) / win.episodes,
-                    "operator/let_pass_per_episode": win.let_pass / win.episodes}
-            for why, n in win.reasons.items():  # take-over reasons over time
-                vals[f"operator/takeovers/{why.replace(' ', '_')}"] = n / win.episodes
-            if win.latencies:
-                vals["sync/latency_s"] = float(np.mean(win.latencies))
+            vals = win.values(self.before["episodes"] + totals["episodes"])
             paced = self.cfg.robot_seconds_per_group is not None  # paced: the simulated wall is robot time
             log_on_clocks(t, vals, now, totals["robot_s"], totals["robot_s"] if paced else None)
         # Faults, as running counts: episodes dropped (actor crash or operator/env error) and restarts.

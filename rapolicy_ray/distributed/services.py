@@ -18,7 +18,6 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..core.clock import DONE, RobotClock
-from ..replay.buffer import ReplayBuffer
 from ..replay.schema import Dims, Episode
 
 
@@ -56,15 +55,11 @@ def restarted_actor() -> bool:
 
 
 class ReplayService:
-    def __init__(self, dims: Dims, directory, shard_rows: int, capacity: int | None, seed: int = 0,
-                 recover: bool = False, top_k: int = 20, mirror=None):
-        # mirror: the run root's replay folder on an object store (sealed shards written through, fetched back).
-        kwargs = {"shard_rows": shard_rows, "capacity": capacity, "top_k": top_k, "seed": seed, "mirror": mirror}
-        # Restarted by Ray (max_restarts) after a crash: what it held is in the shards on disk.
-        if recover or restarted_actor():
-            self.buffer = ReplayBuffer.recover(directory, dims, **kwargs)
-        else:
-            self.buffer = ReplayBuffer(dims, directory, **kwargs)
+    def __init__(self, builder, dims: Dims, directory, recover: bool = False, mirror=None):
+        """The run's replay, as ``builder`` (config.Builder) makes every run's: rebuilt from its shards when
+        ``recover`` or when Ray has restarted this actor after a crash (what it held is on disk). ``mirror``: the
+        run root's replay folder on an object store (sealed shards written through, fetched back)."""
+        self.buffer = builder.replay(dims, directory, recover=recover or restarted_actor(), mirror=mirror)
 
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)

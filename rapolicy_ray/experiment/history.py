@@ -3,12 +3,13 @@ that the concurrent run logs live (core/metrics.py): every mode plots on the sam
 
 from __future__ import annotations
 
-from ..core.metrics import EPISODES, eval_values, log_learner_group, log_on_clocks, windows
+from ..core.metrics import eval_values, log_learner_group, log_on_clocks, windows
 from .tracking import Tracker
 
 
 def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -> None:
-    """SPEC §6 rollout metrics from an episode history, per ``every_s`` of online time, against every clock.
+    """The rollout metrics of every mode (``Window.values``: SPEC §6 rates, the operator's, the robot's idle time)
+    from an episode history, per ``every_s`` of online time, against every clock.
 
     The same names and steps as launch.OnlineRun's live logging (``log_on_clocks``), so runs of any mode plot on
     the same axes.
@@ -16,8 +17,7 @@ def log_rollout_history(tracker: Tracker, history: list[dict], every_s: float) -
     episodes = 0
     for last, win in windows(history, every_s):
         episodes += win.episodes
-        log_on_clocks(tracker, {**win.rates(), EPISODES: episodes}, last["online_s"], last["robot_total_s"],
-                      last.get("sim_wall_s"))
+        log_on_clocks(tracker, win.values(episodes), last["online_s"], last["robot_total_s"], last.get("sim_wall_s"))
     tracker.flush()
 
 
