@@ -90,6 +90,11 @@ def test_replay_actor_killed_rebuilds_from_its_shards(ray_local, tmp_path):
                                           seed=i)) for i in range(45)])
     before, fastest = ray.get(a.sizes.remote()), ray.get(a.fastest_episodes.remote())
     ray.kill(a, no_restart=False)  # a crash: the same handle, a restarted actor behind it
+    # The kill lands asynchronously: the restarted actor is the one that read its shards back.
+    deadline = time.time() + 60
+    while ray.get(a.recovery.remote())["episodes_read"] != 45:
+        assert time.time() < deadline, "the replay actor was not restarted from its shards within 60 s"
+        time.sleep(0.1)
     assert ray.get(a.sizes.remote()) == before           # zero finished transitions lost, demo buffer the same
     assert ray.get(a.fastest_episodes.remote()) == fastest and len(fastest) == 20  # of 23 successes
     ray.get(a.begin_group.remote())

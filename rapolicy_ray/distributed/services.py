@@ -59,7 +59,12 @@ class ReplayService:
         """The run's replay, as ``builder`` (config.Builder) makes every run's: rebuilt from its shards when
         ``recover`` or when Ray has restarted this actor after a crash (what it held is on disk). ``mirror``: the
         run root's replay folder on an object store (sealed shards written through, fetched back)."""
-        self.buffer = builder.replay(dims, directory, recover=recover or restarted_actor(), mirror=mirror)
+        restarted = restarted_actor()
+        self.buffer = builder.replay(dims, directory, recover=recover or restarted, mirror=mirror)
+        if restarted:
+            # A learner's sample in flight when the old actor died is retried here, after the begin_group that
+            # froze its set went with the old one: the recovered episodes are that set.
+            self.buffer.begin_group()
 
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)
