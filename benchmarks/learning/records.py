@@ -16,7 +16,7 @@ HERE = Path(__file__).resolve().parent
 RECORDS = HERE / "records"
 
 # What a record holds is the package's (``rapolicy sweep --jobs`` writes records too): one definition.
-from rapolicy_ray.experiment.records import compact
+from rapolicy_ray.experiment.records import write_record
 
 
 def path_of(experiment: str, cell: str) -> Path:
@@ -27,15 +27,9 @@ def load_run(experiment: str, cell: str, run_dir: Path, instruments) -> dict | N
     """The finished run ``cell``: from ``run_dir`` when it is here (its record written or refreshed), else from
     its record, else None. ``instruments(summary, run_dir)`` reads a run's instruments (only when it is here;
     every caller passes it, so no reader rewrites a record without them)."""
-    summary_file = run_dir / "summary.json"
     record = path_of(experiment, cell)
-    if summary_file.exists():
-        summary = json.loads(summary_file.read_text())
-        got = compact(summary, instruments(summary, run_dir))
-        record.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(got, separators=(",", ":"))
-        if not record.exists() or record.read_text() != text:
-            record.write_text(text)
+    if (run_dir / "summary.json").exists():
+        summary, got = write_record(run_dir, record, instruments)
         return {**summary, "instruments": got["instruments"]}
     if record.exists():
         return {**json.loads(record.read_text()), "from_record": True}

@@ -84,6 +84,11 @@ def _resolve(cls, path: list[str], full: str):
     raise AssertionError("unreachable")
 
 
+def parse_at(cls, key: str, text: str):
+    """``text`` as a value of field ``key`` (``a.b.c``) of dataclass ``cls``: unknown keys and bad values named."""
+    return parse_value(text, _resolve(cls, key.split("."), key), key)
+
+
 def _replace_at(obj, path: list[str], value):
     if len(path) == 1:
         return dataclasses.replace(obj, **{path[0]: value})

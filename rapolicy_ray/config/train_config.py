@@ -12,6 +12,7 @@ from ..experts.operator import OperatorConfig
 from ..learner.learner import LearnerConfig
 from ..policy.critic import CriticConfig
 from ..method.losses import LossConfig
+from ..objectives import noise_mismatch
 from ..policy.config import ActorConfig, Preset
 from ..policy.config import PRESETS as POLICY_PRESETS
 from ..policy.config import preset as policy_preset
@@ -59,10 +60,12 @@ MOVED = {"learner.losses.sigma": "rollout.sigma", "learner.losses.gamma_step": "
 def moved(cfg: "TrainConfig", key: str, value) -> None:
     """An old copy's ``key=value`` (a job file's ``--set``, an old run record): nothing when it is the run's value
     (or, for Euler steps, 1 where the rollout uses the actor's own), else refused with the field's new name."""
+    from .overrides import parse_at
+
     new = MOVED[key]
     section, name = new.split(".")
     have = getattr(getattr(cfg, section), name)
-    got = value if not isinstance(value, str) else None if value.strip().lower() == "none" else float(value)
+    got = parse_at(type(cfg), new, value) if isinstance(value, str) else value
     same = got == have or (name == "flow_steps" and have is None and got == 1)
     if not same:
         raise ValueError(f"{key} is {new} now (one value: the rollout's, which the learner uses too, SPEC §4): "
@@ -204,9 +207,9 @@ class TrainConfig:
     def check(self) -> "TrainConfig":
         """Checks across sections, once every override is applied (each ``--set`` alone re-validates its field)."""
         self.factories.check()
-        if self.learner.actor_objective == "stored-latent" and not self.rollout.sigma > 0:
-            raise ValueError(f"the stored-latent likelihood (eq. 4) is of the rollout's exploration noise: "
-                             f"rollout.sigma must be > 0, got {self.rollout.sigma}")
+        noise = noise_mismatch(self.learner.actor_objective, self.rollout.sigma)  # the Learner's own check, early
+        if noise:
+            raise ValueError(noise)
         return self
 
     def replace(self, **changes) -> "TrainConfig":

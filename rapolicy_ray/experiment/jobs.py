@@ -146,7 +146,7 @@ def run_jobs(run: JobsRun, log=print) -> dict[str, list[str]]:
     for job in jobs:
         run_dir = run.run_root / job.name / "run"
         if (run_dir / "summary.json").exists():
-            got = write_record(run_dir, records / f"{job.name}.json")
+            _, got = write_record(run_dir, records / f"{job.name}.json")
             log(f"record {records / job.name}.json: {got['final_success'][0]}/{got['final_success'][1]}")
     return out
 

@@ -50,12 +50,13 @@ def run_instruments(summary: dict, run_dir: Path) -> dict[str, float]:
     return out
 
 
-def write_record(run_dir: Path, path: Path) -> dict:
-    """The finished run in ``run_dir`` as its record at ``path`` (rewritten only when it changed); the record."""
+def write_record(run_dir: Path, path: Path, instruments=run_instruments) -> tuple[dict, dict]:
+    """(summary, record) of the finished run in ``run_dir``, its record written at ``path`` (only when it changed).
+    ``instruments(summary, run_dir)``: the instruments of its last third (default: from its MLflow store)."""
     summary = json.loads((Path(run_dir) / "summary.json").read_text())
-    got = compact(summary, run_instruments(summary, run_dir))
+    got = compact(summary, instruments(summary, run_dir))
     text = json.dumps(got, separators=(",", ":"))
     path.parent.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text() != text:
         path.write_text(text)
-    return got
+    return summary, got

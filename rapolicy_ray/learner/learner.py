@@ -37,7 +37,7 @@ from ..core.choices import unknown
 from ..policy.critic import Critic, CriticConfig, make_target
 from ..method.instruments import latent_spread, valid_steps
 from ..method.losses import Behaviour, LossConfig, ema_update, q_loss, v_loss
-from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models, actor_mismatch
+from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models, actor_mismatch, noise_mismatch
 from ..policy.actor import FlowActor
 from .collective import allreduce_mean_, allreduce_sum, allreduce_sum_tensor, process_rank, to_torch
 
@@ -103,9 +103,9 @@ class Learner:
         torch.manual_seed(seed)
         self.config = config
         self.behaviour = behaviour = behaviour or Behaviour()
-        if config.actor_objective == "stored-latent" and not behaviour.sigma > 0:
-            raise ValueError(f"the stored-latent likelihood (eq. 4) needs exploration noise: rollout.sigma must be "
-                             f"> 0, got {behaviour.sigma}")
+        noise = noise_mismatch(config.actor_objective, behaviour.sigma)
+        if noise:
+            raise ValueError(noise)
         #: Where the models and batches live (``ray.train.torch.get_device()`` in a train worker).
         self.device = torch.device(device) if device is not None else torch.device("cpu")
         self.actor = actor.to(self.device)

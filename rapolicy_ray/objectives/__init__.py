@@ -35,4 +35,12 @@ def actor_mismatch(objective: str, kind: str | None) -> str | None:
             f"that builds it (--variant {_BUILT_BY[need]})")
 
 
-__all__ = ["actor_mismatch", "ACTOR_OBJECTIVES", "CRITIC_TARGETS", "ActorObjective", "CriticTarget", "Models"]
+def noise_mismatch(objective: str, sigma: float) -> str | None:
+    """Why ``objective`` cannot learn from a rollout of exploration noise ``sigma``, or None when it can."""
+    if getattr(ACTOR_OBJECTIVES[objective], "needs_noise", False) and not sigma > 0:
+        return (f"actor objective {objective!r} is a likelihood of the rollout's exploration noise (eq. 4): "
+                f"rollout.sigma must be > 0, got {sigma}")
+    return None
+
+
+__all__ = ["actor_mismatch", "noise_mismatch", "ACTOR_OBJECTIVES", "CRITIC_TARGETS", "ActorObjective", "CriticTarget", "Models"]

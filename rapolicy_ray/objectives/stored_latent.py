@@ -11,6 +11,9 @@ from .weighted import Weighted, weights_and_instruments
 
 
 class StoredLatent(Weighted):
+    #: Its likelihood is of the rollout's exploration noise (eq. 4): sigma 0 leaves it undefined.
+    needs_noise = True
+
     def loss(self, m: Models, b: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         w, metrics = weights_and_instruments(m, b)
         a = b["actions"]
