@@ -19,12 +19,12 @@ $(BIN)/rapolicy: pyproject.toml
 venv: $(BIN)/rapolicy
 
 # The main job on a laptop: pictures, then the vision policy's SFT start + online RAPolicy on plug-charger for
-# ROBOT_MIN robot minutes on the paced clock (SPEC §8; sigma 0.02 as in RESULTS §20), ending with the before/after
+# ROBOT_MIN robot minutes on the paced clock (SPEC §8; the default sigma 0.02), ending with the before/after
 # table. The wall clock is only a ceiling (BUDGET minutes): a slower laptop takes longer and learns the same.
 run: venv
 	$(BIN)/rapolicy render --task all --out $(RUN_DIR)/render --no-gif
 	$(BIN)/rapolicy train --task plug-charger --preset vision --robot-minutes $(or $(ROBOT_MIN),15) \
-	  --budget-minutes $(or $(BUDGET),60) --learner-workers 1 --set rollout.sigma=0.02 \
+	  --budget-minutes $(or $(BUDGET),60) --learner-workers 1 \
 	  --run-dir $(RUN_DIR)/plug-charger
 
 test: venv

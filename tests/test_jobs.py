@@ -47,6 +47,10 @@ def test_a_jobs_file_runs_its_cells_skips_them_on_a_rerun_and_its_records_render
     # A rerun starts nothing: both are finished.
     rc, out = sweep(*args)
     assert rc == 0 and "0 finished, 2 skipped, 0 failed" in out and "start " not in out, out
+    # A fresh checkout has the records and not the runs: the recorded cells are finished there too.
+    rc, out = sweep(*[str(tmp_path / "elsewhere") if a == str(tmp_path / "runs") else a for a in args])
+    assert rc == 0 and "0 finished, 2 skipped, 0 failed" in out and "its record is" in out, out
+    assert not (tmp_path / "elsewhere").exists()
     # The records render as the committed ones do: a cell of two seeds is a reading, and says so.
     mean, _, seeds = headline.cell(headline.runs("debugexp/a-s*", tmp_path / "records"))
     assert seeds == 2 and headline.text((mean, 0.0, seeds)).endswith(": a reading)")

@@ -4,8 +4,8 @@ State-only plug-charger (no rendering), the `state` policy fine-tuned on 10 expe
 demonstrations, then online RAPolicy with the simulated operator on a real local
 Ray, on the paced robot clock (SPEC §8: 2 robot seconds per update group, so a
 slower machine runs the same learning, only slower); both evaluated on the same
-50 unseen seeds. Exploration noise sigma 0.02 (the likelihood's sigma with it,
-SPEC §4): at this budget it read 32, 40 and 37 in 50 from the 11/50 start (seeds
+50 unseen seeds. Exploration noise sigma 0.02 (the default, the likelihood's sigma
+with it, SPEC §4): at this budget it read 32, 40 and 37 in 50 from the 11/50 start (seeds
 0, 1, 2; the notebook §9.1), and sigma 0.1, the SPEC's default, read 30, 38, 26,
 32 and 18 (the notebook §6.5), whose tail failed issue 11's 20 points. The
 margin asked for, 10 more successes in 50 (20 points), is 11 below the lowest of the
@@ -26,10 +26,10 @@ from rapolicy_ray.config.train_config import Budget, train_preset
 def test_rapolicy_improves_on_its_sft_start(ray_local, tmp_path):
     cfg = train_preset("state").replace(task="plug-charger", seed=0,
                                         budget=Budget(online_minutes=40.0, robot_minutes=30.0))
-    cfg = apply_overrides(cfg, ["rollout.sigma=0.02",  # the likelihood's too (one value, SPEC §4)
-                                # No evaluation during the run (the final one is the check): paced, it changes
-                                # no group, and it is a twentieth of the check's wall time on 2 cores.
-                                "periodic_eval.every_robot_minutes=none"])
+    assert cfg.rollout.sigma == 0.02  # the default (the likelihood's too, one value, SPEC §4): the readings below
+    # No evaluation during the run (the final one is the check): paced, it changes no group, and it is a twentieth
+    # of the check's wall time on 2 cores.
+    cfg = apply_overrides(cfg, ["periodic_eval.every_robot_minutes=none"])
     s = train(cfg, tmp_path / "run", experiment="learning-check", progress=False, log=lambda *a: None)
     print(f"learning check: SFT {s['sft_success']} -> RAPolicy {s['final_success']} "
           f"({s['episodes']} episodes, {s['groups']} groups, {s['robot_s'] / 60:.1f} robot minutes)")

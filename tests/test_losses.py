@@ -113,7 +113,8 @@ def test_actor_loss_pulls_the_stored_latent_prediction_harder_for_higher_advanta
     opt = torch.optim.SGD(actor.parameters(), lr=1e-5)
     err0 = ((actor.sample(s, p, z, 1) - a_b) ** 2).flatten(1).sum(1).detach()
     for _ in range(30):
-        loss = actor_loss(w, gaussian_log_prob(a_b, actor.sample(s, p, z, 1), BEHAVIOUR.sigma))
+        # sigma 0.1 (SPEC §4): the SGD step above is sized to it (the gradient scales as 1 / sigma^2).
+        loss = actor_loss(w, gaussian_log_prob(a_b, actor.sample(s, p, z, 1), 0.1))
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -1,6 +1,7 @@
 """RESULTS.md's generated blocks survive a machine without the runs (benchmarks/learning/records.py)."""
 
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -135,4 +136,27 @@ def test_readmes_results_table_is_what_the_records_give():
     # The rule itself: a difference within the larger seed spread is not a finding, nor anything of < 3 seeds.
     assert headline.verdict((43.3, 2.5, 3), (42.7, 1.5, 3), "higher", "lower") == "within the seed spread"
     assert headline.verdict((43.3, 2.5, 3), (33.3, 6.4, 3), "higher", "lower") == "higher"
-    assert headline.verdict((43.0, 0.1, 1), (33.0, 0.1, 3), "higher", "lower") == "within the seed spread"
+    assert headline.verdict((43.0, 0.1, 1), (33.0, 0.1, 3), "higher", "lower") == "a reading (fewer than 3 seeds)"
+
+
+#: A success result as the pages quote one: "34.3/50", "12 of 50", "7/20", "88/150", or a mean moved "26.7 -> 32.7".
+RESULT_QUOTE = re.compile(r"\b\d+(?:\.\d+)?\s*(?:/|of)\s*(?:10|20|50|150)\b|\b\d+\.\d\s*(?:->|against)\s*\d+\.\d\b")
+
+
+def unrendered(text_: str) -> str:
+    """``text_`` without its generated blocks (checked against the records above) and its code, fenced or inline
+    (what a command prints, as an example of its format)."""
+    text_ = re.sub(r"<!-- BEGIN .*?<!-- END [^>]*-->", "", text_, flags=re.S)
+    return re.sub(r"`[^`]*`", "", re.sub(r"```.*?```", "", text_, flags=re.S))
+
+
+def test_departures_and_readme_quote_no_result_the_records_do_not_render():
+    """A result in README or DEPARTURES is the rendered block's (test above) or a pointer to RESULTS' tables; a
+    number typed beside them could differ from the records, so none is. The paper's own percentages are not
+    results of this project and do not match the pattern (no denominator)."""
+    root = Path(__file__).resolve().parents[1]
+    for page in ("README.md", "docs/DEPARTURES.md"):
+        found = RESULT_QUOTE.findall(unrendered((root / page).read_text()))
+        assert not found, f"{page} quotes results by hand: {found}; point to docs/RESULTS.md's table instead"
+    assert RESULT_QUOTE.findall("reads 34.3/50, then 12 of 50, 88/150; 26.7 -> 32.7") == [
+        "34.3/50", "12 of 50", "88/150", "26.7 -> 32.7"]

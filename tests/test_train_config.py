@@ -119,10 +119,12 @@ def test_one_sigma_one_discount_one_euler_count_for_rollout_and_learner():
 def test_a_run_record_of_before_the_one_value_still_loads():
     from rapolicy_ray.config.train_config import TrainConfig as TC
 
-    data = dataclasses.asdict(train_preset("debug").replace(task="plug-charger"))
+    old = train_preset("debug").replace(task="plug-charger")
+    old = old.replace(rollout=dataclasses.replace(old.rollout, sigma=0.1))  # the default before session 27
+    data = dataclasses.asdict(old)
     data["learner"]["losses"].update(sigma=0.1, gamma_step=0.99)  # the copies every old record holds
     data["learner"]["flow_steps"] = 1
-    assert TC.from_dict(data) == train_preset("debug").replace(task="plug-charger")
+    assert TC.from_dict(data) == old and TC.from_dict(data).rollout.sigma == 0.1  # its own noise, not today's default
     data["learner"]["losses"]["sigma"] = 0.3  # a copy that disagrees: named, not silently dropped
     with pytest.raises(ValueError, match="learner.losses.sigma is rollout.sigma now"):
         TC.from_dict(data)

@@ -17,7 +17,7 @@ from rapolicy_ray.config.variants import apply_variant
 
 F, P, H, A, B = 6, 4, 3, 2, 16
 CFG = LossConfig()
-#: The rollout's sigma, discount and Euler steps the losses use (TrainConfig.rollout's defaults).
+#: The rollout's sigma, discount and Euler steps the losses use (RolloutConfig takes its defaults from it).
 BEHAVIOUR = Behaviour()
 SMALL = {"critic": CriticConfig(hidden=32, chunk_hidden=16), "lr": 3e-3, "batch_size": B, "critic_updates": 4,
          "actor_updates": 2, "critic_warmup": 6}

@@ -8,7 +8,7 @@ against another method from the same SFT start, or the vision policy against the
 10-demo start; both starts are shown when they differ). A cell is the mean
 success over its seeds with the seeds' sample standard deviation. The verdict is a finding only when both cells
 have at least three seeds and the difference of their means exceeds the larger of the two standard deviations;
-otherwise it says "within the seed spread" (a reading). tests/test_result_records.py runs the check.
+otherwise it says "within the seed spread", or "a reading" where a cell has fewer than three seeds. tests/test_result_records.py runs the check.
 """
 
 from __future__ import annotations
@@ -66,7 +66,9 @@ def cell(records: list[dict]) -> tuple[float, float, int]:
 
 def verdict(a: tuple[float, float, int], b: tuple[float, float, int], higher: str, lower: str) -> str:
     """A finding when both have >= 3 seeds and the means differ by more than the larger standard deviation."""
-    if min(a[2], b[2]) < 3 or abs(a[0] - b[0]) <= max(a[1], b[1]):
+    if min(a[2], b[2]) < 3:
+        return "a reading (fewer than 3 seeds)"
+    if abs(a[0] - b[0]) <= max(a[1], b[1]):
         return "within the seed spread"
     return higher if a[0] > b[0] else lower
 

@@ -9,7 +9,8 @@ A jobs file is an experiment's registration and its cells::
 Every line is checked before anything runs (its task, its seed, its flags through the train command line), so a
 typo fails at once, by line. Cell NAME runs in ``RUN_ROOT/NAME/run`` with its own MLflow sqlite store
 (``RUN_ROOT/NAME/mlflow.db``: first writers of one sqlite file race on MLflow's schema migration) and its log in
-``RUN_ROOT/NAME/log.txt``; a cell whose ``summary.json`` exists is finished and skipped. Each finished cell's
+``RUN_ROOT/NAME/log.txt``; a cell whose ``summary.json`` or whose record exists is finished and skipped (a fresh
+checkout holds the committed records, not the runs: rerunning an experiment runs only what it lacks). Each finished cell's
 record (records.py) is written to ``RECORDS/<experiment>/NAME.json`` (the experiment: the file's stem less
 ``_jobs``, or ``--experiment``), where the results pages read it. Cells
 run as processes of their own (each with its own local Ray, or joining ``RAY_ADDRESS``), paced by the robot clock.
@@ -124,10 +125,11 @@ def run_jobs(run: JobsRun, log=print) -> dict[str, list[str]]:
     commands = {j.name: train_argv(run, j) for j in jobs}  # every line checked before any runs
     records = (run.records or run.run_root / "records") / run.experiment
     out: dict[str, list[str]] = {"finished": [], "skipped": [], "failed": []}
-    todo = [j for j in jobs if not (run.run_root / j.name / "run" / "summary.json").exists()]
+    recorded = {j.name for j in jobs if (records / f"{j.name}.json").exists()}
+    todo = [j for j in jobs if not (run.run_root / j.name / "run" / "summary.json").exists() and j.name not in recorded]
     out["skipped"] = [j.name for j in jobs if j not in todo]
     for name in out["skipped"]:
-        log(f"skip {name} (finished)")
+        log(f"skip {name} (finished{'; its record is ' + str(records / name) + '.json' if name in recorded else ''})")
     live: dict[str, tuple[subprocess.Popen, float]] = {}
     while todo or live:
         while todo and len(live) < run.concurrent:

@@ -27,8 +27,10 @@ class Behaviour:
     """How the recorded chunks were made, which the learner must use too (SPEC §4): one value each, held by the
     rollout's config (``TrainConfig.rollout``) and handed to the Learner by the Builder."""
 
-    #: Std of the exploration noise eps, normalised action units, and so of the likelihood of eq. (4).
-    sigma: float = 0.1
+    #: Std of the exploration noise eps, normalised action units, and so of the likelihood of eq. (4). 0.02, not the
+    #: SPEC's 0.1: for no learner on either task measured lower than at 0.1, for some higher (docs/RESULTS.md §7,
+    #: docs/DEPARTURES.md); every headline cell ran at it. The defaults here are the run's (RolloutConfig's).
+    sigma: float = 0.02
     #: Per-step discount of a chunk's return; the chunk discount is gamma_step ** H.
     gamma_step: float = 0.99
     #: Euler steps of the actor, at rollout and in the losses (None: the actor's own; 1: the method; 2, 3: ablations).

@@ -36,12 +36,13 @@ class RolloutConfig:
     """How the rollout side acts. Its sigma, gamma_step and flow_steps are the run's only copy: the learner uses
     them too (``behaviour``, SPEC §4)."""
 
-    #: Std of the exploration noise eps (normalised action units), SPEC §4, and so the likelihood's sigma (eq. 4).
-    sigma: float = 0.1
+    #: Std of the exploration noise eps (normalised action units), SPEC §4, and so the likelihood's sigma (eq. 4);
+    #: its default and the measurement behind it are Behaviour's (one value).
+    sigma: float = Behaviour.sigma
     #: Per-step discount inside a chunk (the chunk return's; the learner's chunk discount is gamma_step ** H).
-    gamma_step: float = 0.99
+    gamma_step: float = Behaviour.gamma_step
     #: Euler steps of the actor at rollout and in the learner's losses (None: the actor's own).
-    flow_steps: int | None = None
+    flow_steps: int | None = Behaviour.flow_steps
     #: 0: as fast as the CPU allows; r > 0: each control step lasts control_period / r wall seconds.
     realtime_factor: float = 0.0
     #: Which robot (or sim process) this worker drives; recorded with every transition.
