@@ -9,6 +9,8 @@ from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.distributed.sequential import run_sequential
 from rapolicy_ray.config.train_config import Budget, SequentialConfig, train_preset
+from rapolicy_ray.core.metrics import RunLog
+from rapolicy_ray.experiment.tracking import Tracker
 
 
 def test_rounds_alternate_collection_and_training(tmp_path):
@@ -18,8 +20,23 @@ def test_rounds_alternate_collection_and_training(tmp_path):
     cfg = train_preset("debug").replace(task="stack-blocks", budget=Budget(online_minutes=5, groups=6),
                                         learner=LearnerConfig(batch_size=16, critic_warmup=20),
                                         sequential=SequentialConfig(episodes_per_round=2, groups_per_round=3))
-    out = run_sequential(cfg, ckpt, tmp_path / "run", log=lambda *a: None)
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "seq", "rounds")
+    logged = []  # after each round (its "sequential: ..." line): the rollout windows and groups MLflow holds
+
+    def log(line):
+        if not line.startswith("sequential:"):
+            return
+        history = tracker.client.get_metric_history
+        logged.append((len(history(tracker.run_id, "rollout/episodes")), len(history(tracker.run_id, "loss/q"))))
+
+    out = run_sequential(cfg, ckpt, tmp_path / "run", log=log, run_log=RunLog(tracker))
     assert out["groups"] == 6 and out["episodes"] == 4
+    # Logged as each round ends (not after the run), by the concurrent run's logger: a window of the round's two
+    # episodes (rollout/episodes counts them), then its three groups at their numbers.
+    assert logged == [(1, 3), (2, 6)]
+    episodes = tracker.client.get_metric_history(tracker.run_id, "rollout/episodes")
+    assert [m.value for m in episodes] == [2, 4]
+    assert tracker.client.get_metric_history(tracker.run_id, "operator/step_share")
     versions = [h["policy_versions"] for h in out["history"]]
     # Round 1 collected with version 0, round 2 with the weights deployed after 3 groups.
     assert versions[:2] == [[0], [0]] and versions[2:] == [[3], [3]]

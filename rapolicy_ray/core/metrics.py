@@ -83,14 +83,6 @@ class Window:
         return vals
 
 
-def windows(history: list[dict], every_s: float, key: str = "online_s") -> list[tuple[dict, Window]]:
-    """An episode history cut into windows of ``every_s`` seconds of ``key``: (last episode, window) each."""
-    buckets: dict[int, list[dict]] = {}
-    for h in sorted(history, key=lambda e: e[key]):
-        buckets.setdefault(int(h[key] // every_s), []).append(h)
-    return [(eps[-1], Window.of(eps)) for eps in buckets.values()]
-
-
 def log_learner_group(tracker, m: dict) -> None:
     """One group's losses, times, sizes and instruments at step = its group number (every mode alike)."""
     for k, v in m.items():
@@ -106,6 +98,36 @@ def log_on_clocks(tracker, values: dict, online_s: float, robot_s: float, sim_wa
         tracker.metric(ROBOT_TIME + k, v, int(robot_s))
         if sim_wall_s is not None:
             tracker.metric(SIM_WALL + k, v, int(sim_wall_s))
+
+
+class RunLog:
+    """What a run logs while it runs, in every mode (the concurrent driver, launch.OnlineRun, at each drain; the
+    sequential one after each round): a window of episodes on the three clocks, each update group at its number,
+    each periodic evaluation. ``tracker`` None logs nothing (a run without MLflow)."""
+
+    def __init__(self, tracker, episodes_before: int = 0):
+        #: Episodes logged so far (a resumed run's go on from its own): the ``rollout/episodes`` value.
+        self.tracker, self.episodes = tracker, episodes_before
+
+    def window(self, win: Window, online_s: float, robot_s: float, sim_wall_s: float | None = None) -> None:
+        if self.tracker is None or not win.episodes:
+            return
+        self.episodes += win.episodes
+        log_on_clocks(self.tracker, win.values(self.episodes), online_s, robot_s, sim_wall_s)
+
+    def groups(self, learner: list[dict]) -> None:
+        for m in learner if self.tracker is not None else ():
+            log_learner_group(self.tracker, m)
+
+    def evaluation(self, r: dict) -> None:
+        """A periodic evaluation (``periodic_eval.record``'s dict) against its clocks."""
+        if self.tracker is not None:
+            log_on_clocks(self.tracker, eval_values(r), r["online_s"], r["robot_s"], r.get("sim_wall_s"))
+            self.tracker.flush()
+
+    def flush(self) -> None:
+        if self.tracker is not None:
+            self.tracker.flush()
 
 
 def eval_values(r: dict) -> dict:

@@ -20,7 +20,7 @@ from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import RobotClock, simulated_wall_s
 from ..core.storage import RunRoot
-from ..core.metrics import INTERVENTION_RATE, SUCCESS_RATE, Window, log_learner_group, log_on_clocks
+from ..core.metrics import INTERVENTION_RATE, SUCCESS_RATE, RunLog, Window
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
@@ -50,6 +50,8 @@ class OnlineRun:
         # Absolute: Ray Train workers and actors do not share the driver's working directory.
         self.cfg, self.run_dir, self.policy_dir = cfg, Path(run_dir).resolve(), Path(policy_dir).resolve()
         self.tracker, self.resume, self.log = tracker, resume, log
+        #: The metrics every mode logs while it runs (its episode count set once a resume knows its own).
+        self.run_log = RunLog(tracker)
         self.root = root or RunRoot.of(self.run_dir)
         self._next_sync = time.time() + SYNC_EVERY_S
         # Actors and train workers on other nodes fetch the run's checkpoints from a store's root (Builder.policy).
@@ -116,7 +118,8 @@ class OnlineRun:
             self.rollouts.append(rollout_cls.options(**opts).remote(
                 self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed, str(self.run_dir)))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
-        self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.tracker, self.log,
+        self.run_log.episodes = self.before["episodes"]
+        self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.run_log, self.log,
                                             self.before["robot_s"])
 
     def trainer(self):
@@ -274,18 +277,15 @@ class OnlineRun:
         t = self.tracker
         if t is None:
             return
-        if win.episodes:
-            vals = win.values(self.before["episodes"] + totals["episodes"])
-            paced = self.cfg.robot_seconds_per_group is not None  # paced: the simulated wall is robot time
-            log_on_clocks(t, vals, now, totals["robot_s"], totals["robot_s"] if paced else None)
+        paced = self.cfg.robot_seconds_per_group is not None  # paced: the simulated wall is robot time
+        self.run_log.window(win, now, totals["robot_s"], totals["robot_s"] if paced else None)
         # Faults, as running counts: episodes dropped (actor crash or operator/env error) and restarts.
         rank0 = sum(s["rank"] == 0 for s in self.learner_starts)
         for k, v in (("rollout/dropped_episodes", self.counts.get("dropped_episodes", 0)),
                      ("rollout/restarts", self.counts.get("rollout_restarts", 0)),
                      ("learner/restarts", max(0, rank0 - 1))):
             t.metric(k, v, int(now))
-        for m in learner:
-            log_learner_group(t, m)
+        self.run_log.groups(learner)
         t.flush()
 
     def final_weights(self):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 
-from ..core.metrics import eval_values, log_on_clocks
+from ..core.metrics import RunLog
 from ..core.stats import rate_text, wilson
 from ..workflows.evaluate import PeriodicEval
 
@@ -53,12 +53,12 @@ def record(r: dict, robot_s: float, online_s: float, sim_wall_s: float | None, l
 class PeriodicEvaluation:
     """The driver's side: start an evaluation when robot time crosses the next mark, log it when it is back."""
 
-    def __init__(self, config: PeriodicEval, actor, store, tracker=None, log=print, robot_s0: float = 0.0,
-                 paced: bool = False):
+    def __init__(self, config: PeriodicEval, actor, store, run_log: RunLog | None = None, log=print,
+                 robot_s0: float = 0.0, paced: bool = False):
         self.every_s = config.every_robot_minutes * 60
         #: On the robot clock the simulated wall is robot time (core/clock.py): results carry it.
         self.paced = paced
-        self.actor, self.store, self.tracker, self.log = actor, store, tracker, log
+        self.actor, self.store, self.run_log, self.log = actor, store, run_log or RunLog(None), log
         self.next_s = robot_s0 + self.every_s
         self.pending = None          # (ref, robot_s, online_s) of the evaluation in flight
         self.results: list[dict] = []
@@ -101,7 +101,4 @@ class PeriodicEvaluation:
     def _record(self, r: dict, robot_s: float, online_s: float) -> None:
         r = record(r, robot_s, online_s, robot_s if self.paced else None, self.log)
         self.results.append(r)
-        if self.tracker is None:
-            return
-        log_on_clocks(self.tracker, eval_values(r), online_s, robot_s, r["sim_wall_s"])
-        self.tracker.flush()
+        self.run_log.evaluation(r)

@@ -33,7 +33,7 @@ def ray_actors():
     return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
 
 
-def start_periodic_eval(builder: Builder, policy_dir, store, tracker, log, robot_s0: float):
+def start_periodic_eval(builder: Builder, policy_dir, store, run_log, log, robot_s0: float):
     """The evaluation actor and its driver-side poller, or None when the config turns it off."""
     import ray
 
@@ -43,7 +43,7 @@ def start_periodic_eval(builder: Builder, policy_dir, store, tracker, log, robot
         return None
     actor = ray.remote(num_cpus=0)(Evaluator).remote(builder, str(policy_dir), cfg.task, pe.trials,
                                                      cfg.rollout.flow_steps)
-    return PeriodicEvaluation(pe, actor, store, tracker, log, robot_s0, paced=cfg.robot_seconds_per_group is not None)
+    return PeriodicEvaluation(pe, actor, store, run_log, log, robot_s0, paced=cfg.robot_seconds_per_group is not None)
 
 
 def run_queue(fn, items, concurrent: int, submit, done) -> None:

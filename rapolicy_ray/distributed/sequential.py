@@ -17,18 +17,22 @@ from dataclasses import asdict
 from ..config.builder import Builder
 from ..config.train_config import TrainConfig
 from ..core.clock import simulated_wall_s
+from ..core.metrics import RunLog, Window
 from ..core.spaces import PROPRIO_DIM
 from ..replay.schema import Dims
 from ..rollout.worker import RolloutWorker
 from .periodic_eval import Evaluator, record
 
 
-def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: list | None = None) -> dict:
+def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: list | None = None,
+                   run_log: RunLog | None = None) -> dict:
     """Rounds until the budget (online minutes, robot minutes or groups); returns the episode and learner histories.
 
     The simulated wall clock (``core/clock.py``) runs on with the robot's seconds while it collects and with
     ``robot_seconds_per_group`` per group while it stands still; the periodic evaluation follows robot time.
+    ``run_log`` gets each round's episodes, groups and evaluation as the round ends (the concurrent run's metrics).
     """
+    run_log = run_log or RunLog(None)
     build, seq = Builder(cfg), cfg.sequential
     policy = build.policy(policy_dir, task=cfg.task)
     env = build.env(cfg.task, policy)
@@ -39,7 +43,7 @@ def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: li
     worker = RolloutWorker(env, policy, build.operator(env, cfg.seed), cfg.rollout, sink=replay.add_episode,
                            seed=cfg.seed, recorder=build.recorder(env, run_dir))
     learner = build.learner(policy)
-    evals = RoundEvaluation(cfg, policy_dir, log)
+    evals = RoundEvaluation(cfg, policy_dir, log, run_log)
     per_group = cfg.robot_seconds_per_group
     t0, robot_s, history, learner_history, episodes = time.time(), 0.0, [], [], 0
     n_batches = cfg.learner.critic_updates + cfg.learner.actor_updates
@@ -56,7 +60,7 @@ def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: li
         return b.robot_minutes is not None and robot_s / 60 >= b.robot_minutes
 
     while not (training_over() or robot_over()):
-        round_s = 0.0
+        round_s, first_episode, first_group = 0.0, len(history), len(learner_history)
         for _ in range(seq.episodes_per_round):
             if robot_over():
                 break
@@ -77,6 +81,12 @@ def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: li
             learner_history.append({**m, "time/group_s": time.perf_counter() - g0, "online_s": time.time() - t0,
                                     "replay/online_size": replay.online_size, "replay/demo_size": replay.demo_size})
         worker.version = learner.groups  # deploy: the actor is shared, the version moves
+        if len(history) > first_episode:  # the round's episodes, at the last one's clocks
+            last = history[-1]
+            run_log.window(Window.of(history[first_episode:]), last["online_s"], last["robot_total_s"],
+                           last["sim_wall_s"])
+        run_log.groups(learner_history[first_group:])
+        run_log.flush()
         evals.after_round(policy, learner.groups, robot_s, wall(), time.time() - t0)
         log(f"sequential: {episodes} episodes, {learner.groups} groups, {(time.time() - t0) / 60:.1f} min")
     return {"episodes": episodes, "groups": learner.groups, "robot_s": robot_s, "online_s": time.time() - t0,
@@ -88,18 +98,19 @@ class RoundEvaluation:
     """The periodic evaluation of a sequential run: after the round in which robot time crossed the next mark,
     the deployed weights on the evaluation seeds (no exploration noise; no robot time), as the concurrent run's."""
 
-    def __init__(self, cfg: TrainConfig, policy_dir, log=print):
+    def __init__(self, cfg: TrainConfig, policy_dir, log=print, run_log: RunLog | None = None):
         pe = cfg.periodic_eval
         self.every_s = None if pe.every_robot_minutes is None else pe.every_robot_minutes * 60
         self.next_s = self.every_s
         self.evaluator = None if self.every_s is None else Evaluator(Builder(cfg), str(policy_dir), cfg.task,
                                                                      pe.trials, cfg.rollout.flow_steps)
-        self.log, self.results = log, []
+        self.log, self.results, self.run_log = log, [], run_log or RunLog(None)
 
     def after_round(self, policy, version: int, robot_s: float, wall_s: float | None, online_s: float) -> None:
         if self.every_s is None or robot_s < self.next_s:
             return
         state = {k: v.detach().cpu().numpy() for k, v in policy.actor_state_dict().items()}  # as published
         self.results.append(record(self.evaluator.evaluate(version, state), robot_s, online_s, wall_s, self.log))
+        self.run_log.evaluation(self.results[-1])
         while self.next_s <= robot_s:
             self.next_s += self.every_s

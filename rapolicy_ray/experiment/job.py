@@ -31,7 +31,6 @@ from ..policy.policy import Policy
 from ..replay.schema import Dims
 from ..workflows.evaluate import EvalResult, evaluate
 from ..workflows.workflow import SFT_STAGES
-from .history import log_learner_history, log_periodic_evals, log_rollout_history
 from .resume import RunRecord, check_not_older, resume_job, write_run_record
 from .start import check_start_actor, sft_start
 from .tracking import Tracker, default_uri
@@ -223,13 +222,12 @@ def offline_start(s: Start) -> list:
 
 
 def _run_sequential(s: Start) -> Outcome:
-    """Collect-then-train rounds in this process, same budget; its history is logged as the concurrent run's is."""
+    """Collect-then-train rounds in this process, same budget; its metrics logged as each round ends, by the
+    concurrent run's logger (core.metrics.RunLog)."""
+    from ..core.metrics import RunLog
     from ..distributed.sequential import run_sequential
 
-    out = run_sequential(s.cfg, s.checkpoint, s.run, log=s.log, initial=offline_start(s))
-    log_rollout_history(s.tracker, out["history"], s.cfg.log_every_s)
-    log_learner_history(s.tracker, out["learner_history"])
-    log_periodic_evals(s.tracker, out["periodic_eval"])
+    out = run_sequential(s.cfg, s.checkpoint, s.run, log=s.log, initial=offline_start(s), run_log=RunLog(s.tracker))
     totals = {k: out[k] for k in ("episodes", "groups", "robot_s", "online_s", "sim_wall_s", "periodic_eval")}
     versions = [v for h in out["history"] for v in h["policy_versions"]]
     return Outcome(out["policy"], out["history"], {**totals, "version": max(versions, default=0)},
