@@ -2,9 +2,10 @@
 
     python benchmarks/env_speed.py [--steps 600] [--size 96]
 
-Single process; the scripted expert drives (realistic contacts); resets are
-included as they would be in rollout. All modes run side by side per task;
-"per chunk" renders both cameras once per action chunk (H steps), as rollout does.
+Single process; the scripted expert drives whole episodes (realistic contacts);
+resets are included as they would be in rollout. All modes run side by side per
+task; "per chunk" renders both cameras once per action chunk (H steps), as
+rollout does.
 """
 
 from __future__ import annotations
@@ -18,35 +19,38 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from rapolicy_ray.envs import TASKS, EnvConfig, make_env  # noqa: E402
-from rapolicy_ray.envs.chunking import execute_chunk  # noqa: E402
+from rapolicy_ray.envs.chunking import closed_loop, play_episode  # noqa: E402
 from rapolicy_ray.experts import make_expert  # noqa: E402
 
 
 def steps_per_second(task: str, config: EnvConfig, steps: int, chunked: bool = False) -> float:
-    """Expert-driven steps/s; ``chunked`` runs H-step chunks that observe only their last step."""
+    """Expert-driven steps/s over whole episodes (reset seeds 0, 1, ...) until ``steps`` have run; ``chunked``
+    runs H-step chunks that observe only their last step, as rollout does."""
     env = make_env(task, config)
     expert = make_expert(env, seed=0)
-    seed = 0
-    env.reset(seed=seed)
-    expert.reset(seed)
+    env.reset(seed=0)
+    expert.reset(0)
     env.step(expert.act())  # the renderer's first frame builds its GL context: not timed
-    h = env.task.chunk_len if chunked else 1
     t0 = time.perf_counter()
-    done = 0
+    done = seed = 0
     while done < steps:
-        if chunked:
-            r = execute_chunk(env, lambda k: expert.act(), horizon=h)
-            done, end = done + r.n_steps, r.terminated or r.truncated
-        else:
-            _, _, term, trunc, _ = env.step(expert.act())
-            done, end = done + 1, term or trunc
-        if end:
-            seed += 1
-            env.reset(seed=seed)
-            expert.reset(seed)
+        obs, _ = env.reset(seed=seed)
+        expert.reset(seed)
+        done += (play_episode(env, obs, closed_loop(expert.act)).info["step"] if chunked
+                 else stepped_episode(env, expert))
+        seed += 1
     dt = time.perf_counter() - t0
     env.close()
     return done / dt
+
+
+def stepped_episode(env, expert) -> int:
+    """One episode of ``env.step`` itself, every step observed (its cameras rendered): the baseline measured is the
+    env's own step, so it is not run through play_episode, whose chunk bookkeeping would be timed with it."""
+    while True:
+        _, _, term, trunc, info = env.step(expert.act())
+        if term or trunc:
+            return info["step"]
 
 
 def main() -> None:

@@ -16,6 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from rapolicy_ray.envs import TASKS, make_env  # noqa: E402
+from rapolicy_ray.envs.chunking import closed_loop, play_episode  # noqa: E402
 from rapolicy_ray.experts import make_expert  # noqa: E402
 
 
@@ -24,14 +25,11 @@ def run(task: str, episodes: int, noise: float, first_seed: int = 0):
     expert = make_expert(env, noise=noise, seed=first_seed)
     wins, steps = 0, 0
     for seed in range(first_seed, first_seed + episodes):
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         expert.reset(seed=seed)
-        while True:
-            _, _, term, trunc, info = env.step(expert.act())
-            steps += 1
-            if term or trunc:
-                break
+        info = play_episode(env, obs, closed_loop(expert.act)).info
         wins += info["success"]
+        steps += info["step"]
     return wins, steps / episodes
 
 

@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import numpy as np  # noqa: E402
 
 from rapolicy_ray.envs import TASKS, make_env  # noqa: E402
-from rapolicy_ray.envs.chunking import execute_chunk  # noqa: E402
+from rapolicy_ray.envs.chunking import closed_loop, decisions  # noqa: E402
 from rapolicy_ray.experts import make_expert  # noqa: E402
 from rapolicy_ray.experts.operator import OperatorConfig, SimulatedOperator  # noqa: E402
 
@@ -28,21 +28,18 @@ def rates(task: str, mode: str, episodes: int):
     op = SimulatedOperator(env, OperatorConfig(), seed=0)
     expert = make_expert(env, noise=0.3 if mode == "noisy expert" else 0.0, seed=0)
     rng = np.random.default_rng(0)
+    act = (lambda obs: rng.uniform(-1, 1, (env.task.chunk_len, 5))) if mode == "random" else closed_loop(expert.act)
     hit = succ = 0
     op_steps = steps = 0
     for seed in range(episodes):
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         expert.reset(seed)
         op.reset(seed)
         any_op = False
-        while True:
-            chunk = rng.uniform(-1, 1, (env.task.chunk_len, 5)) if mode == "random" else (lambda k: expert.act())
-            r = execute_chunk(env, chunk, op, horizon=env.task.chunk_len)
+        for r in decisions(env, obs, act, op):
             any_op |= bool(r.intervened.any())
             op_steps += int(r.intervened.sum())
             steps += r.n_steps
-            if r.terminated or r.truncated:
-                break
         hit += any_op
         succ += r.info["success"]
     return hit / episodes, op_steps / steps, succ / episodes

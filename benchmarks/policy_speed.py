@@ -58,7 +58,7 @@ def main() -> None:
     print(f"torch threads {args.threads}, preset {args.preset}: encoder {sum(p.numel() for p in enc.parameters()):,} "
           f"params, actor {sum(p.numel() for p in policy.actor.parameters()):,} params")
     print(f"encoder, both {s}px cameras + instruction: {enc_ms:6.2f} ms")
-    if policy.encoder is not enc:  # the state read-out (RESULTS §21) on top: a ridge of the features
+    if policy.encoder is not enc:  # the state read-out (notebook §21) on top: a ridge of the features
         base_ms = timed(lambda: enc.encode([obs]), args.repeats)
         print(f"  of which the state read-out: {enc_ms - base_ms:6.2f} ms (the CNNs alone {base_ms:6.2f} ms)")
     one = None

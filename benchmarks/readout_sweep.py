@@ -1,6 +1,6 @@
 """How far the frozen state read-out's millimetres move with its episodes, its ridge and its inputs.
 
-The policy's read-out (``policy/readout.py``, RESULTS section 21.2) is a ridge from [features, proprio] and the
+The policy's read-out (``policy/readout.py``, notebook §21.2) is a ridge from [features, proprio] and the
 quadratic terms of the task's keypoint channels, fitted on 150 expert episodes of seeds 400,000+ with the ridge at
 1e-2 a row; held out it reads plug-charger's charger to socket to 2.9 mm at the median (issue 13 asks 2.0). This
 fits it again on the same kind of frames at several sizes (the first N of one cached gather) and ridges, and with

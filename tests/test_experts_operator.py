@@ -281,7 +281,7 @@ def _low_off_axis_steps(env, misaim) -> int:
 
 
 def test_a_misaimed_expert_jams_the_prong_on_the_rim_where_the_clean_one_never_does(state_env):
-    """PickPlaceExpert.misaim: the frames of a learning policy's jams for the encoder's corpus (RESULTS §23)."""
+    """PickPlaceExpert.misaim: the frames of a learning policy's jams for the encoder's corpus (notebook §23)."""
     env = state_env("plug-charger")
     assert _low_off_axis_steps(env, misaim=False) == 0
     assert _low_off_axis_steps(env, misaim=True) >= 8

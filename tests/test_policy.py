@@ -180,14 +180,14 @@ def test_evaluation_acts_on_one_torch_thread_and_restores_the_count():
     torch.set_num_threads(2)
     try:
         evaluate(policy, "pick-banana", 1, progress=False)
-        assert seen and set(seen) == {1}  # the CNN's sums in one order in every process (RESULTS §22.2)
+        assert seen and set(seen) == {1}  # the CNN's sums in one order in every process (notebook §22.2)
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
 
 
 def test_sft_feature_noise_blurs_the_features_and_leaves_the_proprio():
-    """SFTConfig.feature_noise (RESULTS §21): a chunk that is a function of a feature is fitted worse under
+    """SFTConfig.feature_noise (notebook §21): a chunk that is a function of a feature is fitted worse under
     noise of one std, one that is a function of the proprio as well as without it."""
     import dataclasses
     from rapolicy_ray.workflows.sft import ChunkDataset
@@ -215,7 +215,7 @@ def test_sft_feature_noise_blurs_the_features_and_leaves_the_proprio():
 
 def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
     """A feature nearly constant in the demos (the charger's tilt) must not reach actor or critic as a
-    100-sigma input once online contact moves it (RESULTS §8): std floor at fit time, clip at run time."""
+    100-sigma input once online contact moves it (notebook §8): std floor at fit time, clip at run time."""
     from rapolicy_ray.policy.critic import Critic
     from rapolicy_ray.learner.learner import Learner
     from rapolicy_ray.config.train_config import train_preset

@@ -1,4 +1,4 @@
-"""The frozen state read-out (policy/readout.py, RESULTS §21): fitted on real expert frames, carried by the
+"""The frozen state read-out (policy/readout.py, notebook §21): fitted on real expert frames, carried by the
 checkpoint, and what the actor reads."""
 
 import dataclasses

@@ -280,6 +280,6 @@ def test_compare_of_chosen_tasks_and_variants_keeps_their_order_and_names_a_miss
 
 
 def test_a_variant_listed_twice_in_the_order_comes_once():
-    """results.py orders by its table's variants then every variant (RESULTS §5's tables had each row twice)."""
+    """results.py orders by its table's variants then every variant (notebook §5's tables had each row twice)."""
     assert ordered(["rapolicy", "sft", "zeta"], ["sft", "rapolicy", "sft", "hg-dagger", "rapolicy"]) == \
         ["sft", "rapolicy", "zeta"]

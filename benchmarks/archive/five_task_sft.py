@@ -27,7 +27,7 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=10, help="trials per prompt")
     p.add_argument("--seed", type=int, default=0, help="SFT seed (the actor's initialisation and batches)")
     p.add_argument("--preset", default="state", choices=("state", "state-rel"),
-                   help="state, or state-rel: the state with its goal-relative geometry (RESULTS §16)")
+                   help="state, or state-rel: the state with its goal-relative geometry (notebook §16)")
     p.add_argument("--out", default=None, help="run directory (default runs/i15/five-sft-<steps>-<hidden>x<blocks>)")
     a = p.parse_args()
     base = preset(a.preset)

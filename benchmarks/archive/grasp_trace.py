@@ -1,4 +1,4 @@
-"""Why pick-banana grasps do not hold (RESULTS §9.2): per control step, who let go and how.
+"""Why pick-banana grasps do not hold (notebook §9.2): per control step, who let go and how.
 
     python benchmarks/learning/grasp_trace.py trace POLICY_DIR|expert [--trials 20]
     python benchmarks/learning/grasp_trace.py eval POLICY_DIR [--trials 50] [--deadband 0.5 | --hold-oracle]

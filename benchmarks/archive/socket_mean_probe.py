@@ -2,7 +2,7 @@
 
     python benchmarks/learning/socket_mean_probe.py [--demo-dir runs/oracle-sft/demos]
 
-What oracle_sft.py's ``readout-hold`` cell rests on (RESULTS §24.1): the socket does not move, so the mean of its
+What oracle_sft.py's ``readout-hold`` cell rests on (notebook §24.1): the socket does not move, so the mean of its
 per-frame read-out over an episode's frames so far could read it better than one frame where the hand hides it.
 Printed for the 10 demos (held out from the read-out's own seeds): the socket's xy error and the charger-to-socket
 error, median and 90th percentile, all frames and within 30 mm of the socket, per frame and as the running mean.

@@ -1,4 +1,4 @@
-"""What a run's demo buffer held, and how far its final actor drifted from the demonstrations (RESULTS §19.4).
+"""What a run's demo buffer held, and how far its final actor drifted from the demonstrations (notebook §19.4).
 
 For each run directory (offline_demos runs: the SFT start's demonstrations in the buffers from the start):
 - the demonstrations' share of the demo buffer's rows after a quarter, half, three quarters and all of the

@@ -1,4 +1,4 @@
-"""The instruments of RESULTS §6-7 as one table: per cell, the mean over its seeds of each instrument's
+"""The instruments of notebook §6-7 as one table: per cell, the mean over its seeds of each instrument's
 last third of the run (critic against the Monte-Carlo return, spread of A, weights by row kind, the actor's
 spread over z). Read from each run's own MLflow store; cached beside it (instruments_summary.json)."""
 from __future__ import annotations

@@ -89,26 +89,26 @@ EXPERIMENTS = {
                          sft_args=(("stack-blocks", ("--demos", "30", "--trials", "50")),
                                    ("wipe-whiteboard", ("--demos", "30", "--trials", "50"))),
                          panels_by_task=True),
-    # Table II: the five-task setting from the start of RESULTS §13 (30 demos per prompt, the named object's
+    # Table II: the five-task setting from the start of notebook §13 (30 demos per prompt, the named object's
     # relations, 6,000 SFT steps), its demos in the buffer from the start, 120 robot minutes.
     "table2": Experiment("table2", "table2_jobs.txt", "runs/results/starts/table2", ("five-rapolicy-person-s0",),
                          sft_preset="state-rel", robot_minutes=120,
                          sft_args=(("five-task", ("--demos", "30", "--steps", "6000", "--trials", "10")),)),
     # Issue 13: vision RAPolicy (the `vision` train preset, the shipped encoder) against the state preset, each line
-    # naming its preset and its start (session 19's, RESULTS §2.1: seed 0 of the 10-demo SFT, 20 trials).
+    # naming its preset and its start (session 19's, notebook §2.1: seed 0 of the 10-demo SFT, 20 trials).
     "vision": Experiment("vision", "vision_jobs.txt", "runs/results/starts/vision-noreadout",
                          ("vision-plug-s0", "vision-banana-s0"), sft_preset="default",
                          # Without the state read-out the `default` preset has carried since session 21.
                          sft_args=tuple((t, ("--trials", "20", "--set", "policy.state_readout=none"))
                                         for t in ("plug-charger", "pick-banana")),
                          more_starts=(("runs/results/starts/state", "state"),)),
-    # Issue 13, session 21: the same vision cells from the SFT starts with the frozen state read-out (RESULTS §21;
+    # Issue 13, session 21: the same vision cells from the SFT starts with the frozen state read-out (notebook §21;
     # the `default` preset's since then: `rapolicy sft --preset default` makes them).
     "readout": Experiment("readout", "vision_readout_jobs.txt", "runs/results/starts/readout-kp",
                           ("readout-plug-s0", "readout-banana-s0"), sft_preset="default",
                           sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),
     # Issue 13, session 22: the read-out on 600 expert episodes at ridge 1e-4 (the `default` preset's since then;
-    # RESULTS §22), and the actor and critic on the read-out alone (PolicyConfig.readout_only).
+    # notebook §22), and the actor and critic on the read-out alone (PolicyConfig.readout_only).
     "readout600": Experiment("readout600", "vision_readout600_jobs.txt", "runs/results/starts/default",
                              ("readout600-plug-s0", "readout600-banana-s0"), sft_preset="default",
                              sft_args=(("plug-charger", ("--trials", "20")), ("pick-banana", ("--trials", "20")))),

@@ -1,4 +1,4 @@
-"""The frozen read-out's error on the frames a policy itself visits, not the expert's (RESULTS §23).
+"""The frozen read-out's error on the frames a policy itself visits, not the expert's (notebook §23).
 
     python benchmarks/learning/readout_on_policy.py POLICY_DIR [POLICY_DIR ...] [--trials 50]
 

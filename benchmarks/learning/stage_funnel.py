@@ -1,4 +1,4 @@
-"""Where policies fail: the stages each episode reaches (RESULTS §17, §20).
+"""Where policies fail: the stages each episode reaches (notebook §17, §20).
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
 
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from rapolicy_ray.envs import make_env
-from rapolicy_ray.envs.chunking import execute_chunk, play_episode
+from rapolicy_ray.envs.chunking import closed_loop, play_episode
 from rapolicy_ray.envs.sim import wrap_angle
 from rapolicy_ray.envs.tasks.banana import RADIUS as BANANA_RADIUS
 from rapolicy_ray.envs.tasks.plug import SEAT_ANGLE, SEAT_XY
@@ -121,12 +121,8 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
         track = Tracker(env, PROBES[task])
         if policy is None:
             expert.reset(seed)
-            while True:
-                r = execute_chunk(env, lambda k: expert.act(), horizon=env.task.chunk_len, on_step=track)
-                if r.terminated or r.truncated:
-                    break
-        else:
-            r = play_episode(env, obs, lambda o: policy.act(o, evaluation_latent(policy, rng)), on_step=track)
+        act = closed_loop(expert.act) if policy is None else (lambda o: policy.act(o, evaluation_latent(policy, rng)))
+        r = play_episode(env, obs, act, on_step=track)
         wins += bool(r.info["success"])
         for k, v in track.reached.items():
             counts[k] = counts.get(k, 0) + v

@@ -3,7 +3,7 @@
     python benchmarks/learning/table_two.py     # after `paced.py --experiment table2` (or from the records)
 
 The cells are the `table2` experiment's (benchmarks/learning/table2_jobs.txt, written before they ran): one policy
-for the five prompts from the start of RESULTS §13, its demos in the buffers from the start, 120 robot minutes
+for the five prompts from the start of notebook §13, its demos in the buffers from the start, 120 robot minutes
 paced (SPEC §8), the person-like operator, 10 unseen trials per prompt. Beside each method, the take-overs it
 received. Writes the generated block of the notebook between its markers (the intervention curves are the
 experiment's own block, by paced.py).

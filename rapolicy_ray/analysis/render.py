@@ -8,6 +8,7 @@ import numpy as np
 from PIL import Image
 
 from ..envs import TASKS, EnvConfig, make_env, resolve_task
+from ..envs.chunking import closed_loop, play_episode
 from ..experts import make_expert
 
 
@@ -26,14 +27,12 @@ def expert_episode_frames(task: str, seed: int, size: int) -> tuple[list[np.ndar
     env = make_env(task, EnvConfig(image_size=size))
     try:
         expert = make_expert(env, seed=seed)
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         expert.reset(seed=seed)
         frames = [env.render().copy()]
-        while True:
-            _, _, term, trunc, info = env.step(expert.act())
-            frames.append(env.render().copy())
-            if term or trunc:
-                return frames, bool(info["success"])
+        r = play_episode(env, obs, closed_loop(expert.act),
+                         on_step=lambda *_: frames.append(env.render().copy()))  # a frame after every step
+        return frames, bool(r.info["success"])
     finally:
         env.close()
 

@@ -29,7 +29,7 @@ import torch
 from ..config.builder import Builder, Factories
 from ..config.train_config import TrainConfig
 from ..envs import ManipulationEnv, resolve_task
-from ..envs.chunking import execute_chunk
+from ..envs.chunking import decisions
 from ..policy.critic import Critic
 from ..policy.policy import Policy, evaluation_latent, expected_chunk_len
 from ..workflows.evaluate import EVAL_SEED
@@ -79,25 +79,25 @@ def rollout_values(policy: Policy, critic: Critic, env: ManipulationEnv, seed: i
                    disturbance: Disturbance | None = None, steps: int | None = None) -> ValueRollout:
     """One episode without exploration noise, V(s_t) before every decision (after a disturbance at it)."""
     rng = np.random.default_rng(seed)  # evaluate.py's latent stream: undisturbed rollouts are its trials
-    obs, info = env.reset(seed=seed)
-    values, stamps, feats, props, events = [], [], [], [], []
-    step = 0
-    while True:
+    obs, _ = env.reset(seed=seed)
+    values, feats, props, events = [], [], [], []
+    stamps = [0]  # the control step each decision starts at: 0, then where the one before it ended
+
+    def decide(obs: dict) -> np.ndarray:
         if disturbance is not None and len(values) == disturbance.at:
             events.append(disturb(env, disturbance, len(values)))
             obs = env.observe()  # V(s_t) and the action see the knocked-away object
         f, p = policy.encode([obs]), obs["proprio"][None]
         with torch.no_grad():
             values.append(float(critic.v(torch.as_tensor(f, dtype=torch.float32), torch.as_tensor(p)).item()))
-        stamps.append(step)
         feats.append(f[0])
         props.append(p[0])
-        z = evaluation_latent(policy, rng)
-        r = execute_chunk(env, np.clip(policy.sample(f, p, z[None], steps)[0], -1, 1))
-        obs, info, step = r.obs, r.info, r.info["step"]
-        if r.terminated or r.truncated:
-            break
-    return ValueRollout(seed, int(info["prompt"]), env.task.instruction, np.array(values), np.array(stamps),
+        return policy.sample(f, p, evaluation_latent(policy, rng)[None], steps)[0]
+
+    for r in decisions(env, obs, decide):
+        stamps.append(r.info["step"])
+    info = r.info
+    return ValueRollout(seed, int(info["prompt"]), env.task.instruction, np.array(values), np.array(stamps[:-1]),
                         np.stack(feats), np.stack(props), bool(info["success"]), info.get("failure_reason", ""),
                         disturbance, events)
 

@@ -303,14 +303,14 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         policy_preset="state",
         budget=Budget(online_minutes=None, robot_minutes=30.0),  # paced (SPEC §8): robot time is the budget
         learner=LearnerConfig(critic=CriticConfig(hidden=64, chunk_hidden=32), batch_size=64, critic_warmup=200,
-                              actor_lr=1e-4),  # 3e-4: same mean, far wider spread between runs (RESULTS.md §4)
+                              actor_lr=1e-4),  # 3e-4: same mean, far wider spread between runs (notebook §4)
         shard_rows=2048, eval_trials=50, sft_demos=10, periodic_eval=PeriodicEval(every_robot_minutes=3.0)),
     "default": TrainConfig(),
 }
-# The state preset's learner on the goal-relative state features (policy preset "state-rel", RESULTS §16).
+# The state preset's learner on the goal-relative state features (policy preset "state-rel", notebook §16).
 TRAIN_PRESETS["state-rel"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="state-rel")
 # The state preset's learner on the cameras (policy preset "default": the shipped frozen encoder): the comparison
-# of vision against privileged state changes the features and nothing else (issue 13, RESULTS §20).
+# of vision against privileged state changes the features and nothing else (issue 13, notebook §20).
 TRAIN_PRESETS["vision"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="default")
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..core.progress import bar as progress_bar
 from ..envs import EnvConfig, make_env
+from ..envs.chunking import closed_loop, play_episode
 from ..experts import make_expert
 from .demos import DemoWriter, EpisodeBuffer
 
@@ -42,6 +43,9 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, clean
     writer = DemoWriter(out, env.task.name, env.task.state_dim, image_size, meta={
         "noise": noise, "clean_labels": clean_labels, "first_seed": seed, "control_hz": config.control_hz,
         "pos_limit": config.pos_limit, "yaw_limit": config.yaw_limit, "chunk_len": env.task.chunk_len, "prompts": list(env.task.prompts)})
+    recorder = EpisodeRecorder(out, env.task.name, env.task.state_dim, writer=writer)
+    # DART: the noisy action is executed, the expert's own recorded in its place.
+    on_step = (lambda _, *rest: recorder.step(expert.last_clean, *rest)) if clean_labels else recorder.step
     attempts = 0
     bar = progress_bar(total=target, desc=f"demos {env.task.name}", unit="ep", enabled=progress)
     try:
@@ -50,21 +54,16 @@ def record_demos(task: str, n: int, seed: int, out, *, noise: float = 0.0, clean
                 raise RuntimeError(f"only {writer.count}/{target} successful episodes in {attempts} attempts; "
                                    f"lower the expert noise (now {noise})")
             ep_seed = seed + attempts
-            prompt = writer.count % prompts
-            obs, info = env.reset(seed=ep_seed, options={"prompt": prompt})
+            obs, info = env.reset(seed=ep_seed, options={"prompt": writer.count % prompts})
             expert.reset(seed=ep_seed)
-            ep = EpisodeBuffer(ep_seed, prompt, env.task.instruction)
-            while True:
-                action = expert.act()
-                nxt, reward, term, trunc, nxt_info = env.step(action)
-                ep.add(obs, info, expert.last_clean if clean_labels else action, reward, term, trunc)
-                obs, info = nxt, nxt_info
-                if term or trunc:
-                    break
+            recorder.begin(ep_seed, obs, info)
+            r = play_episode(env, obs, closed_loop(expert.act), on_step=on_step)
             attempts += 1
-            if info["success"]:
-                writer.write(ep, success=True)
+            if r.info["success"]:
+                recorder.end(True)
                 bar.update(1)
+            else:
+                recorder.drop()  # a failed attempt is counted, not kept
             bar.set_postfix(attempts=attempts)
     finally:
         bar.close()
@@ -78,7 +77,6 @@ def record_policy_episodes(task: str, policy, n: int, seed: int, out, *, operato
     """``n`` episodes per prompt acted by ``policy`` (``act(obs, z)``: a served one, or any VLAPolicy), each kept
     whole whatever its outcome; with ``operator_config`` the simulated operator may take over and its steps
     are marked (DAgger-style recording). Episode k resets with seed ``seed + k``."""
-    from ..envs.chunking import play_episode
     from ..experts.operator import SimulatedOperator
 
     if n <= 0:
@@ -121,9 +119,11 @@ class EpisodeRecorder:
     The rollout calls ``begin`` after a reset, ``step`` after each control step (``execute_chunk``'s
     ``on_step``), then ``end`` or ``drop`` (an episode the budget cut short is not kept, as in replay)."""
 
-    def __init__(self, out, task: str, state_dim: int, meta: dict | None = None):
+    def __init__(self, out, task: str, state_dim: int, meta: dict | None = None, writer: DemoWriter | None = None):
+        """``writer``: one made up front (``record_demos``: a fresh directory, the image size its own); None: one
+        appending to ``out``, made at the first observation."""
         self.out, self.task, self.state_dim, self.meta = out, task, state_dim, dict(meta or {})
-        self.writer: DemoWriter | None = None
+        self.writer = writer
         self.episode: EpisodeBuffer | None = None
 
     def begin(self, seed: int, obs: dict, info: dict) -> None:

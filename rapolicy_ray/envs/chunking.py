@@ -1,7 +1,9 @@
-"""Execute one action chunk: H control steps, the operator free to take over at any step."""
+"""Execute one action chunk (H control steps, the operator free to take over at any step), and whole episodes of
+them."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,11 +89,39 @@ def execute_chunk(env: ManipulationEnv, chunk, operator=None, gamma_step: float 
                        int(valid.sum()), obs, info)
 
 
-def play_episode(env: ManipulationEnv, obs: dict, act, operator=None, on_step=None) -> ChunkResult:
-    """Decisions from ``obs`` until the episode ends, each chunk ``act(obs)`` clipped to the action box; the last
-    decision's result (its info holds the episode's success and length)."""
+def decisions(env: ManipulationEnv, obs: dict, act, operator=None, on_step=None,
+              horizon: int | None = None) -> Iterator[ChunkResult]:
+    """The episode's decisions from ``obs``, each one's result as it ends; the last ended the episode. The one
+    episode loop: evaluation, recording, the value figure and the benchmarks all run theirs through it.
+
+    ``act(obs)`` makes each decision just before it runs, so it may also look at the state or change it (the
+    value figure's critic and disturbance). It returns an (H, A) chunk, clipped to the action box, or a
+    closed-loop callable ``step -> action`` (``closed_loop``), run for ``horizon`` steps (None: the task's H).
+    ``operator`` and ``on_step`` are ``execute_chunk``'s.
+    """
     while True:
-        r = execute_chunk(env, np.clip(act(obs), -1, 1), operator, on_step=on_step)
+        chunk = act(obs)
+        if callable(chunk):
+            r = execute_chunk(env, chunk, operator, horizon=horizon or env.task.chunk_len, on_step=on_step)
+        else:
+            r = execute_chunk(env, np.clip(chunk, -1, 1), operator, on_step=on_step)
+        yield r
         if r.terminated or r.truncated:
-            return r
+            return
         obs = r.obs
+
+
+def play_episode(env: ManipulationEnv, obs: dict, act, operator=None, on_step=None,
+                 horizon: int | None = None) -> ChunkResult:
+    """``decisions`` run to the episode's end: the last decision's result (its info holds the episode's success
+    and length)."""
+    for r in decisions(env, obs, act, operator, on_step, horizon):
+        pass
+    return r
+
+
+def closed_loop(step_action):
+    """``act`` for a controller that decides at every step from the state it sees (the scripted expert:
+    ``closed_loop(expert.act)``). Its decisions still last H steps so that an operator's begin where a policy's
+    would (``Operator.begin_decision``); without an operator the grouping changes nothing."""
+    return lambda obs: lambda k: step_action()

@@ -74,7 +74,7 @@ class OperatorConfig:
     #: Control steps after a hand-back during which the operator does not take over again (lets the robot try).
     cooldown_steps: int = 0
     #: Take over when the policy commands a held object open away from its placement (a person keeping the
-    #: teleop's grasp button down), so the correction lands on the decision that drops it (RESULTS §9.2).
+    #: teleop's grasp button down), so the correction lands on the decision that drops it (notebook §9.2).
     catch_release: bool = False
 
     #: HOST:PORT of an openpi-served policy whose actions the operator's take-overs execute, the scripted rule

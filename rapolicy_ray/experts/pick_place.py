@@ -76,7 +76,7 @@ class PickPlaceExpert(Expert):
             target = self.place(self.sim).pos
             if float(np.linalg.norm(self.sim.pos(self.obj)[:2] - target[:2])) < NEAR_PLACEMENT:
                 # A person taking over just above the goal re-aligns there: lifting back to the
-                # carry height would teach the policy to pull away from the goal (RESULTS.md §4).
+                # carry height would teach the policy to pull away from the goal (notebook §4).
                 self.correcting = True
                 return 4
             return 3

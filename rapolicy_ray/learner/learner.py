@@ -195,7 +195,7 @@ class Learner:
     def restandardise(self, batches: dict[str, np.ndarray]) -> dict[str, float]:
         """Input statistics of every row of these batches (pooled over the learner workers), into the actor,
         the critic and its target, each function unchanged inside the clip. Why: statistics of 10 clean demos
-        made a fresh actor learn 11-20 of 50 from a replay where the replay's own gave 40 (RESULTS §8)."""
+        made a fresh actor learn 11-20 of 50 from a replay where the replay's own gave 40 (notebook §8)."""
         obs = torch.from_numpy(np.concatenate([batches["features"].reshape(-1, batches["features"].shape[-1]),
                                                batches["proprio"].reshape(-1, batches["proprio"].shape[-1])],
                                               axis=1).astype(np.float64))

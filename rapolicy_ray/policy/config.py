@@ -20,16 +20,16 @@ class EncoderConfig:
     channels: tuple[int, ...] = (32, 32, 32, 32)
     #: Stride of each conv (one per channel entry): the last map's side is image_size / prod(strides), and the
     #: spatial soft-argmax reads positions off it (24 x 24 at 96 px: sub-millimetre keypoints near the socket,
-    #: where a 6 x 6 map gave centimetres; RESULTS.md section 1). None: all 2 (encoders saved before strides).
+    #: where a 6 x 6 map gave centimetres; notebook §1). None: all 2 (encoders saved before strides).
     strides: tuple[int, ...] | None = (2, 2, 1, 1)
     #: Learn each keypoint channel's soft-argmax temperature (False: 1, the encoders of sessions 1-17, whose
-    #: softmaxes spread over most of the map; RESULTS.md section 1.2 (g)).
+    #: softmaxes spread over most of the map; notebook §1.2 (g)).
     learn_temperature: bool = False
     #: Output features per camera.
     camera_dim: int = 128
     #: Append the soft-argmax (x, y; -1..1) of each camera's first this-many channels to the features: the
     #: keypoint head's channels (one per keypoint body of the tasks, PretrainConfig.keypoint_weight) read directly
-    #: (RESULTS.md section 1.2 (k)). 0: none (the encoders saved before the field).
+    #: (notebook §1.2 (k)). 0: none (the encoders saved before the field).
     keypoint_features: int = 9
     #: Output features of the attention-pooled instruction.
     language_dim: int = 64
@@ -162,7 +162,7 @@ class PretrainConfig:
     """Pretraining of the vision encoder on a broad corpus of frames from all five scenes."""
 
     #: Episodes per task (prompt cycled for five-task) in the corpus: many object layouts, sparsely sampled
-    #: (RESULTS.md section 1.2: 540 episodes at every sixth frame against 180 at every second, 4.9 against 7.7 mm).
+    #: (notebook §1.2: 540 episodes at every sixth frame against 180 at every second, 4.9 against 7.7 mm).
     episodes_per_task: int = 540
     #: Expert noise values the corpus is gathered with (each episode picks one).
     noises: tuple[float, ...] = (0.0, 0.3, 0.6)
@@ -175,7 +175,7 @@ class PretrainConfig:
     #: The stride of the frames within ``near_goal_m`` of the goal.
     near_goal_stride: int = 1
     #: Gradient steps (at most: the held-out stopping rule keeps the best checkpoint seen; 4,000 under-fit their
-    #: own frames, RESULTS.md section 1.2 (i)).
+    #: own frames, notebook §1.2 (i)).
     steps: int = 12000
     #: Frames per batch.
     batch_size: int = 64
@@ -190,11 +190,11 @@ class PretrainConfig:
     #: Colour jitter: each training image's brightness and contrast scaled by 1 +- this (uniform).
     jitter: float = 0.1
     #: Also regress each task's goal-relative positions in the hand's frame (what the wrist camera sees linearly;
-    #: RESULTS.md section 1.2 (h)); False: the world-frame state alone (the encoders of sessions 1-17).
+    #: notebook §1.2 (h)); False: the world-frame state alone (the encoders of sessions 1-17).
     hand_frame: bool = False
     #: Share of episodes whose expert aims its placement off (``PickPlaceExpert.misaim``) through its first
     #: ``misaim_steps`` steps of lowering: the jams at the goal a learning policy makes (a prong pressed on the rim,
-    #: the charger tilted in the grip), which a clean expert never shows (RESULTS.md section 23). 0: none.
+    #: the charger tilted in the grip), which a clean expert never shows (notebook §23). 0: none.
     misaim_share: float = 0.0
     #: The aim's xy error (m): uniform in this range, in a uniform direction.
     misaim_xy: tuple[float, float] = (0.003, 0.010)
@@ -203,7 +203,7 @@ class PretrainConfig:
     #: Steps of lowering the aim stays off before the expert aims at the placement again.
     misaim_steps: int = 15
     #: Weight (per squared pixel) of a keypoint head: one soft-argmax channel per body of each task's
-    #: ``keypoint_bodies`` placed where the cameras see it (RESULTS.md section 1.2 (k)); 0: none.
+    #: ``keypoint_bodies`` placed where the cameras see it (notebook §1.2 (k)); 0: none.
     keypoint_weight: float = 0.01
 
     def __post_init__(self) -> None:
@@ -227,10 +227,10 @@ class PolicyConfig:
     readout_episodes: int = 30
     #: The read-out also reads the squares and products of the task's keypoint channels and the proprio.
     readout_keypoint_terms: bool = False
-    #: The read-out's ridge, per frame on standardised inputs (``readout.ridge_fit``; RESULTS section 22.1).
+    #: The read-out's ridge, per frame on standardised inputs (``readout.ridge_fit``; notebook §22.1).
     readout_ridge: float = 1e-2
     #: Further expert episodes the read-out is fitted on, whose expert misaims its placement
-    #: (``PretrainConfig.misaim_share``): the jams a learning policy makes at the goal (RESULTS section 23). 0: none.
+    #: (``PretrainConfig.misaim_share``): the jams a learning policy makes at the goal (notebook §23). 0: none.
     readout_misaim_episodes: int = 0
     #: The actor and critic read the read-out's state features alone, not the encoder's beside them (as a
     #: spatial-autoencoder policy reads its feature points; the notebook section 22).
@@ -320,8 +320,8 @@ PRESETS: dict[str, Preset] = {
     "state-rel": dataclasses.replace(_STATE, policy=dataclasses.replace(
         _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005))),
     # The shipped encoder, its features ending with the frozen state read-out (keypoint terms): the 10-demo
-    # plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (RESULTS §21); fitted on 600 expert
-    # episodes at ridge 1e-4 it reads charger to socket to 1.8 mm held out (2.9 at 150 and 1e-2; RESULTS §22.1).
+    # plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (notebook §21); fitted on 600 expert
+    # episodes at ridge 1e-4 it reads charger to socket to 1.8 mm held out (2.9 at 150 and 1e-2; notebook §22.1).
     # The fitted read-outs ship beside the encoder (rapolicy pretrain-encoder --readouts-only).
     "default": Preset(PolicyConfig(state_readout=0.005, readout_episodes=600, readout_keypoint_terms=True,
                                    readout_ridge=1e-4),

@@ -46,7 +46,7 @@ class CameraCNN(nn.Module):
         # Keypoints (x, y per channel) + pooled appearance per channel.
         self.head = nn.Sequential(nn.Linear(3 * c_in, out_dim), nn.LayerNorm(out_dim))
         # Per channel, log of the soft-argmax's inverse temperature: at 1 most channels' softmax spreads over most
-        # of the map (a keypoint then is an image-wide average, RESULTS.md section 1.2); learnt, it can sharpen.
+        # of the map (a keypoint then is an image-wide average, notebook §1.2); learnt, it can sharpen.
         self.log_temperature = nn.Parameter(torch.zeros(c_in)) if learn_temperature else None
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
@@ -95,7 +95,7 @@ class VisionLanguageEncoder(nn.Module):
         fs, ks = self.scene.forward_with_keypoints(scene)
         fl = self.language(self.prompts.tokens[prompt_idx], self.prompts.mask[prompt_idx])
         # The keypoint head's channels as they are: read through the linear head and its LayerNorm, the charger
-        # is 3.8 mm from where it is against the socket; read off them, 1.8 mm (RESULTS.md section 1.2 (k)).
+        # is 3.8 mm from where it is against the socket; read off them, 1.8 mm (notebook §1.2 (k)).
         k = self.config.keypoint_features
         points = [kw[:, :k].flatten(1), ks[:, :k].flatten(1)]
         feats = torch.cat([fw + self.camera_embed[0], fs + self.camera_embed[1], *points, fl], dim=1)

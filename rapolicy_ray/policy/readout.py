@@ -37,7 +37,7 @@ class StateReadout(nn.Module):
 
     x is [features, proprio] and the squares and products of [features[:, columns], proprio]: with ``columns`` the
     task's keypoint channels, what benchmarks/encoder_error.py's keypoint probe reads (the scene camera's perspective
-    is not linear in the pixels: charger to socket 2.7 mm through it, 6.4 mm linearly; RESULTS section 1.1).
+    is not linear in the pixels: charger to socket 2.7 mm through it, 6.4 mm linearly; notebook §1.1).
     """
 
     def __init__(self, in_dim: int, state_dim: int, task: str, scale: float, columns: tuple[int, ...] = ()):

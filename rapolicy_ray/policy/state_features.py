@@ -4,7 +4,7 @@ A camera on the wrist shows a VLM where the charger is against the socket direct
 is many pixels; absolute poses leave the subtraction to the actor, at a scale set by where the objects start
 (a 1 mm offset is 0.01 of the demos' spread). With ``EncoderConfig.relative_scale`` set, the features append each
 task's relative positions (m), its relative headings (sin, cos of the difference), and tanh(position / scale),
-which resolves millimetres near contact and saturates far away (RESULTS §16: the 10-demo plug-charger SFT start
+which resolves millimetres near contact and saturates far away (notebook §16: the 10-demo plug-charger SFT start
 from 11/50 to 39/50 at 5 mm). The map is fixed, like the vision encoder once pretrained: no parameters.
 
 Indices are into the task's privileged state (``Task.privileged_state``, laid out by ``Task.pose_features``:
@@ -60,7 +60,7 @@ GEOMETRY: dict[str, Geometry] = {
     "wipe-whiteboard": Geometry(((HAND, 0, 3), (0, 6, 3))),
     # lemon, yellow, green at 0, 6, 12, basket (x, y, z) at 18, the prompt's one-hot at 21: the named object's
     # relations (lemon, yellow, green -> basket; yellow -> green; green -> yellow). Every object's relations at
-    # once made the start worse (RESULTS §13: 2/50 against 8/50): most of them are about objects the prompt does
+    # once made the start worse (notebook §13: 2/50 against 8/50): most of them are about objects the prompt does
     # not name.
     "five-task": _prompt_geometry(((0, 18), (6, 18), (12, 18), (6, 12), (12, 6)), onehot=21, unheaded=18),
 }
@@ -102,7 +102,7 @@ def hand_frame_positions(task: str, state: np.ndarray, proprio: np.ndarray) -> n
     """The task's goal-relative positions (``GEOMETRY``: hand -> object, object -> goal), each one's xy turned into
     the hand's heading: what a wrist camera sees, in its own frame. A world-frame offset is that turned by the
     hand's yaw (over -52..49 deg in the plug-charger corpus): not linear in the wrist view and the proprio, so a
-    linear readout of a wrist camera cannot give it (RESULTS.md section 1.2 (h)). (..., P), metres."""
+    linear readout of a wrist camera cannot give it (notebook §1.2 (h)). (..., P), metres."""
     geometry = geometry_of(task)
     state, proprio = np.asarray(state, np.float32), np.asarray(proprio, np.float32)
     pos, _ = relative_geometry(geometry, state, proprio)
