@@ -135,11 +135,11 @@ def main() -> None:
     ap.add_argument("policies", nargs="+", help="policy directories whose encoder carries a state read-out")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seed", type=int, default=EVAL_SEED, help="first reset seed (default: the evaluation seeds; "
-                    "others for frames to fit a read-out on, benchmarks/readout_sweep.py --policy-frames)")
+                    "others for frames to fit a read-out on, benchmarks/archive/readout_sweep.py --policy-frames)")
     ap.add_argument("--oracle", action="store_true", help="the policy acts on the sim's true state in place of its "
                     "read-out's (an upper bound on what a better read-out gives the same actor)")
     ap.add_argument("--save-frames", metavar="NPZ", help="keep the first policy's decisions ([features, proprio], "
-                    "state, tilt, success, episode) for benchmarks/readout_sweep.py --policy-frames")
+                    "state, tilt, success, episode) for benchmarks/archive/readout_sweep.py --policy-frames")
     args = ap.parse_args()
     for k, d in enumerate(args.policies):
         policy = Policy.load(d)

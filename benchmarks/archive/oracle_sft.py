@@ -1,4 +1,4 @@
-"""Where the vision SFT loses plug-charger: the read-out's error, or the encoder's own features (RESULTS §24).
+"""Where the vision SFT loses plug-charger: the read-out's error, or the encoder's own features (notebook §24).
 
     python benchmarks/learning/oracle_sft.py --features readout oracle oracle-only --seeds 0 1 2 [--trials 50]
 
@@ -14,7 +14,7 @@ seeds) with the actor's state features from
   the vision preset's actor and SFT recipe; ``--state-recipe`` gives it the state preset's instead);
 - ``readout-hold``: the shipped read-out with the static objects' entries (the socket) averaged over the episode's
   decisions so far: near the socket the read-out's error is mostly the socket's position, which the hand hides from
-  the scene camera there (RESULTS §23.4); on the demos' frames the mean reads the socket to 0.8 mm near it (one
+  the scene camera there (notebook §23.4); on the demos' frames the mean reads the socket to 0.8 mm near it (one
   frame: 2.1) and the charger against it to 1.2 mm (2.2);
 - ``readout-only``: the read-out's state features alone (PolicyConfig.readout_only);
 - ``oracle-train``, ``oracle-only-train``: ``oracle``'s and ``oracle-only``'s SFT on the true state, evaluated on
@@ -23,7 +23,7 @@ seeds) with the actor's state features from
 The demos are recorded once (seed 0, 96 px frames, as `rapolicy sft` records them) into ``--demo-dir``.
 
 Session 24, 07:55, registered before any cell ran (the oracle at evaluation alone moved the trained vision actors
-by 1.2 of 50, RESULTS §23.4; the shipped vision SFT scores about 7 of 50 at seed 0, the state-rel SFT 39):
+by 1.2 of 50, notebook §23.4; the shipped vision SFT scores about 7 of 50 at seed 0, the state-rel SFT 39):
 (1) the read-out's error in the demos is what the vision SFT loses: ``oracle``'s mean over seeds 0-2 at least 20 of
 50; wrong if at or below 12. (2) The 356 encoder features cost little once the state is exact: ``oracle-only``
 within 8 of ``oracle``'s mean.   [(1) holds: 19, 22, 19 (20.0); (2) wrong: 36, 35, 36 (35.7), 15.7 above]
@@ -31,7 +31,7 @@ within 8 of ``oracle``'s mean.   [(1) holds: 19, 22, 19 (20.0); (2) wrong: 36, 3
 or below ``readout``'s mean + 1.
 07:47, before their cells ran: the read-out's error costs the fit more than the decisions: ``oracle-only-train``
 (the actor trained on the true state alone, then acting on the read-out alone) at least 20 of 50 over seeds 0-2
-(trained and acting on the read-out alone: 6 at seed 0, RESULTS §22.3); wrong if at or below 10.   [neither: 15,
+(trained and acting on the read-out alone: 6 at seed 0, notebook §22.3); wrong if at or below 10.   [neither: 15,
 13, 18 (15.3)]
 08:29, before its cells ran, after benchmarks/finetune_encoder.py read charger to socket to 1.4 mm (shipped: 1.8):
 ``readout`` with ``--encoder runs/ft-encoder/plug-charger`` at least 13 of 50 over seeds 0-2; wrong if at or below
@@ -165,7 +165,7 @@ def main() -> None:
     ap.add_argument("--state-recipe", action="store_true", help="the state preset's actor (256 x 2) and SFT "
                     "(1,500 steps at lr 1e-3) in place of the vision preset's (512 x 3, 2,000 at 3e-4)")
     ap.add_argument("--demo-dir", default="runs/oracle-sft/demos")
-    ap.add_argument("--encoder", help="an encoder directory with its read-out (benchmarks/finetune_encoder.py's "
+    ap.add_argument("--encoder", help="an encoder directory with its read-out (`rapolicy finetune-encoder`'s "
                     "--out) in place of the shipped one")
     ap.add_argument("--readout", help="a read-out file (benchmarks/readout_sweep.py --save-readout) in place of "
                     "the encoder's own")
