@@ -11,7 +11,7 @@ For each run directory (offline_demos runs: the SFT start's demonstrations in th
 - with --heldout DIR (`rapolicy demos` of other seeds): the same error on those demonstrations, every chunk start
   (as SFT cuts them), SFT -> final: whether the run fits the demonstrations it trains on at the cost of others.
 
-    python benchmarks/learning/demo_drift.py runs/i16/five-rapolicy-person-s0/run [RUN ...] [--heldout DIR]
+    python benchmarks/learning/demo_drift.py runs/results/table2/five-rapolicy-person-s0/run [RUN ...] [--heldout DIR]
 """
 from __future__ import annotations
 
