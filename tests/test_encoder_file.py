@@ -96,3 +96,8 @@ def test_an_encoder_saved_before_strides_existed_reads_as_the_all_stride_2_cnn()
     assert old.keypoint_features == 0 and encoder_config({**saved, "keypoint_features": 9}).keypoint_features == 9
     with pytest.raises(ValueError, match="keypoint_features 17 must be between 0 and the last conv's channels"):
         EncoderConfig(channels=(8, 16), strides=(2, 1), keypoint_features=17)
+    # Saved with the removed learnt-temperature switch: off (every encoder saved, the shipped one too) loads as it
+    # was; on is refused by name, not silently read with the temperature dropped.
+    assert encoder_config({**saved, "learn_temperature": False}) == old
+    with pytest.raises(ValueError, match="learnt its soft-argmax temperatures.*rapolicy pretrain-encoder"):
+        encoder_config({**saved, "learn_temperature": True})

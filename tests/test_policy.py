@@ -186,32 +186,6 @@ def test_evaluation_acts_on_one_torch_thread_and_restores_the_count():
         torch.set_num_threads(before)
 
 
-def test_sft_feature_noise_blurs_the_features_and_leaves_the_proprio():
-    """SFTConfig.feature_noise (notebook §21): a chunk that is a function of a feature is fitted worse under
-    noise of one std, one that is a function of the proprio as well as without it."""
-    import dataclasses
-    from rapolicy_ray.workflows.sft import ChunkDataset
-
-    p = preset("debug-state")
-    g = np.random.default_rng(0)
-
-    def fit(source: str, noise: float) -> float:
-        policy = Policy.build("plug-charger", 5, p.policy, state_dim=TASKS["plug-charger"].state_dim)
-        n, f_dim = 64, policy.feature_dim
-        feats = g.standard_normal((n, f_dim)).astype(np.float32)
-        prop = g.standard_normal((n, 11)).astype(np.float32)
-        target = (feats if source == "features" else prop)[:, :1]
-        acts = np.repeat(np.tanh(target)[:, None, :], 5, axis=1).repeat(5, axis=2).astype(np.float32)
-        data = ChunkDataset(feats, prop, acts)
-        train_sft(policy, data, dataclasses.replace(p.sft, steps=300, feature_noise=noise), progress=False)
-        return one_step_error(policy, data)
-
-    # Measured: features 0.007 -> 0.12 at one std of noise, proprio 0.007 -> 0.009.
-    assert fit("features", 1.0) > 5 * fit("features", 0.0)
-    assert fit("proprio", 1.0) < 2 * fit("proprio", 0.0)
-    with pytest.raises(ValueError, match="feature_noise"):
-        dataclasses.replace(p.sft, feature_noise=-1.0)
-
 
 def test_input_standardisation_has_a_floor_and_a_clip_shared_with_the_critic():
     """A feature nearly constant in the demos (the charger's tilt) must not reach actor or critic as a

@@ -22,9 +22,6 @@ class EncoderConfig:
     #: spatial soft-argmax reads positions off it (24 x 24 at 96 px: sub-millimetre keypoints near the socket,
     #: where a 6 x 6 map gave centimetres; notebook §1). None: all 2 (encoders saved before strides).
     strides: tuple[int, ...] | None = (2, 2, 1, 1)
-    #: Learn each keypoint channel's soft-argmax temperature (False: 1, the encoders of sessions 1-17, whose
-    #: softmaxes spread over most of the map; notebook §1.2 (g)).
-    learn_temperature: bool = False
     #: Output features per camera.
     camera_dim: int = 128
     #: Append the soft-argmax (x, y; -1..1) of each camera's first this-many channels to the features: the
@@ -148,13 +145,6 @@ class SFTConfig:
     weight_decay: float = 1e-4
     #: Seed of batch sampling, the flow noise and the initialisation.
     seed: int = 0
-    #: Gaussian noise added to each sampled demo's features (not its proprio), in units of each feature's std over
-    #: the demos: a ridge on what the actor may read from few demos (the notebook section 21). 0: off.
-    feature_noise: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.feature_noise < 0:
-            raise ValueError(f"SFTConfig.feature_noise must be >= 0 (0: off), got {self.feature_noise}")
 
 
 @dataclass(frozen=True)
@@ -265,6 +255,10 @@ def encoder_config(values: dict) -> EncoderConfig:
     """An EncoderConfig from its saved dict; one saved before ``strides`` existed is the all-stride-2 CNN it was,
     one saved before ``keypoint_features`` existed has none."""
     enc = dict(values)
+    # A learnt soft-argmax temperature (notebook §1.2 (g)) is gone: every encoder saved with it off loads.
+    if enc.pop("learn_temperature", False):
+        raise ValueError("this encoder learnt its soft-argmax temperatures, an experiment removed in session 27 "
+                         "(notebook §1.2 (g)); use the shipped encoder or pretrain one anew (rapolicy pretrain-encoder)")
     if enc and "keypoint_features" not in enc:
         enc["keypoint_features"] = 0
     for key in ("channels", "strides"):

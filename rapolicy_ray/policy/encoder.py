@@ -35,8 +35,7 @@ class Encoder(Protocol):
 class CameraCNN(nn.Module):
     """3x3 convolutions, then a spatial soft-argmax (where things are) and a linear head."""
 
-    def __init__(self, channels: tuple[int, ...], out_dim: int, strides: tuple[int, ...] | None = None,
-                 learn_temperature: bool = False):
+    def __init__(self, channels: tuple[int, ...], out_dim: int, strides: tuple[int, ...] | None = None):
         super().__init__()
         layers, c_in = [], 3
         for c, stride in zip(channels, strides or (2,) * len(channels)):
@@ -45,9 +44,6 @@ class CameraCNN(nn.Module):
         self.convs = nn.Sequential(*layers)
         # Keypoints (x, y per channel) + pooled appearance per channel.
         self.head = nn.Sequential(nn.Linear(3 * c_in, out_dim), nn.LayerNorm(out_dim))
-        # Per channel, log of the soft-argmax's inverse temperature: at 1 most channels' softmax spreads over most
-        # of the map (a keypoint then is an image-wide average, notebook §1.2); learnt, it can sharpen.
-        self.log_temperature = nn.Parameter(torch.zeros(c_in)) if learn_temperature else None
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
         """img (B, S, S, 3) uint8 -> (B, out_dim)."""
@@ -64,8 +60,7 @@ class CameraCNN(nn.Module):
         x = img.permute(0, 3, 1, 2).float() / 127.5 - 1.0
         f = self.convs(x)
         b, c, h, w = f.shape
-        logits = f.flatten(2) if self.log_temperature is None else f.flatten(2) * self.log_temperature.exp()[:, None]
-        attn = logits.softmax(-1).view(b, c, h, w)
+        attn = f.flatten(2).softmax(-1).view(b, c, h, w)
         ys = torch.linspace(-1, 1, h, device=f.device)
         xs = torch.linspace(-1, 1, w, device=f.device)
         return (attn.sum(2) * xs).sum(-1), (attn.sum(3) * ys).sum(-1), f.mean((2, 3))
@@ -76,7 +71,7 @@ class VisionLanguageEncoder(nn.Module):
         super().__init__()
         self.config = config
         self.prompts = prompts or PromptBank()
-        cnn = (config.channels, config.camera_dim, config.conv_strides, config.learn_temperature)
+        cnn = (config.channels, config.camera_dim, config.conv_strides)
         self.wrist = CameraCNN(*cnn)
         self.scene = CameraCNN(*cnn) if config.separate_cameras else self.wrist
         self.camera_embed = nn.Parameter(torch.zeros(2, config.camera_dim), requires_grad=not config.separate_cameras)

@@ -82,14 +82,10 @@ def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     policy.actor.train()
     losses = []
-    noise_scale = cfg.feature_noise * feats.std(0) if len(data) > 1 else torch.zeros(feats.shape[1])
     bar = progress_bar(range(cfg.steps), desc="sft", unit="step", enabled=progress)
     for step in bar:
         idx = torch.randint(0, len(data), (min(cfg.batch_size, len(data)),), generator=gen)
-        f = feats[idx]
-        if cfg.feature_noise > 0:
-            f = f + noise_scale * torch.randn(f.shape, generator=gen)
-        loss = flow_matching_loss(policy.actor, f, prop[idx], acts[idx], generator=gen)
+        loss = flow_matching_loss(policy.actor, feats[idx], prop[idx], acts[idx], generator=gen)
         opt.zero_grad()
         loss.backward()
         opt.step()
