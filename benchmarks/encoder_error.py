@@ -31,16 +31,12 @@ import numpy as np
 import torch
 
 from rapolicy_ray.envs import PROPRIO_DIM
-from rapolicy_ray.policy.config import PretrainConfig
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.policy.readout import ReadoutEncoder, quadratic_terms, ridge_fit
 from rapolicy_ray.workflows.pretrain import gather_corpus, load_pretrained_encoder
-from rapolicy_ray.workflows.readout import read_readout, readout_path, task_keypoint_columns
+from rapolicy_ray.workflows.readout import PROBE_FRAMES, read_readout, readout_path, task_keypoint_columns
 
 TRAIN_SEED, TEST_SEED = 200_000, 300_000  # the corpus uses 100,000+, demos 0+, evaluation its own range
-#: The probes' frames: expert episodes at noise 0 / 0.3 / 0.6, every second frame, fixed here (not the encoder
-#: corpus' defaults) so that every encoder is scored on the same frames.
-PROBE_FRAMES = replace(PretrainConfig(), noises=(0.0, 0.3, 0.6), frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
 
 
 def probe_corpus(task: str, episodes: int, seed: int, image_size: int, task_index: int = 0, misaim: float = 0.0):

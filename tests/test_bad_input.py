@@ -25,6 +25,7 @@ from rapolicy_ray.workflows.pretrain import SHIPPED_ENCODER
 
 TRAIN = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "{tmp}/run"]
 TRAIN_S3 = ["train", "--task", "plug-charger", "--preset", "debug", "--run-dir", "s3://rapolicy-runs/run"]
+FINETUNE = ["finetune-encoder", "--task", "plug-charger", "--out", "{tmp}/ft"]
 
 #: (what was tried, argv with {tmp} and {plug} placeholders, fragments the message must hold)
 CASES = [
@@ -165,6 +166,17 @@ CASES = [
     ("an integer flag given a float", TRAIN + ["--groups", "1e12"], ["--groups: expected an integer, got '1e12'"]),
     ("an image side past any camera", ["demos", "--task", "plug-charger", "--image-size", "100000", "--out",
                                        "{tmp}/big"], ["--image-size: must be an image side of 16 to 2048 px"]),
+    # finetune-encoder: refused before minutes of frames are gathered.
+    ("an encoder fine-tune of 0 steps", FINETUNE + ["--steps", "0"], ["--steps: must be an integer >= 1, got 0"]),
+    ("a fine-tuned encoder into a file", ["finetune-encoder", "--task", "plug-charger", "--out", "{tmp}/a-file"],
+     ["--out", "a-file is a file, not a directory"]),
+    ("a fine-tune on a policy that does not exist", FINETUNE + ["--policy-dir", "{tmp}/nowhere"],
+     ["--policy-dir", "nowhere is not a policy checkpoint", "rapolicy sft --preset default"]),
+    ("a fine-tune on a policy of another task",
+     ["finetune-encoder", "--task", "pick-banana", "--out", "{tmp}/ft", "--policy-dir", "{plug}"],
+     ["is for task 'plug-charger', not 'pick-banana'"]),
+    ("a fine-tune on a state policy's decisions", FINETUNE + ["--policy-dir", "{plug}"],
+     ["is a state policy", "pass a vision policy checkpoint"]),
 ]
 
 #: Cases the local Ray of the tests (4 CPUs) must refuse: (what, argv, fragments).
@@ -352,9 +364,9 @@ unreadable (...); its episodes are skipped and the file is kept as
 replay/damaged/..."), counted in `summary.json` (`replay_damaged_files`,
 `replay_episodes_skipped`) and MLflow (`replay/episodes_skipped`), every other
 episode loaded (`tests/test_faults.py`); every numeric flag of `train`, `sft`,
-`eval` and `demos` given 0, -1, nan, inf or a huge value either runs or is
-refused in one line (`tests/test_cli_numbers.py`); a truncated or foreign
-Arrow shard in a replay directory is named and skipped with a warning, set
+`eval`, `demos` and `finetune-encoder` given 0, -1, nan, inf or a huge value
+either runs or is refused in one line (`tests/test_cli_numbers.py`); a
+truncated or foreign Arrow shard in a replay directory is named and skipped with a warning, set
 aside in `replay/damaged`, the rest loaded (`tests/test_replay.py`); a truncated demo episode file is named
 (`tests/test_demos_cli.py`); a non-finite loss stops the learner with the last
 good checkpoint kept and the reason logged, and rollout keeps its last good

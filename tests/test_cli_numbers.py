@@ -1,9 +1,9 @@
-"""Every numeric flag of ``train``, ``sft``, ``eval`` and ``demos`` given 0, -1, nan, inf and a huge value: the
-command either is refused with exit status 2 and one line (no traceback), or gets to its work with values that
-work can use (finite, in range; a train config that is JSON). The work itself (the SFT start, the SFT, the
-evaluation, the recording) is replaced by a check of what reached it: a huge number of trials is valid, it would
-only take for ever. The train cases run on the suite's real local Ray (a train command checks that the cluster can
-place it); the others are in the fast tier (make test-fast).
+"""Every numeric flag of ``train``, ``sft``, ``eval``, ``demos`` and ``finetune-encoder`` given 0, -1, nan, inf and a
+huge value: the command either is refused with exit status 2 and one line (no traceback), or gets to its work with
+values that work can use (finite, in range; a train config that is JSON). The work itself (the SFT start, the SFT,
+the evaluation, the recording, the fine-tune) is replaced by a check of what reached it: a huge number of trials
+is valid, it would only take for ever. The train cases run on the suite's real local Ray (a train command checks
+that the cluster can place it); the others are in the fast tier (make test-fast).
 """
 
 from __future__ import annotations
@@ -33,6 +33,9 @@ COMMANDS = {
              ["--trials", "--seed", "--flow-steps"]),
     "demos": (["demos", "--task", "plug-charger", "--no-images", "--quiet", "--out", "{tmp}/demos"],
               ["--n", "--seed", "--noise", "--image-size"]),
+    "finetune-encoder": (["finetune-encoder", "--task", "plug-charger", "--out", "{tmp}/ft", "--quiet"],
+                         ["--episodes", "--steps", "--lr", "--batch", "--seed", "--policy-trials", "--policy-seed",
+                          "--policy-weight"]),
 }
 CASES = [(cmd, flag, v) for cmd, (_, flags) in COMMANDS.items() for flag in flags for v in VALUES]
 #: train checks that the cluster can place it: its cases run on the suite's local Ray; the others need none.
@@ -78,6 +81,12 @@ def accept_demos(task, n, seed, out, *, noise=0.0, image_size=96, **kwargs):
     raise Accepted
 
 
+def accept_finetune(task, out, cfg, **kwargs):
+    assert all(_count(v) for v in (cfg.episodes, cfg.steps, cfg.batch, cfg.policy_trials, cfg.policy_weight)), cfg
+    assert _seed(cfg.seed) and _seed(cfg.policy_seed) and _scale(cfg.lr) and cfg.lr > 0, cfg
+    raise Accepted
+
+
 @pytest.fixture(scope="module")
 def where(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli_numbers")
@@ -90,12 +99,14 @@ def accepting(monkeypatch):
     import rapolicy_ray.data.record
     import rapolicy_ray.experiment.job
     import rapolicy_ray.workflows.evaluate
+    import rapolicy_ray.workflows.finetune_encoder
     import rapolicy_ray.workflows.workflow
 
     monkeypatch.setattr(rapolicy_ray.experiment.job, "sft_start", accept_train)
     monkeypatch.setattr(rapolicy_ray.workflows.workflow, "run_sft", accept_sft)
     monkeypatch.setattr(rapolicy_ray.workflows.evaluate, "evaluate", accept_eval)
     monkeypatch.setattr(rapolicy_ray.data.record, "record_demos", accept_demos)
+    monkeypatch.setattr(rapolicy_ray.workflows.finetune_encoder, "finetune_encoder", accept_finetune)
 
 
 @pytest.mark.parametrize("command,flag,value", TRAIN_CASES, ids=[f"{c}{f}={v}" for c, f, v in TRAIN_CASES])

@@ -1,11 +1,12 @@
-"""``demos``, ``render``, ``pretrain-encoder``, ``sft``, ``eval``: everything before the online phase."""
+"""``demos``, ``render``, ``pretrain-encoder``, ``finetune-encoder``, ``sft``, ``eval``: everything before the online
+phase."""
 
 from __future__ import annotations
 
 import dataclasses
 
 from ..policy.config import PRESETS
-from ..core.numbers import count, image_size, non_negative, seed
+from ..core.numbers import count, image_size, non_negative, positive, seed
 from ..core.paths import check_directory
 
 
@@ -74,6 +75,15 @@ def _pretrain(args) -> None:
         fit_readouts(args.out, p.policy, READOUT_TASKS)
 
 
+def _finetune_encoder(args) -> None:
+    from ..workflows.finetune_encoder import FinetuneConfig, finetune_encoder
+
+    # The flags given; the rest are FinetuneConfig's defaults (the parser holds none: it imports no torch).
+    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(FinetuneConfig)
+             if getattr(args, f.name, None) is not None}
+    finetune_encoder(args.task, args.out, FinetuneConfig(**given), progress=not args.quiet)
+
+
 def _sft(args) -> None:
     from ..config.overrides import apply_overrides
     from ..policy.config import preset
@@ -119,7 +129,7 @@ def _eval(args) -> None:
 
 
 def add_policy_commands(sub) -> None:
-    """demos, render, pretrain-encoder, sft, eval: everything before the online phase."""
+    """demos, render, pretrain-encoder, finetune-encoder, sft, eval: everything before the online phase."""
     d = sub.add_parser("demos", help="record scripted-expert demonstrations as Arrow files; export or import "
                                      "them as a LeRobotDataset (demos export|import)")
     d.add_argument("--task", help="plug-charger, pick-banana, stack-blocks, wipe-whiteboard, five-task")
@@ -166,6 +176,7 @@ def add_policy_commands(sub) -> None:
                    help="keep the encoder in --out; fit only the preset's state read-outs beside it")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_pretrain)
+    _add_finetune_encoder(sub)
 
     s = sub.add_parser("sft", help="fine-tune the actor on demonstrations, save, evaluate")
     s.add_argument("--task", required=True, help="the task to fine-tune on")
@@ -203,3 +214,27 @@ def add_policy_commands(sub) -> None:
                    help="MODULE:CLASS whose load(directory, task) reads the checkpoint (docs/POLICY.md)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_eval)
+
+
+def _add_finetune_encoder(sub) -> None:
+    """finetune-encoder: the shipped encoder's CNNs trained further on one task's frames (docs/ENCODER.md). The
+    defaults are FinetuneConfig's, named in the help: the parser does not import the workflow (torch)."""
+    f = sub.add_parser("finetune-encoder", help="fine-tune the shipped encoder's CNNs on one task's expert frames "
+                                                "(and a vision policy's own); saved with its read-out for --encoder")
+    f.add_argument("--task", required=True, help="the task whose frames it is trained on and whose read-out it keeps")
+    f.add_argument("--out", required=True, help="directory for the encoder and its readouts/TASK.safetensors")
+    f.add_argument("--episodes", type=count, default=None,
+                   help="expert episodes from seed 400000: the training frames and the read-out's (default 600)")
+    f.add_argument("--steps", type=count, default=None,
+                   help="gradient steps, the best held-out check's kept (default 3000)")
+    f.add_argument("--lr", type=positive, default=None, help="AdamW learning rate, cosine to 0 (default 3e-4)")
+    f.add_argument("--batch", type=count, default=None, help="frames per step (default 64)")
+    f.add_argument("--seed", type=seed, default=None, help="the heads' initialisation, batches and jitter (default 0)")
+    f.add_argument("--policy-dir", default=None,
+                   help="also train on the frames of this vision policy's own decisions (a checkpoint of --task)")
+    f.add_argument("--policy-trials", type=count, default=None, help="its episodes (default 50)")
+    f.add_argument("--policy-seed", type=seed, default=None, help="reset seed of its first episode (default 500000)")
+    f.add_argument("--policy-weight", type=count, default=None,
+                   help="times its frames repeat in the training frames (default 3)")
+    f.add_argument("--quiet", action="store_true", help="no progress bars")
+    f.set_defaults(func=_finetune_encoder)

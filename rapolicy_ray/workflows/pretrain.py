@@ -188,7 +188,7 @@ def keypoint_offsets(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndar
 
 def keypoint_loss(keypoints: dict[str, torch.Tensor], c: Corpus, idx: np.ndarray, cfg: EncoderConfig) -> torch.Tensor:
     """Mean squared pixel error of each keypoint body's channel against where the cameras see it, over the bodies
-    in view (RESULTS.md section 1.2 (k): placed to a fifth of a pixel, read to 1.8 mm)."""
+    in view (notebook §1.2 (k): placed to a fifth of a pixel, read to 1.8 mm)."""
     total, count = torch.zeros(()), 0.0
     for err, seen in keypoint_offsets(keypoints, c, idx, cfg).values():
         mask = seen.float()

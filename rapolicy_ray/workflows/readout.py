@@ -22,6 +22,10 @@ from .pretrain import KEYPOINT_CHANNELS, SHIPPED_ENCODER, gather_corpus, load_pr
 READOUT_SEED = 400_000
 #: Reset seeds of its misaimed episodes (``PolicyConfig.readout_misaim_episodes``).
 MISAIM_SEED = READOUT_SEED + 50_000
+#: The frames a read-out is fitted on and benchmarks/encoder_error.py's probes score: expert episodes at noise
+#: 0 / 0.3 / 0.6, every second frame, fixed here (not the encoder corpus' defaults) so that every encoder is fitted
+#: and scored on the same frames (``rapolicy finetune-encoder`` trains on them too).
+PROBE_FRAMES = replace(PretrainConfig(), noises=(0.0, 0.3, 0.6), frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
 #: The tasks whose read-outs ``rapolicy pretrain-encoder`` keeps with the encoder and the package ships; five-task's
 #: is fitted at every SFT on the shipped encoder (once on a user's own).
 READOUT_TASKS = ("plug-charger", "pick-banana", "stack-blocks", "wipe-whiteboard")
@@ -40,8 +44,7 @@ def fit_state_readout(encoder: ReadoutEncoder, task: str, config: PolicyConfig, 
     0 / 0.3 / 0.6, every second frame) at ``config.readout_ridge``; returns what it was fitted on and its error on
     those frames (the held-out error is benchmarks/encoder_error.py's to measure)."""
     episodes, keypoint_terms, ridge = config.readout_episodes, config.readout_keypoint_terms, config.readout_ridge
-    frames = replace(PretrainConfig(), episodes_per_task=episodes, seed=seed, noises=(0.0, 0.3, 0.6),
-                     frame_stride=2, near_goal_m=0.0, keypoint_weight=0.0)
+    frames = replace(PROBE_FRAMES, episodes_per_task=episodes, seed=seed)
     parts = [frames]
     if config.readout_misaim_episodes:
         parts.append(replace(frames, episodes_per_task=config.readout_misaim_episodes,
