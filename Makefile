@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 RUN_DIR ?= runs/make-run
 
-.PHONY: venv run test test-fast bench results results-render clean
+.PHONY: venv run test test-fast bench diagnostics results results-render clean
 
 $(BIN)/rapolicy: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -37,6 +37,23 @@ test-fast: venv
 bench: venv
 	$(BIN)/python benchmarks/env_speed.py
 	$(BIN)/python benchmarks/expert_success.py
+
+# The maintained diagnostics (docs/BENCHMARKS.md "Diagnostics"): the frozen encoder's read-outs and keypoints in
+# millimetres and pixels on unseen frames, where the expert and a policy fail stage by stage, the read-out's error on
+# the policy's own frames. POLICY (a vision checkpoint of plug-charger; made by `rapolicy sft` when absent) and RUN (a
+# finished run with offline demos: its demo buffer's drift) choose what they read. Minutes, not hours.
+DIAG_DIR ?= runs/diagnostics
+POLICY ?= $(DIAG_DIR)/sft/plug-charger/policy
+diagnostics: venv
+	$(BIN)/python benchmarks/encoder_error.py rapolicy_ray/policy/encoders/default --kept-readouts
+	$(BIN)/python benchmarks/keypoint_pixels.py rapolicy_ray/policy/encoders/default
+	$(BIN)/python benchmarks/operator_rates.py --episodes 20
+	$(BIN)/python benchmarks/learning/stage_funnel.py pick-banana expert --trials 20
+	test -e $(POLICY) || $(BIN)/rapolicy sft --task plug-charger --preset default --trials 20 --quiet \
+	  --run-dir $(DIAG_DIR)/sft/plug-charger
+	$(BIN)/python benchmarks/learning/stage_funnel.py plug-charger $(POLICY) --trials 20
+	$(BIN)/python benchmarks/learning/readout_on_policy.py $(POLICY) --trials 10
+	$(if $(RUN),$(BIN)/python benchmarks/learning/demo_drift.py $(RUN))
 
 # The notebook's (docs/notebook/results-sessions-1-25.md) section 5 (the free-running comparison sweeps), sections 6
 # and 8 (the paced runs of the job files, the published baselines' rows included: those not finished run, hours from
