@@ -120,6 +120,8 @@ EXPERIMENTS = {
                         ("ftown-plug-s0",), sft_preset="default",
                         sft_args=(("plug-charger", ("--trials", "20", "--encoder", "runs/results/ftown/encoder/plug-charger",
                                                     "--demo-dir", "runs/results/starts/default/plug-charger/demos")),)),
+    # Issue 42: the critic that earns its weights; the take-over as a cost against every weight 1 and the method.
+    "critic": Experiment("critic", "critic_jobs.txt", "runs/results/starts/state", ("tc-plug-s0", "rapolicy-plug-s0")),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

@@ -55,6 +55,12 @@ def hg_dagger(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, actor_objective="bc", critic_updates=0))
 
 
+def takeover_cost(cfg: TrainConfig) -> TrainConfig:
+    """Beyond the paper (issue 42, docs/DEPARTURES.md): the method with RLIF's take-over as a cost on the chunk that
+    summons the operator (``LossConfig.takeover_cost``, 1.0: a tenth of a success), the sparse reward otherwise."""
+    return cfg.replace(learner=replace(cfg.learner, q_target="takeover-cost"))
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -72,6 +78,7 @@ VARIANTS: dict[str, Variant] = {
     "predicted-action-target": predicted_action_target,
     "flow-matching-actor": flow_matching_actor,
     "hg-dagger": hg_dagger,
+    "takeover-cost": takeover_cost,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

@@ -23,6 +23,9 @@ INSTRUMENTS = (("V~MC corr", "critic/v_mc_corr"), ("std A", "critic/adv_std"), (
                ("clip", "actor/weight_clip_share"), ("w own", "actor/weight_mean_own"),
                ("w operator", "actor/weight_mean_operator"), ("w success", "actor/weight_mean_success"),
                ("w failure", "actor/weight_mean_failure"), ("spread z", "actor/latent_spread"))
+#: What a record keeps: the notebook table's instruments, and the issue-42 gap of A on chunks that summon the
+#: operator within two (logged since session 27; a run without it records NaN).
+RECORDED = INSTRUMENTS + (("A gap summoning", "critic/adv_gap_summoning"),)
 
 
 def compact(summary: dict, instruments: dict) -> dict:
@@ -42,7 +45,7 @@ def run_instruments(summary: dict, run_dir: Path) -> dict[str, float]:
 
     client = MlflowClient(summary["mlflow_uri"])
     out = {}
-    for _, key in INSTRUMENTS:
+    for _, key in RECORDED:
         values = [m.value for m in sorted(client.get_metric_history(summary["mlflow_run_id"], key),
                                           key=lambda m: m.step)]
         out[key] = float(np.mean(values[-max(1, len(values) // 3):])) if values else float("nan")

@@ -78,6 +78,16 @@ def weight_instruments(adv: torch.Tensor, w: torch.Tensor, beta: float, clip: fl
 
 
 @torch.no_grad()
+def summoning_gap(adv: torch.Tensor, own: torch.Tensor, summons_soon: torch.Tensor) -> dict[str, float]:
+    """On the policy's own rows: mean A of the chunks that summon the operator within two chunks less that of the
+    rest, in standard deviations of A (issue 42: a critic that tells them apart reads below 0)."""
+    soon, rest = own & summons_soon, own & ~summons_soon
+    if not bool(soon.any()) or not bool(rest.any()) or float(adv.std()) < 1e-12:
+        return {}
+    return {"critic/adv_gap_summoning": float((adv[soon].mean() - adv[rest].mean()) / adv.std())}
+
+
+@torch.no_grad()
 def latent_spread(actor, features: torch.Tensor, proprio: torch.Tensor, steps: int, draws: int = 8,
                   generator: torch.Generator | None = None) -> float:
     """Mean over states of the std of F(s, z) across ``draws`` latents z ~ N(0, I) (normalised action units)."""

@@ -62,11 +62,15 @@ class LossConfig:
     clip_aware: bool = True
     #: EMA rate of the target networks V' and Q'.
     ema: float = 0.005
+    #: The cost of a chunk that summons the operator, in units of the success reward's 10: read only by the
+    #: "takeover-cost" critic target (a variant beyond the paper, docs/DEPARTURES.md); the method has none.
+    takeover_cost: float = 1.0
 
     def __post_init__(self) -> None:
         bad = [f"{name}={getattr(self, name)} (must be {rule})" for name, ok, rule in (
             ("expectile", 0 < self.expectile < 1, "in (0, 1)"), ("beta", self.beta > 0, "> 0"),
-            ("weight_clip", self.weight_clip > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]")) if not ok]
+            ("weight_clip", self.weight_clip > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]"),
+            ("takeover_cost", self.takeover_cost >= 0, ">= 0")) if not ok]
         if bad:
             raise ValueError(f"LossConfig: {'; '.join(bad)}")
 
@@ -79,6 +83,12 @@ def q_target(chunk_return: torch.Tensor, done: torch.Tensor, v_next_target: torc
     of the current actor is needed (replay anchoring).
     """
     return (chunk_return + (1.0 - done) * chunk_discount * v_next_target).detach()
+
+
+def takeover_cost_return(chunk_return: torch.Tensor, summons: torch.Tensor, cost: float) -> torch.Tensor:
+    """RLIF's take-over as a cost on eq. (1)'s reward (Luo et al. 2024; a variant beyond the paper): R_t - c on a
+    chunk that summons the operator (``replay.takeovers``), R_t on every other, detached."""
+    return (chunk_return - cost * summons.to(chunk_return.dtype)).detach()
 
 
 def q_loss(qs: Sequence[torch.Tensor], y: torch.Tensor) -> torch.Tensor:

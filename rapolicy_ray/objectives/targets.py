@@ -7,7 +7,7 @@ import copy
 
 import torch
 
-from ..method.losses import predicted_action_q_target, q_target
+from ..method.losses import predicted_action_q_target, q_target, takeover_cost_return
 from ..policy.actor import FlowActor
 from .base import Batch, Models
 
@@ -22,6 +22,26 @@ class RecordedNextValue:
         with torch.no_grad():
             return q_target(b["chunk_return"], b["done"], m.target.v(b["next_features"], b["next_proprio"]),
                             m.discount)
+
+    def policy_updated(self, actor: FlowActor) -> None:
+        pass
+
+
+class TakeoverCost:
+    """y_Q = R_t - c 1[the chunk summons the operator] + (1 - d_t) gamma V'(s_{t+1}): eq. 1 with RLIF's take-over
+    as a cost (c = ``LossConfig.takeover_cost``), so a chunk that brings the operator in is worth less than one that
+    does not even where the rescue then succeeds; still replay-anchored (no action is proposed)."""
+
+    def __init__(self, actor: FlowActor):
+        pass  # the policy is never queried
+
+    def __call__(self, m: Models, b: Batch) -> torch.Tensor:
+        if "summons" not in b:
+            raise ValueError("the takeover-cost target needs the batch's 'summons' column, which "
+                             "ReplayBuffer.sample adds; a hand-made batch must carry it too")
+        with torch.no_grad():
+            reward = takeover_cost_return(b["chunk_return"], b["summons"], m.losses.takeover_cost)
+            return q_target(reward, b["done"], m.target.v(b["next_features"], b["next_proprio"]), m.discount)
 
     def policy_updated(self, actor: FlowActor) -> None:
         pass

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from ..method.instruments import critic_instruments, monte_carlo_return, weight_instruments
+from ..method.instruments import critic_instruments, monte_carlo_return, summoning_gap, weight_instruments
 from ..method.losses import advantage_weights
 from .base import Batch, Models, WithCritic
 
@@ -29,6 +29,9 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
                                           b["intervened"].bool().any(1), success))
         mc = monte_carlo_return(b["step"], b["length"], success, m.gamma_step)
         metrics.update(critic_instruments(v, mc, ~is_demo))
+        if "summons_soon" in b:
+            own = ~is_demo & ~b["intervened"].bool().any(1)
+            metrics.update(summoning_gap(q_min - v, own, b["summons_soon"].bool()))
     return w, metrics
 
 

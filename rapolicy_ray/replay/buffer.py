@@ -34,6 +34,7 @@ import pyarrow as pa
 
 from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, Dims, Episode, arrow_schema, episode_columns,
                      to_record_batch)
+from .takeovers import takeover_marks
 
 log = logging.getLogger(__name__)
 ALL_FIELDS = ARRAY_FIELDS + EPISODE_FIELDS
@@ -264,6 +265,8 @@ class ReplayBuffer:
             rows, source = rows[order], source[order]
         out = self.store.take(rows)
         out["is_demo"] = source
+        cols = self.store.cols  # rows of an episode are contiguous: the take-over marks read the next rows
+        out.update(takeover_marks(cols["intervened"], cols["episode_id"], rows - self.store.base, self.store.n))
         return {k: v.reshape(n_batches, batch_size, *v.shape[1:]) for k, v in out.items()}
 
     # -- recovery ---------------------------------------------------------------
