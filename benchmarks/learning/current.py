@@ -224,8 +224,45 @@ def unrecorded() -> list[str]:
                                                     "the time to the same periodic-evaluation success):", *speed]
 
 
+CRITIC = {"takeover-cost": "critic/tc-plug-s*", "every weight 1": "critic/w1-plug-s*", "rapolicy": "critic/rapolicy-plug-s*"}
+
+
+def critic() -> list[str]:
+    """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
+    critic_jobs.txt; a cell not run yet says so, and so do its predictions."""
+    have = {name: runs(pattern) for name, pattern in CRITIC.items()}
+    missing = [name for name, got in have.items() if not got]
+    if missing:
+        return [f"Not run yet: {', '.join(missing)} (python benchmarks/learning/paced.py --experiment critic)."]
+    extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
+             ("w operator / w own", "ratio"), ("A gap summoning (sd)", "critic/adv_gap_summoning")]
+    rows = [(f"plug-charger, `state` preset, {name}", pattern) for name, pattern in CRITIC.items()]
+    lines = table(rows, [e for e in extra if e[1] != "ratio"])
+    gap = {name: instrument(pattern, "critic/adv_gap_summoning") for name, pattern in CRITIC.items()}
+    ratio = {name: statistics.mean(r["instruments"]["actor/weight_mean_operator"] /
+                                   r["instruments"]["actor/weight_mean_own"] for r in got)
+             for name, got in have.items() if all("actor/weight_mean_own" in r["instruments"] for r in got)}
+    lines += ["", "w operator / w own (mean over seeds): " + ", ".join(f"{k} {v:.2f}" for k, v in ratio.items())]
+    tc, w1, rp = (mean_of(CRITIC[k]) for k in ("takeover-cost", "every weight 1", "rapolicy"))
+    sd = {k: cell(have[k])[1] for k in have}
+    pairs = [("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "every weight 1", CRITIC["every weight 1"]),
+             ("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "rapolicy", CRITIC["rapolicy"])]
+    gap_tc = float(gap["takeover-cost"]) if gap["takeover-cost"] != "—" else float("nan")
+    return lines + [""] + compare(pairs) + [""] + prediction(
+        "critic_jobs.txt, session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the "
+        "policy's own chunks that summon the operator within two chunks less the rest's, in sds of A, over each run's "
+        "last third, averages at or below -0.5 over its seeds, and rapolicy's (no cost) above -0.2. Wrong if "
+        "takeover-cost's mean is above -0.5.", gap_tc <= -0.5) + [""] + \
+        prediction("critic_jobs.txt, session 27", "takeover-cost's mean final success is above every weight 1's by "
+                   "more than the larger seed sd of the two cells. Wrong if it is within the seed spread or below.",
+                   tc - w1 > max(sd["takeover-cost"], sd["every weight 1"])) + [""] + \
+        prediction("critic_jobs.txt, session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's "
+                   "code) by more than the larger seed sd. Wrong otherwise.",
+                   tc - rp > max(sd["takeover-cost"], sd["rapolicy"]))
+
+
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,
-          "vision": vision, "noise": noise, "unrecorded": unrecorded}
+          "vision": vision, "noise": noise, "unrecorded": unrecorded, "critic": critic}
 
 
 def markers(name: str) -> tuple[str, str]:
