@@ -224,7 +224,8 @@ def unrecorded() -> list[str]:
                                                     "the time to the same periodic-evaluation success):", *speed]
 
 
-CRITIC = {"takeover-cost": "critic/tc-plug-s*", "every weight 1": "critic/w1-plug-s*", "rapolicy": "critic/rapolicy-plug-s*"}
+CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
+          "every weight 1": "critic/w1-plug-s*", "rapolicy": "critic/rapolicy-plug-s*"}
 
 
 def critic() -> list[str]:
@@ -246,7 +247,11 @@ def critic() -> list[str]:
     tc, w1, rp = (mean_of(CRITIC[k]) for k in ("takeover-cost", "every weight 1", "rapolicy"))
     sd = {k: cell(have[k])[1] for k in have}
     pairs = [("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "every weight 1", CRITIC["every weight 1"]),
-             ("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "rapolicy", CRITIC["rapolicy"])]
+             ("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "rapolicy", CRITIC["rapolicy"]),
+             ("plug-charger", "takeover-cost, batch-std", CRITIC["takeover-cost, batch-std"], "every weight 1",
+              CRITIC["every weight 1"])]
+    std, ess = mean_of(CRITIC["takeover-cost, batch-std"]), instrument(CRITIC["takeover-cost, batch-std"],
+                                                                        "actor/weight_ess")
     gap_tc = float(gap["takeover-cost"]) if gap["takeover-cost"] != "—" else float("nan")
     return lines + [""] + compare(pairs) + [""] + prediction(
         "critic_jobs.txt, session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the "
@@ -258,7 +263,11 @@ def critic() -> list[str]:
                    tc - w1 > max(sd["takeover-cost"], sd["every weight 1"])) + [""] + \
         prediction("critic_jobs.txt, session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's "
                    "code) by more than the larger seed sd. Wrong otherwise.",
-                   tc - rp > max(sd["takeover-cost"], sd["rapolicy"]))
+                   tc - rp > max(sd["takeover-cost"], sd["rapolicy"])) + [""] + \
+        prediction("critic_jobs.txt, session 27, 11:44", "tcstd's mean final success is above every weight 1's by "
+                   "more than the larger seed sd, and its weight ESS (last third, mean over seeds) is between 0.3 "
+                   "and 0.9. Wrong if either fails.", std - w1 > max(sd["takeover-cost, batch-std"],
+                                                                     sd["every weight 1"]) and 0.3 <= float(ess) <= 0.9)
 
 
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,

@@ -62,11 +62,14 @@ def critic_instruments(v: torch.Tensor, mc: torch.Tensor, online: torch.Tensor) 
 
 @torch.no_grad()
 def weight_instruments(adv: torch.Tensor, w: torch.Tensor, beta: float, clip: float,
-                       is_demo: torch.Tensor, operator_rows: torch.Tensor, success: torch.Tensor) -> dict[str, float]:
-    """Spread of A and w, ESS, share at the clip, and mean w by the kind of row."""
+                       is_demo: torch.Tensor, operator_rows: torch.Tensor, success: torch.Tensor,
+                       scaled: torch.Tensor | None = None) -> dict[str, float]:
+    """Spread of A and w, ESS, share at the clip, and mean w by the kind of row. ``scaled``: the A the weights were
+    made from where it is not A itself (a batch-standardised variant); the clip is judged on it."""
     own = ~operator_rows & ~is_demo
+    basis = adv if scaled is None else scaled
     return _defined({"critic/adv_mean": float(adv.mean()), "critic/adv_std": float(adv.std()),
-            "actor/weight_clip_share": float(((adv / beta).abs() >= clip).float().mean()),
+            "actor/weight_clip_share": float(((basis / beta).abs() >= clip).float().mean()),
             "actor/weight_ess": float(w.sum() ** 2 / (len(w) * (w ** 2).sum()).clamp(min=1e-12)),
             "actor/weight_max": float(w.max()),
             "actor/weight_mean_own": _mean_where(w, own),

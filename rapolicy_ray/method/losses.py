@@ -47,6 +47,10 @@ class Behaviour:
         return self.gamma_step ** horizon
 
 
+#: The scales ``LossConfig.advantage_scale`` may name.
+ADVANTAGE_SCALES = ("raw", "batch-std")
+
+
 @dataclass(frozen=True)
 class LossConfig:
     """Constants of the losses (SPEC §4 defaults); the likelihood's sigma and the discount are the rollout's
@@ -65,12 +69,17 @@ class LossConfig:
     #: The cost of a chunk that summons the operator, in units of the success reward's 10: read only by the
     #: "takeover-cost" critic target (a variant beyond the paper, docs/DEPARTURES.md); the method has none.
     takeover_cost: float = 1.0
+    #: The scale A is weighed on: "raw" (eqs. 5-6, the method) or "batch-std", (A - mean) / std over the batch
+    #: before / beta (the AWR practice; a variant beyond the paper, docs/DEPARTURES.md).
+    advantage_scale: str = "raw"
 
     def __post_init__(self) -> None:
         bad = [f"{name}={getattr(self, name)} (must be {rule})" for name, ok, rule in (
             ("expectile", 0 < self.expectile < 1, "in (0, 1)"), ("beta", self.beta > 0, "> 0"),
             ("weight_clip", self.weight_clip > 0, "> 0"), ("ema", 0 < self.ema <= 1, "in (0, 1]"),
-            ("takeover_cost", self.takeover_cost >= 0, ">= 0")) if not ok]
+            ("takeover_cost", self.takeover_cost >= 0, ">= 0"),
+            ("advantage_scale", self.advantage_scale in ADVANTAGE_SCALES, f"one of {', '.join(ADVANTAGE_SCALES)}"))
+            if not ok]
         if bad:
             raise ValueError(f"LossConfig: {'; '.join(bad)}")
 
@@ -108,6 +117,13 @@ def advantage_weights(q_min_target: torch.Tensor, v: torch.Tensor, beta: float, 
     """Eqs. (5)-(6): A_t = min_i Q'_i(s_t, a_t^b) - V(s_t); w_t = exp(clip(A_t / beta, -c, c)), detached."""
     adv = (q_min_target - v).detach()
     return torch.exp(torch.clamp(adv / beta, -clip, clip))
+
+
+def batch_standardised(adv: torch.Tensor) -> torch.Tensor:
+    """(A - mean) / std over the batch, detached (a variant's scale for eq. 6's weights; the AWR practice): the
+    weights then spread alike whatever the critic's scale, which the perfect operator leaves near 0.08."""
+    adv = adv.detach()
+    return (adv - adv.mean()) / adv.std().clamp(min=1e-6)
 
 
 def gaussian_log_prob(behaviour_chunk: torch.Tensor, predicted_chunk: torch.Tensor, sigma: float,

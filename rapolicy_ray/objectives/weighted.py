@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from ..method.instruments import critic_instruments, monte_carlo_return, summoning_gap, weight_instruments
-from ..method.losses import advantage_weights
+from ..method.losses import advantage_weights, batch_standardised
 from .base import Batch, Models, WithCritic
 
 #: The replay's bookkeeping columns the instruments read; a hand-made batch without them logs none.
@@ -21,12 +21,16 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
     with torch.no_grad():
         q_min = m.target.q_lower(f, p, a)
         v = m.critic.v(f, p) if baseline is None else baseline
-        w = advantage_weights(q_min, v, m.losses.beta, m.losses.weight_clip)
+        scaled = batch_standardised(q_min - v) if m.losses.advantage_scale == "batch-std" else None
+        if scaled is None:  # eqs. 5-6
+            w = advantage_weights(q_min, v, m.losses.beta, m.losses.weight_clip)
+        else:  # A's z-score over the batch, weighed as A is
+            w = advantage_weights(scaled, torch.zeros_like(scaled), m.losses.beta, m.losses.weight_clip)
     metrics = {"actor/weight_mean": float(w.mean())}
     if all(k in b for k in BOOKKEEPING):
         is_demo, success = b["is_demo"].bool(), b["success"].bool()
         metrics.update(weight_instruments(q_min - v, w, m.losses.beta, m.losses.weight_clip, is_demo,
-                                          b["intervened"].bool().any(1), success))
+                                          b["intervened"].bool().any(1), success, scaled))
         mc = monte_carlo_return(b["step"], b["length"], success, m.gamma_step)
         metrics.update(critic_instruments(v, mc, ~is_demo))
         if "summons_soon" in b:

@@ -1,12 +1,13 @@
-"""Issue 42's first variant: the take-over as a cost on the chunk that summons the operator (RLIF), its replay
-signal, its critic target and the critic's instrument that says whether A tells those chunks apart."""
+"""Issue 42's variants: the take-over as a cost on the chunk that summons the operator (RLIF), its replay signal,
+its critic target and the instrument that says whether A tells those chunks apart; advantages weighed on the
+batch's scale."""
 
 import numpy as np
 import pytest
 import torch
 
 from rapolicy_ray.method.instruments import summoning_gap
-from rapolicy_ray.method.losses import takeover_cost_return
+from rapolicy_ray.method.losses import LossConfig, batch_standardised, takeover_cost_return
 from rapolicy_ray.objectives.targets import RecordedNextValue, TakeoverCost
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Episode
@@ -78,3 +79,30 @@ def test_the_summoning_gap_is_in_standard_deviations_of_a_on_the_policys_own_row
 def test_old_episodes_need_nothing_new():
     """The marks are derived when a batch is drawn: an episode as recorded before the variant existed samples."""
     assert "summons" not in Episode.__dataclass_fields__
+
+
+def test_batch_standardised_weights_do_not_depend_on_the_critics_scale():
+    """``advantage_scale=batch-std``: w from A's z-score over the batch, so a critic whose A is ten times wider (or
+    shifted) weighs the rows alike, where the method's raw weights would not; the z-score takes no gradient."""
+    import dataclasses
+
+    from rapolicy_ray.method.losses import advantage_weights
+    from rapolicy_ray.objectives.weighted import weights_and_instruments
+
+    adv = torch.tensor([0.01, -0.02, 0.03, 0.0, 0.005], requires_grad=True)
+    z = batch_standardised(adv)
+    assert not z.requires_grad and abs(float(z.mean())) < 1e-6 and abs(float(z.std()) - 1) < 1e-5
+    assert torch.allclose(batch_standardised(10 * adv + 3), z, atol=1e-5)
+    raw = advantage_weights(adv, torch.zeros(5), 0.5, 3.0)
+    assert not torch.allclose(raw, advantage_weights(10 * adv, torch.zeros(5), 0.5, 3.0))
+    # Through the objective: the weights are exp(clip(z / beta)) of the batch's own A = min Q' - V.
+    learner = learner_for("rapolicy")
+    b = one(sample_like(np.random.default_rng(1), 1))
+    m = dataclasses.replace(learner.models, losses=LossConfig(advantage_scale="batch-std"))
+    w, metrics = weights_and_instruments(m, b)
+    with torch.no_grad():
+        a = m.target.q_lower(b["features"], b["proprio"], b["actions"]) - m.critic.v(b["features"], b["proprio"])
+    assert torch.allclose(w, torch.exp(torch.clamp(batch_standardised(a) / 0.5, -3.0, 3.0)), atol=1e-5)
+    assert metrics["critic/adv_std"] == pytest.approx(float(a.std()), rel=1e-4)  # the critic's own spread, logged
+    with pytest.raises(ValueError, match="advantage_scale"):
+        LossConfig(advantage_scale="rank")
