@@ -8,7 +8,7 @@ import torch
 
 from rapolicy_ray.method.instruments import summoning_gap
 from rapolicy_ray.method.losses import LossConfig, batch_standardised, takeover_cost_return
-from rapolicy_ray.objectives.targets import RecordedNextValue, TakeoverCost
+from rapolicy_ray.objectives.targets import RecordedNextValue, TakeoverCost, TakeoverCostOnPolicyChunk
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.schema import Episode
 from rapolicy_ray.replay.takeovers import takeover_marks
@@ -32,6 +32,8 @@ def test_a_chunk_summons_the_operator_where_a_take_over_begins_in_it_or_at_the_n
     assert got["summons"].tolist() == [False, True, False, False, True, False, False, False]
     # Within two chunks: itself or the episode's next one (never across the episode's end).
     assert got["summons_soon"].tolist() == [True, True, False, True, True, False, False, False]
+    # The policy's last whole chunk before a take-over: 0 (before 1's, which begins inside it) and 4 (before 5's).
+    assert got["summons_own"].tolist() == [True, False, False, False, True, False, False, False]
     # A store's last row has no next row to read.
     assert not takeover_marks(masks("....", "...."), np.array([0, 0]), np.array([1]), 2)["summons"].any()
 
@@ -63,6 +65,9 @@ def test_the_take_over_cost_lowers_y_by_c_on_summoning_chunks_only_and_takes_no_
     assert not y.requires_grad  # a target: no gradient reaches the critic through it
     r = torch.ones(3, requires_grad=True)
     assert not takeover_cost_return(r, torch.tensor([True, False, True]), 2.0).requires_grad
+    b["summons_own"] = ~b["summons"]
+    y_own = TakeoverCostOnPolicyChunk(learner.actor)(m, b)  # the same cost on the other column's rows
+    assert torch.allclose(y0 - y_own, m.losses.takeover_cost * b["summons_own"].float())
     del b["summons"]
     with pytest.raises(ValueError, match="'summons' column"):
         TakeoverCost(learner.actor)(m, b)

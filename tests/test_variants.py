@@ -137,6 +137,7 @@ EXPECTED_CHANGES = {
     "flow-matching-actor": {"learner.actor_objective"},
     "hg-dagger": {"learner.actor_objective", "learner.critic_updates"},
     "takeover-cost": {"learner.q_target"},
+    "takeover-cost-own": {"learner.q_target"},
     "sequential": {"mode"},
     "sft": {"mode"},
     "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},

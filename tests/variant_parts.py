@@ -59,7 +59,8 @@ def sample_like(rng, n, batch=B, demo=0.5):
             "episode_id": np.zeros(shape, np.int64), "task_id": np.zeros(shape, np.int16),
             "robot_id": np.zeros(shape, np.int16), "success": np.zeros(shape, bool),
             "length": np.full(shape, 100, np.int32), "seed": np.zeros(shape, np.int64), "is_demo": is_demo,
-            "summons": rng.random(shape) < 0.2, "summons_soon": rng.random(shape) < 0.4}
+            "summons": rng.random(shape) < 0.2, "summons_soon": rng.random(shape) < 0.4,
+            "summons_own": rng.random(shape) < 0.1}
 
 
 def one(batches, i=0):

@@ -225,6 +225,7 @@ def unrecorded() -> list[str]:
 
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
+          "takeover-cost-own": "critic/tcown-plug-s*",
           "every weight 1": "critic/w1-plug-s*", "rapolicy": "critic/rapolicy-plug-s*"}
 
 
@@ -249,7 +250,10 @@ def critic() -> list[str]:
     pairs = [("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "every weight 1", CRITIC["every weight 1"]),
              ("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "rapolicy", CRITIC["rapolicy"]),
              ("plug-charger", "takeover-cost, batch-std", CRITIC["takeover-cost, batch-std"], "every weight 1",
+              CRITIC["every weight 1"]),
+             ("plug-charger", "takeover-cost-own", CRITIC["takeover-cost-own"], "every weight 1",
               CRITIC["every weight 1"])]
+    own = mean_of(CRITIC["takeover-cost-own"])
     std, ess = mean_of(CRITIC["takeover-cost, batch-std"]), instrument(CRITIC["takeover-cost, batch-std"],
                                                                         "actor/weight_ess")
     gap_tc = float(gap["takeover-cost"]) if gap["takeover-cost"] != "—" else float("nan")
@@ -267,7 +271,11 @@ def critic() -> list[str]:
         prediction("critic_jobs.txt, session 27, 11:44", "tcstd's mean final success is above every weight 1's by "
                    "more than the larger seed sd, and its weight ESS (last third, mean over seeds) is between 0.3 "
                    "and 0.9. Wrong if either fails.", std - w1 > max(sd["takeover-cost, batch-std"],
-                                                                     sd["every weight 1"]) and 0.3 <= float(ess) <= 0.9)
+                                                                     sd["every weight 1"]) and 0.3 <= float(ess) <= 0.9) + [""] + \
+        prediction("critic_jobs.txt, session 27, 11:58", "tcown's mean final success is above every weight 1's by "
+                   "more than the larger seed sd, its A gap summoning at or below -0.5, and its w operator / w own "
+                   "above 1.0. Wrong if any fails.", own - w1 > max(sd["takeover-cost-own"], sd["every weight 1"])
+                   and float(gap["takeover-cost-own"]) <= -0.5 and ratio.get("takeover-cost-own", 0.0) > 1.0)
 
 
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,

@@ -61,6 +61,12 @@ def takeover_cost(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, q_target="takeover-cost"))
 
 
+def takeover_cost_own(cfg: TrainConfig) -> TrainConfig:
+    """takeover-cost with the cost on the policy's last whole chunk before each take-over, never on a chunk holding
+    the operator's steps (issue 42, docs/DEPARTURES.md)."""
+    return cfg.replace(learner=replace(cfg.learner, q_target="takeover-cost-own"))
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -79,6 +85,7 @@ VARIANTS: dict[str, Variant] = {
     "flow-matching-actor": flow_matching_actor,
     "hg-dagger": hg_dagger,
     "takeover-cost": takeover_cost,
+    "takeover-cost-own": takeover_cost_own,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

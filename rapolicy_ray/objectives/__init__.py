@@ -13,7 +13,7 @@ from .expo import EditedFlow
 from .flow_matching import FlowMatching
 from .sac import SoftActorCritic
 from .stored_latent import StoredLatent
-from .targets import PredictedAction, RecordedNextValue, TakeoverCost
+from .targets import PredictedAction, RecordedNextValue, TakeoverCost, TakeoverCostOnPolicyChunk
 
 #: Actor objectives by name: the method (eq. 7), the SPEC §5 comparisons, then the published baselines'.
 ACTOR_OBJECTIVES: dict[str, type] = {"stored-latent": StoredLatent, "flow-matching": FlowMatching,
@@ -21,7 +21,7 @@ ACTOR_OBJECTIVES: dict[str, type] = {"stored-latent": StoredLatent, "flow-matchi
                                      "sac": SoftActorCritic, "expo": EditedFlow}
 #: Critic targets by name: eq. 1, the predicted-action variant, then eq. 1 with the take-over as a cost (issue 42).
 CRITIC_TARGETS: dict[str, type] = {"recorded-next-value": RecordedNextValue, "predicted-action": PredictedAction,
-                                   "takeover-cost": TakeoverCost}
+                                   "takeover-cost": TakeoverCost, "takeover-cost-own": TakeoverCostOnPolicyChunk}
 
 #: The variant that builds each actor kind an objective may require (``actor_kind``).
 _BUILT_BY = {"gaussian": "hil-serl", "expo": "expo-ft"}

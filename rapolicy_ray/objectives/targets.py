@@ -30,21 +30,34 @@ class RecordedNextValue:
 class TakeoverCost:
     """y_Q = R_t - c 1[the chunk summons the operator] + (1 - d_t) gamma V'(s_{t+1}): eq. 1 with RLIF's take-over
     as a cost (c = ``LossConfig.takeover_cost``), so a chunk that brings the operator in is worth less than one that
-    does not even where the rescue then succeeds; still replay-anchored (no action is proposed)."""
+    does not even where the rescue then succeeds; still replay-anchored (no action is proposed). The chunk charged
+    is the one in which the take-over begins, or the one before where it begins at a decision's first step
+    (``replay.takeovers``' ``summons``)."""
+
+    #: The batch column that marks the chunks charged.
+    column = "summons"
 
     def __init__(self, actor: FlowActor):
         pass  # the policy is never queried
 
     def __call__(self, m: Models, b: Batch) -> torch.Tensor:
-        if "summons" not in b:
-            raise ValueError("the takeover-cost target needs the batch's 'summons' column, which "
+        if self.column not in b:
+            raise ValueError(f"the {type(self).__name__} target needs the batch's {self.column!r} column, which "
                              "ReplayBuffer.sample adds; a hand-made batch must carry it too")
         with torch.no_grad():
-            reward = takeover_cost_return(b["chunk_return"], b["summons"], m.losses.takeover_cost)
+            reward = takeover_cost_return(b["chunk_return"], b[self.column], m.losses.takeover_cost)
             return q_target(reward, b["done"], m.target.v(b["next_features"], b["next_proprio"]), m.discount)
 
     def policy_updated(self, actor: FlowActor) -> None:
         pass
+
+
+class TakeoverCostOnPolicyChunk(TakeoverCost):
+    """The take-over cost on the policy's last whole chunk before the take-over (``summons_own``), never on a chunk
+    that holds the operator's steps: most take-overs begin inside a chunk, and charging that chunk lowers the weight
+    of the correction the actor learns from it (the first variant's instruments, session 27)."""
+
+    column = "summons_own"
 
 
 def frozen_copy(actor: FlowActor) -> FlowActor:

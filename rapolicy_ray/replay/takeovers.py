@@ -19,9 +19,15 @@ def _summons(intervened: np.ndarray, episode_id: np.ndarray, i: np.ndarray, n: i
 
 
 def takeover_marks(intervened: np.ndarray, episode_id: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
-    """``summons`` (the chunk summons the operator) and ``summons_soon`` (it or the episode's next chunk does:
-    the critic's instrument of issue 42) for store rows ``rows`` of columns holding ``n`` rows."""
+    """For store rows ``rows`` of columns holding ``n`` rows: ``summons`` (the chunk summons the operator),
+    ``summons_soon`` (it or the episode's next chunk does: the critic's instrument of issue 42) and
+    ``summons_own`` (a chunk the policy chose wholly, no operator step in it, after which the next chunk's take-over
+    begins, at its first step or inside it: the policy's last decision before the operator came in)."""
     now = _summons(intervened, episode_id, rows, n)
     j = np.minimum(rows + 1, n - 1)
     same = (rows + 1 < n) & (episode_id[j] == episode_id[rows])
-    return {"summons": now, "summons_soon": now | (same & _summons(intervened, episode_id, j, n))}
+    own = ~intervened[rows].any(1)
+    nxt = intervened[j]
+    begins_next = nxt[:, 0] | (nxt[:, 1:] & ~nxt[:, :-1]).any(1)
+    return {"summons": now, "summons_soon": now | (same & _summons(intervened, episode_id, j, n)),
+            "summons_own": own & same & begins_next}
