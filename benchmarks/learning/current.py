@@ -272,7 +272,7 @@ def critic() -> list[str]:
                    "more than the larger seed sd, and its weight ESS (last third, mean over seeds) is between 0.3 "
                    "and 0.9. Wrong if either fails.", std - w1 > max(sd["takeover-cost, batch-std"],
                                                                      sd["every weight 1"]) and 0.3 <= float(ess) <= 0.9) + [""] + \
-        prediction("critic_jobs.txt, session 27, 11:58", "tcown's mean final success is above every weight 1's by "
+        prediction("critic_jobs.txt, session 27, 11:51", "tcown's mean final success is above every weight 1's by "
                    "more than the larger seed sd, its A gap summoning at or below -0.5, and its w operator / w own "
                    "above 1.0. Wrong if any fails.", own - w1 > max(sd["takeover-cost-own"], sd["every weight 1"])
                    and float(gap["takeover-cost-own"]) <= -0.5 and ratio.get("takeover-cost-own", 0.0) > 1.0)
