@@ -121,7 +121,8 @@ def test_the_results_page_is_what_the_records_give():
     assert current.main(["--check"]) == 0, "run: python benchmarks/learning/current.py"
     page = current.RESULTS.read_text()
     assert all(current.markers(name)[0] in page for name in current.BLOCKS)
-    assert page.count("**Held.**") + page.count("**Failed.**") == 4  # Table I, Table II, operators, vision
+    # Every registered prediction quoted is judged: Table I, Table II, operators, vision, and the critic's so far.
+    assert page.count("Registered before the cells ran") == page.count("**Held.**") + page.count("**Failed.**") >= 4
     assert len(page.splitlines()) <= 400
 
 

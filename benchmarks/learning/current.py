@@ -225,57 +225,62 @@ def unrecorded() -> list[str]:
 
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
-          "takeover-cost-own": "critic/tcown-plug-s*",
-          "every weight 1": "critic/w1-plug-s*", "rapolicy": "critic/rapolicy-plug-s*"}
+          "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
+          "rapolicy": "critic/rapolicy-plug-s*"}
+#: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, held from the cells' statistics).
+CRITIC_PREDICTIONS = [
+    ("session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
+     "operator within two chunks less the rest's, in sds of A, over each run's last third, averages at or below -0.5 "
+     "over its seeds, and rapolicy's (no cost) above -0.2. Wrong if takeover-cost's mean is above -0.5.",
+     ("takeover-cost",), lambda s: s["gap"]["takeover-cost"] <= -0.5),
+    ("session 27", "takeover-cost's mean final success is above every weight 1's by more than the larger seed sd of "
+     "the two cells. Wrong if it is within the seed spread or below.", ("takeover-cost", "every weight 1"),
+     lambda s: s["above"]("takeover-cost", "every weight 1")),
+    ("session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's code) by more than the larger "
+     "seed sd. Wrong otherwise.", ("takeover-cost", "rapolicy"), lambda s: s["above"]("takeover-cost", "rapolicy")),
+    ("session 27, 11:44", "tcstd's mean final success is above every weight 1's by more than the larger seed sd, and "
+     "its weight ESS (last third, mean over seeds) is between 0.3 and 0.9. Wrong if either fails.",
+     ("takeover-cost, batch-std", "every weight 1"), lambda s: s["above"]("takeover-cost, batch-std", "every weight 1")
+     and 0.3 <= s["ess"]["takeover-cost, batch-std"] <= 0.9),
+    ("session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
+     "A gap summoning at or below -0.5, and its w operator / w own above 1.0. Wrong if any fails.",
+     ("takeover-cost-own", "every weight 1"), lambda s: s["above"]("takeover-cost-own", "every weight 1")
+     and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0)]
+
+
+def _mean_instrument(got: list[dict], key: str) -> float:
+    values = [r["instruments"][key] for r in got if key in r.get("instruments", {})]
+    return statistics.mean(values) if values else float("nan")
 
 
 def critic() -> list[str]:
     """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
-    critic_jobs.txt; a cell not run yet says so, and so do its predictions."""
+    critic_jobs.txt: the cells run so far, their instruments, and each prediction once its cells have run."""
     have = {name: runs(pattern) for name, pattern in CRITIC.items()}
-    missing = [name for name, got in have.items() if not got]
-    if missing:
-        return [f"Not run yet: {', '.join(missing)} (python benchmarks/learning/paced.py --experiment critic)."]
+    done = [name for name, got in have.items() if got]
+    if not done:
+        return ["Not run yet (python benchmarks/learning/paced.py --experiment critic)."]
     extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
-             ("w operator / w own", "ratio"), ("A gap summoning (sd)", "critic/adv_gap_summoning")]
-    rows = [(f"plug-charger, `state` preset, {name}", pattern) for name, pattern in CRITIC.items()]
-    lines = table(rows, [e for e in extra if e[1] != "ratio"])
-    gap = {name: instrument(pattern, "critic/adv_gap_summoning") for name, pattern in CRITIC.items()}
-    ratio = {name: statistics.mean(r["instruments"]["actor/weight_mean_operator"] /
-                                   r["instruments"]["actor/weight_mean_own"] for r in got)
-             for name, got in have.items() if all("actor/weight_mean_own" in r["instruments"] for r in got)}
-    lines += ["", "w operator / w own (mean over seeds): " + ", ".join(f"{k} {v:.2f}" for k, v in ratio.items())]
-    tc, w1, rp = (mean_of(CRITIC[k]) for k in ("takeover-cost", "every weight 1", "rapolicy"))
-    sd = {k: cell(have[k])[1] for k in have}
-    pairs = [("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "every weight 1", CRITIC["every weight 1"]),
-             ("plug-charger", "takeover-cost", CRITIC["takeover-cost"], "rapolicy", CRITIC["rapolicy"]),
-             ("plug-charger", "takeover-cost, batch-std", CRITIC["takeover-cost, batch-std"], "every weight 1",
-              CRITIC["every weight 1"]),
-             ("plug-charger", "takeover-cost-own", CRITIC["takeover-cost-own"], "every weight 1",
-              CRITIC["every weight 1"])]
-    own = mean_of(CRITIC["takeover-cost-own"])
-    std, ess = mean_of(CRITIC["takeover-cost, batch-std"]), instrument(CRITIC["takeover-cost, batch-std"],
-                                                                        "actor/weight_ess")
-    gap_tc = float(gap["takeover-cost"]) if gap["takeover-cost"] != "—" else float("nan")
-    return lines + [""] + compare(pairs) + [""] + prediction(
-        "critic_jobs.txt, session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the "
-        "policy's own chunks that summon the operator within two chunks less the rest's, in sds of A, over each run's "
-        "last third, averages at or below -0.5 over its seeds, and rapolicy's (no cost) above -0.2. Wrong if "
-        "takeover-cost's mean is above -0.5.", gap_tc <= -0.5) + [""] + \
-        prediction("critic_jobs.txt, session 27", "takeover-cost's mean final success is above every weight 1's by "
-                   "more than the larger seed sd of the two cells. Wrong if it is within the seed spread or below.",
-                   tc - w1 > max(sd["takeover-cost"], sd["every weight 1"])) + [""] + \
-        prediction("critic_jobs.txt, session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's "
-                   "code) by more than the larger seed sd. Wrong otherwise.",
-                   tc - rp > max(sd["takeover-cost"], sd["rapolicy"])) + [""] + \
-        prediction("critic_jobs.txt, session 27, 11:44", "tcstd's mean final success is above every weight 1's by "
-                   "more than the larger seed sd, and its weight ESS (last third, mean over seeds) is between 0.3 "
-                   "and 0.9. Wrong if either fails.", std - w1 > max(sd["takeover-cost, batch-std"],
-                                                                     sd["every weight 1"]) and 0.3 <= float(ess) <= 0.9) + [""] + \
-        prediction("critic_jobs.txt, session 27, 11:51", "tcown's mean final success is above every weight 1's by "
-                   "more than the larger seed sd, its A gap summoning at or below -0.5, and its w operator / w own "
-                   "above 1.0. Wrong if any fails.", own - w1 > max(sd["takeover-cost-own"], sd["every weight 1"])
-                   and float(gap["takeover-cost-own"]) <= -0.5 and ratio.get("takeover-cost-own", 0.0) > 1.0)
+             ("A gap summoning (sd)", "critic/adv_gap_summoning")]
+    lines = table([(f"plug-charger, `state` preset, {name}", CRITIC[name]) for name in done], extra)
+    stats = {"gap": {n: _mean_instrument(have[n], "critic/adv_gap_summoning") for n in done},
+             "ess": {n: _mean_instrument(have[n], "actor/weight_ess") for n in done},
+             "ratio": {n: _mean_instrument(have[n], "actor/weight_mean_operator")
+                       / _mean_instrument(have[n], "actor/weight_mean_own") for n in done},
+             "above": lambda a, b: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
+                                    and min(len(have[a]), len(have[b])) >= 3)}
+    lines += ["", "w operator / w own (the means over seeds): " + ", ".join(f"{n} {stats['ratio'][n]:.2f}" for n in done)]
+    pairs = [("plug-charger", n, CRITIC[n], "every weight 1", CRITIC["every weight 1"]) for n in done
+             if n.startswith("takeover")] + [("plug-charger", "rapolicy", CRITIC["rapolicy"], "every weight 1",
+                                              CRITIC["every weight 1"])]
+    lines += [""] + compare([p for p in pairs if p[1] in done and "every weight 1" in done])
+    missing = [n for n in CRITIC if n not in done]
+    if missing:
+        lines += ["", f"Not run yet: {', '.join(missing)}."]
+    for when, words, needs, held in CRITIC_PREDICTIONS:
+        if all(n in done for n in needs):
+            lines += [""] + prediction(f"critic_jobs.txt, {when}", words, held(stats))
+    return lines
 
 
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,
