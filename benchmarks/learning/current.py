@@ -226,7 +226,8 @@ def unrecorded() -> list[str]:
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
-          "rapolicy": "critic/rapolicy-plug-s*"}
+          "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
+          "every weight 1, 20 actor steps": "critic/w1au20-plug-s*"}
 #: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, held from the cells' statistics).
 CRITIC_PREDICTIONS = [
     ("session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
@@ -245,7 +246,13 @@ CRITIC_PREDICTIONS = [
     ("session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
      "A gap summoning at or below -0.5, and its w operator / w own above 1.0. Wrong if any fails.",
      ("takeover-cost-own", "every weight 1"), lambda s: s["above"]("takeover-cost-own", "every weight 1")
-     and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0)]
+     and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0),
+    ("session 27, 13:05", "rapolicy with 20 actor steps a group ends above rapolicy's 5 (rapolicy-plug) by more than the "
+     "larger seed sd.", ("rapolicy, 20 actor steps", "rapolicy"),
+     lambda s: s["above"]("rapolicy, 20 actor steps", "rapolicy")),
+    ("session 27, 13:05", "every weight 1 with 20 likewise above every weight 1 with 5 (w1-plug). Wrong where not.",
+     ("every weight 1, 20 actor steps", "every weight 1"),
+     lambda s: s["above"]("every weight 1, 20 actor steps", "every weight 1"))]
 
 
 def _mean_instrument(got: list[dict], key: str) -> float:
@@ -270,10 +277,11 @@ def critic() -> list[str]:
              "above": lambda a, b: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
                                     and min(len(have[a]), len(have[b])) >= 3)}
     lines += ["", "w operator / w own (the means over seeds): " + ", ".join(f"{n} {stats['ratio'][n]:.2f}" for n in done)]
-    pairs = [("plug-charger", n, CRITIC[n], "every weight 1", CRITIC["every weight 1"]) for n in done
-             if n.startswith("takeover")] + [("plug-charger", "rapolicy", CRITIC["rapolicy"], "every weight 1",
-                                              CRITIC["every weight 1"])]
-    lines += [""] + compare([p for p in pairs if p[1] in done and "every weight 1" in done])
+    pairs = [(n, "every weight 1") for n in CRITIC if n.startswith("takeover")] + [
+        ("rapolicy", "every weight 1"), ("rapolicy, 20 actor steps", "rapolicy"),
+        ("every weight 1, 20 actor steps", "every weight 1"),
+        ("rapolicy, 20 actor steps", "every weight 1, 20 actor steps")]
+    lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]
