@@ -285,9 +285,11 @@ def critic() -> list[str]:
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]
-    for when, words, needs, held in CRITIC_PREDICTIONS:
-        if all(n in done for n in needs):
+    for when, words, needs, held in CRITIC_PREDICTIONS:  # judged once its cells have their three seeds
+        if all(len(have[n]) >= 3 for n in needs):
             lines += [""] + prediction(f"critic_jobs.txt, {when}", words, held(stats))
+        elif any(have[n] for n in needs):
+            lines += ["", f"Registered ({when}), not judged yet: its cells lack seeds: \"{words}\""]
     return lines
 
 
