@@ -91,7 +91,7 @@ def _sft(args) -> None:
 
     run_dir = check_directory(args.run_dir or f"runs/sft-{args.preset}/{args.task}", "--run-dir")
     chosen = preset(args.preset)
-    if args.steps is not None:  # more data wants more steps (the five-task start: RESULTS §13)
+    if args.steps is not None:  # more data wants more steps (the five-task start: notebook §13)
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, steps=args.steps))
     if args.seed is not None:  # the actor's initialisation and batch order; the demos keep their own reset seeds
         chosen = dataclasses.replace(chosen, sft=dataclasses.replace(chosen.sft, seed=args.seed))

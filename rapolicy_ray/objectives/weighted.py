@@ -21,7 +21,8 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
     with torch.no_grad():
         q_min = m.target.q_lower(f, p, a)
         v = m.critic.v(f, p) if baseline is None else baseline
-        scaled = batch_standardised(q_min - v) if m.losses.advantage_scale == "batch-std" else None
+        adv = q_min - v
+        scaled = batch_standardised(adv) if m.losses.advantage_scale == "batch-std" else None
         if scaled is None:  # eqs. 5-6
             w = advantage_weights(q_min, v, m.losses.beta, m.losses.weight_clip)
         else:  # A's z-score over the batch, weighed as A is
@@ -29,13 +30,13 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
     metrics = {"actor/weight_mean": float(w.mean())}
     if all(k in b for k in BOOKKEEPING):
         is_demo, success = b["is_demo"].bool(), b["success"].bool()
-        metrics.update(weight_instruments(q_min - v, w, m.losses.beta, m.losses.weight_clip, is_demo,
-                                          b["intervened"].bool().any(1), success, scaled))
+        operator_rows = b["intervened"].bool().any(1)
+        metrics.update(weight_instruments(adv, w, m.losses.beta, m.losses.weight_clip, is_demo, operator_rows,
+                                          success, scaled))
         mc = monte_carlo_return(b["step"], b["length"], success, m.gamma_step)
         metrics.update(critic_instruments(v, mc, ~is_demo))
         if "summons_soon" in b:
-            own = ~is_demo & ~b["intervened"].bool().any(1)
-            metrics.update(summoning_gap(q_min - v, own, b["summons_soon"].bool()))
+            metrics.update(summoning_gap(adv, ~is_demo & ~operator_rows, b["summons_soon"].bool()))
     return w, metrics
 
 

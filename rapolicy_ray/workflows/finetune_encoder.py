@@ -1,12 +1,12 @@
 """The shipped encoder's CNNs fine-tuned on one task's frames (``rapolicy finetune-encoder``; docs/ENCODER.md).
 
 The frozen features read plug-charger's charger to socket to 1.8 mm held out through the `default` preset's read-out
-and no read-out of them reads better (RESULTS §22-23). This trains the encoder itself further for one task: its two
+and no read-out of them reads better (notebook §22-23). This trains the encoder itself further for one task: its two
 CNNs (the language pooling frozen), as in pretraining (the linear state regression from [features, proprio] in units
 of the corpus std, the keypoint head at ``PretrainConfig.keypoint_weight``, its colour jitter), on the frames the
 read-out is fitted on (``episodes`` expert episodes from ``READOUT_SEED``, ``PROBE_FRAMES``), keeping the weights of
 its best held-out check (``check_episodes`` episodes from ``VAL_SEED``). ``policy_dir`` adds the frames a vision
-policy brings about itself (RESULTS §24.4, §25.3): its decisions over ``policy_trials`` episodes from
+policy brings about itself (notebook §24.4, §25.3): its decisions over ``policy_trials`` episodes from
 ``policy_seed``, each labelled by the sim's state and keypoints as an expert frame is, ``policy_weight`` times over.
 
 The `default` preset's read-out is then fitted anew on the expert frames alone and saved with the encoder
@@ -46,7 +46,8 @@ POLICY_SEED = 500_000
 
 @dataclass(frozen=True)
 class FinetuneConfig:
-    """What ``finetune_encoder`` runs; the defaults are the run behind RESULTS §25.3 (docs/DEPARTURES.md)."""
+    """What ``finetune_encoder`` runs; the defaults are the run behind RESULTS §5's fine-tuned cell (notebook
+    §25.3; docs/DEPARTURES.md)."""
 
     episodes: int = 600  #: expert episodes of the read-out's seeds: the training frames and the read-out's
     steps: int = 3000
