@@ -111,3 +111,23 @@ def test_batch_standardised_weights_do_not_depend_on_the_critics_scale():
     assert metrics["critic/adv_std"] == pytest.approx(float(a.std()), rel=1e-4)  # the critic's own spread, logged
     with pytest.raises(ValueError, match="advantage_scale"):
         LossConfig(advantage_scale="rank")
+
+
+def test_demo_actor_draws_the_actors_batches_from_the_demo_buffer_and_the_critics_half_and_half():
+    from rapolicy_ray.config.train_config import TRAIN_PRESETS
+    from rapolicy_ray.config.variants import apply_variant
+    from rapolicy_ray.learner.learner import LearnerConfig
+
+    lc = apply_variant(TRAIN_PRESETS["debug"], "demo-actor").learner
+    shares = lc.demo_shares()
+    assert shares == (0.5,) * lc.critic_updates + (1.0,) * lc.actor_updates
+    assert TRAIN_PRESETS["debug"].learner.demo_shares() == (0.5,) * (lc.critic_updates + lc.actor_updates)
+    buf = ReplayBuffer(DIMS, None, seed=0)
+    for i in range(3):
+        buf.add_episode(episode(8, seed=i))
+    buf.add_episode(episode(8, intervene=[3], seed=7))
+    buf.begin_group()
+    b = buf.sample(len(shares), 8, shares)
+    assert b["is_demo"][lc.critic_updates:].all() and b["is_demo"][:lc.critic_updates].sum(1).tolist() == [4] * lc.critic_updates
+    with pytest.raises(ValueError, match="actor_demo_share must be in \\[0, 1\\]"):
+        LearnerConfig(actor_demo_share=1.2)

@@ -44,6 +44,22 @@ def test_batches_are_half_online_half_demo_and_online_only_without_demos():
     assert b["intervened"][b["is_demo"]].any(axis=1).all()  # the demo half is the intervention chunks
 
 
+def test_each_batch_holds_its_own_demo_share():
+    # The critic's batches half and half, the actor's from the demo buffer only (variant demo-actor): the share is
+    # per batch, exact, and the demo rows are the intervention chunks.
+    buf = ReplayBuffer(DIMS)
+    for i in range(4):
+        buf.add_episode(episode(10, seed=i))
+    buf.add_episode(episode(10, intervene=[2, 5], seed=9))
+    buf.begin_group()
+    b = buf.sample(5, 16, (0.5, 0.5, 0.5, 1.0, 0.25))
+    assert b["is_demo"].sum(axis=1).tolist() == [8, 8, 8, 16, 4]
+    assert (b["intervened"][b["is_demo"]].any(axis=1)).all()
+    for bad in ((0.5,) * 4, (0.5,) * 4 + (1.5,)):
+        with pytest.raises(ValueError, match="demo_shares must be 5 values in \\[0, 1\\]"):
+            buf.sample(5, 16, bad)
+
+
 def test_sampling_set_is_frozen_at_begin_group():
     buf = ReplayBuffer(DIMS)
     buf.add_episode(episode(8, marker=1.0))

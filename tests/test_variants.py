@@ -138,6 +138,7 @@ EXPECTED_CHANGES = {
     "hg-dagger": {"learner.actor_objective", "learner.critic_updates"},
     "takeover-cost": {"learner.q_target"},
     "takeover-cost-own": {"learner.q_target"},
+    "demo-actor": {"learner.actor_demo_share"},
     "sequential": {"mode"},
     "sft": {"mode"},
     "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},

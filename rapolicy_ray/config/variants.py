@@ -67,6 +67,14 @@ def takeover_cost_own(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, q_target="takeover-cost-own"))
 
 
+def demo_actor(cfg: TrainConfig) -> TrainConfig:
+    """Beyond the paper (issue 42, docs/DEPARTURES.md): the method's actor learns from the demo buffer only
+    (``LearnerConfig.actor_demo_share`` 1.0), the critic from both halves as the method's. Why: a fresh actor
+    trained offline on all of a run's rows learned 23 of 50 where its demo rows alone gave 48 (the policy's own
+    past chunks anchor the actor to the policies that made them)."""
+    return cfg.replace(learner=replace(cfg.learner, actor_demo_share=1.0))
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -86,6 +94,7 @@ VARIANTS: dict[str, Variant] = {
     "hg-dagger": hg_dagger,
     "takeover-cost": takeover_cost,
     "takeover-cost-own": takeover_cost_own,
+    "demo-actor": demo_actor,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

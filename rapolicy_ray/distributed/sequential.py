@@ -76,7 +76,7 @@ def run_sequential(cfg: TrainConfig, policy_dir, run_dir, log=print, initial: li
                 break
             g0 = time.perf_counter()
             replay.begin_group()
-            m = learner.update_group(replay.sample(n_batches, cfg.learner.batch_size))
+            m = learner.update_group(replay.sample(n_batches, cfg.learner.batch_size, cfg.learner.demo_shares()))
             # time/group_s as the concurrent learner measures it: sampling and update (no waiting here).
             learner_history.append({**m, "time/group_s": time.perf_counter() - g0, "online_s": time.time() - t0,
                                     "replay/online_size": replay.online_size, "replay/demo_size": replay.demo_size})

@@ -79,8 +79,8 @@ class ReplayService:
     def begin_group(self) -> dict:
         return asdict(self.buffer.begin_group())
 
-    def sample(self, n_batches: int, batch_size: int) -> dict[str, np.ndarray]:
-        return self.buffer.sample(n_batches, batch_size)
+    def sample(self, n_batches: int, batch_size: int, demo_shares=None) -> dict[str, np.ndarray]:
+        return self.buffer.sample(n_batches, batch_size, demo_shares)
 
     def online_size(self) -> int:
         """Cheap: the learner polls it while waiting for data (``sizes`` walks the demo buffer)."""

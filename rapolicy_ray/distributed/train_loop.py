@@ -159,7 +159,7 @@ def train_loop_per_worker(config: dict) -> None:
             sizes = ray.get(replay.begin_group.remote())
         _barrier(world)
         t1 = time.perf_counter()
-        batches = ray.get(replay.sample.remote(n_batches, per_worker))
+        batches = ray.get(replay.sample.remote(n_batches, per_worker, lcfg.demo_shares()))
         t2 = time.perf_counter()
         metrics = learner.update_group(batches)
         t3 = time.perf_counter()

@@ -72,6 +72,9 @@ class LearnerConfig:
     #: Every this many groups, refit actor's and critic's input standardisation on the group's batches,
     #: the functions unchanged (``FlowActor.restandardise``); 0: never, the SFT demos' statistics stay.
     input_refit_every: int = 0
+    #: Share of each actor batch drawn from the demo buffer: 0.5, the method's symmetric sampling (SPEC §3), as
+    #: the critic's; 1.0, the actor learns from the demo buffer only (variant "demo-actor", docs/DEPARTURES.md).
+    actor_demo_share: float = 0.5
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
@@ -80,6 +83,8 @@ class LearnerConfig:
             raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
         if self.input_refit_every < 0:
             raise ValueError(f"LearnerConfig.input_refit_every must be >= 0 (0: never), got {self.input_refit_every}")
+        if not 0.0 <= self.actor_demo_share <= 1.0:
+            raise ValueError(f"LearnerConfig.actor_demo_share must be in [0, 1], got {self.actor_demo_share}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
             raise unknown("actor objective", self.actor_objective, tuple(ACTOR_OBJECTIVES))
         if self.q_target not in Q_TARGETS:
@@ -88,6 +93,11 @@ class LearnerConfig:
         if not objective.trains_critic and self.q_target != Q_TARGETS[0]:
             raise ValueError(f"q_target {self.q_target!r} has no effect with actor_objective "
                              f"{self.actor_objective!r} ({objective.no_critic_reason})")
+
+    def demo_shares(self) -> tuple[float, ...]:
+        """The demo buffer's share of each batch of a group (``ReplayBuffer.sample``): the critic's, then the
+        actor's."""
+        return (0.5,) * self.critic_updates + (self.actor_demo_share,) * self.actor_updates
 
     @property
     def trains_critic(self) -> bool:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import heapq
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -243,26 +244,28 @@ class ReplayBuffer:
         self._frozen_episodes = len(self._order)
         return GroupInfo(self.store.n, len(self._frozen_demo), self._frozen_episodes)
 
-    def sample(self, n_batches: int, batch_size: int) -> dict[str, np.ndarray]:
-        """``n_batches`` batches of ``batch_size``: arrays shaped (n_batches, batch_size, ...)."""
+    def sample(self, n_batches: int, batch_size: int,
+               demo_shares: Sequence[float] | None = None) -> dict[str, np.ndarray]:
+        """``n_batches`` batches of ``batch_size``: arrays shaped (n_batches, batch_size, ...).
+
+        ``demo_shares`` (one per batch, default 0.5 each: RLPD's symmetric sampling, SPEC §3): the share of each
+        batch drawn from the demo buffer, the rest from every online row; with no demo rows yet, all online."""
         lo, hi = self._frozen_online
         lo = max(lo, self.store.base)  # rows evicted since begin_group are gone
         if hi <= lo:
             raise RuntimeError("replay sampling set is empty: call begin_group() after add_episode()")
-        total = n_batches * batch_size
+        shares = np.full(n_batches, 0.5) if demo_shares is None else np.asarray(demo_shares, float)
+        if shares.shape != (n_batches,) or ((shares < 0) | (shares > 1)).any():
+            raise ValueError(f"demo_shares must be {n_batches} values in [0, 1], got {demo_shares!r}")
         demo = self._frozen_demo[self._frozen_demo >= self.store.base]
-        n_demo = total // 2 if len(demo) else 0
-        rows = self.rng.integers(lo, hi, total - n_demo)
-        source = np.zeros(total, bool)  # True: drawn from the demo buffer
-        if n_demo:
-            rows = np.concatenate([rows, demo[self.rng.integers(0, len(demo), n_demo)]])
-            source[total - n_demo:] = True
-            if batch_size % 2 == 0:
-                # Interleave so that every batch is exactly half online, half demo.
-                order = np.arange(total).reshape(2, n_batches, batch_size // 2).transpose(1, 0, 2).reshape(-1)
-            else:
-                order = self.rng.permutation(total)
-            rows, source = rows[order], source[order]
+        n_demo = (shares * batch_size).astype(int) if len(demo) else np.zeros(n_batches, int)
+        rows = self.rng.integers(lo, hi, n_batches * batch_size - n_demo.sum())
+        demo_rows = demo[self.rng.integers(0, len(demo), n_demo.sum())] if n_demo.sum() else rows[:0]
+        # Batch b: its online rows, then its demo rows (every batch holds exactly its share).
+        cut_online = np.cumsum(batch_size - n_demo)[:-1]
+        rows = np.concatenate([x for pair in zip(np.split(rows, cut_online), np.split(demo_rows, np.cumsum(n_demo)[:-1]))
+                               for x in pair])
+        source = np.concatenate([np.repeat([False, True], [batch_size - d, d]) for d in n_demo])
         out = self.store.take(rows)
         out["is_demo"] = source
         cols = self.store.cols  # rows of an episode are contiguous: the take-over marks read the next rows
