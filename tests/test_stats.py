@@ -2,7 +2,7 @@
 
 import pytest
 
-from rapolicy_ray.core.stats import ci_text, rate_text, wilson
+from rapolicy_ray.core.stats import ci_text, paired_t, rate_text, student_t_sf, wilson
 
 
 @pytest.mark.parametrize("s, n, lo, hi", [(0, 20, 0.0, 0.1611), (10, 20, 0.2993, 0.7007), (20, 20, 0.8389, 1.0),
@@ -18,3 +18,20 @@ def test_the_interval_narrows_with_trials_and_is_written_beside_the_rate():
     assert rate_text(30, 50) == "30/50 (60%, 95% CI 46-72%)" and ci_text(0, 20) == "0-16%"
     with pytest.raises(ValueError, match="successes <= trials"):
         wilson(21, 20)
+
+
+@pytest.mark.parametrize("t, df, p", [(2.776, 4, 0.025), (2.132, 4, 0.050), (1.533, 4, 0.100), (12.706, 1, 0.025),
+                                      (2.228, 10, 0.025), (0.0, 4, 0.5), (-2.132, 4, 0.950)])
+def test_student_t_tail_matches_the_tables(t, df, p):
+    # Upper-tail probabilities of the printed t tables (the critical values at 2.5%, 5%, 10%).
+    assert student_t_sf(t, df) == pytest.approx(p, abs=2e-4)
+
+
+def test_paired_t_is_one_sided_on_the_pairs_differences():
+    t, p = paired_t([40, 42, 44, 41, 43], [39, 40, 41, 38, 40])  # differences 1, 2, 3, 3, 3
+    assert t == pytest.approx(2.4 / (0.894427 / 5 ** 0.5), rel=1e-5) and p < 0.01
+    assert paired_t([39, 40, 41, 38, 40], [40, 42, 44, 41, 43])[1] > 0.99  # the other direction
+    # The same means, unpaired noise: a large seed effect shared by both is removed by the pairing.
+    assert paired_t([30, 45, 38], [29, 44, 36])[1] < paired_t([30, 45, 38], [36, 29, 44])[1]
+    with pytest.raises(ValueError, match="two equal lists"):
+        paired_t([1, 2], [1])

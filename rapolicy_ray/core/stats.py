@@ -35,3 +35,53 @@ def ci_text(successes: int, trials: int) -> str:
     """``"46-72%"``: the interval alone, for table cells that show the counts beside it."""
     lo, hi = wilson(successes, trials)
     return f"{100 * lo:.0f}-{100 * hi:.0f}%"
+
+
+def _betacf(x: float, a: float, b: float) -> float:
+    """The continued fraction of the regularised incomplete beta (Lentz's method, Numerical Recipes' betacf)."""
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    f = d
+    for m in range(1, 300):
+        for num in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                    -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1.0 + num * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + num / c
+            c = c if abs(c) > tiny else tiny
+            f *= c * d
+        if abs(c * d - 1.0) < 1e-13:
+            break
+    return f
+
+
+def betainc(x: float, a: float, b: float) -> float:
+    """The regularised incomplete beta I_x(a, b), x in [0, 1]."""
+    if x <= 0.0 or x >= 1.0:
+        return 0.0 if x <= 0.0 else 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):  # where the fraction converges fast; else by symmetry
+        return front * _betacf(x, a, b) / a
+    return 1.0 - front * _betacf(1.0 - x, b, a) / b
+
+
+def student_t_sf(t: float, df: int) -> float:
+    """P(T > t) for Student's t with ``df`` degrees of freedom: I_x(df/2, 1/2) / 2 at x = df / (df + t^2)."""
+    if df < 1:
+        raise ValueError(f"student_t_sf: df must be >= 1, got {df}")
+    tail = betainc(df / (df + t * t), df / 2.0, 0.5) / 2.0  # P(|T| > |t|) / 2
+    return tail if t >= 0 else 1.0 - tail
+
+
+def paired_t(a: list[float], b: list[float]) -> tuple[float, float]:
+    """One-sided paired t-test of mean(a - b) > 0 across paired seeds: (t, p). Needs at least 2 pairs."""
+    if len(a) != len(b) or len(a) < 2:
+        raise ValueError(f"paired_t needs two equal lists of at least 2 values, got {len(a)} and {len(b)}")
+    d = [x - y for x, y in zip(a, b)]
+    mean = sum(d) / len(d)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1))
+    if sd == 0:
+        return (math.inf if mean > 0 else -math.inf if mean < 0 else 0.0), (0.0 if mean > 0 else 1.0 if mean < 0 else 0.5)
+    t = mean / (sd / math.sqrt(len(d)))
+    return t, student_t_sf(t, len(d) - 1)

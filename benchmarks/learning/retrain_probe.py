@@ -7,7 +7,10 @@ and evaluates it on the project's unseen seeds. If a fresh actor trained on the 
 the online run's final policy, the online optimisation, not the data, is what holds learning back.
 
     python benchmarks/learning/retrain_probe.py RUN_DIR SFT_POLICY_DIR [--rows demo|success|all|operator]
-        [--steps 1500] [--trials 50] [--from-sft]
+        [--steps 1500] [--trials 50] [--from-sft] [--record FILE]
+
+Issue 42's measuring stick for the extraction gap: the online final against this probe's fresh actor on the same
+run's demo rows (docs/RESULTS.md §3.1 renders the records ``--record`` writes).
 """
 from __future__ import annotations
 
@@ -81,6 +84,7 @@ def main() -> None:
                     help="with --from-sft: refit the input statistics on these rows, the function unchanged")
     ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and flow noise")
     ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
+    ap.add_argument("--record", help="also write the result (JSON) to this file")
     ap.add_argument("--sft-stats", action="store_true",
                     help="a fresh actor on the SFT start's input statistics (not refit on these rows)")
     args = ap.parse_args()
@@ -101,10 +105,14 @@ def main() -> None:
         cfg = SFTConfig(steps=args.steps, batch_size=args.batch, lr=args.lr, weight_decay=1e-4, seed=args.seed)
         train_sft(policy, data, cfg, progress=False)
     res = evaluate(policy, sft.task, args.trials, progress=False)
-    print(json.dumps({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
+    out = json.dumps({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
                       "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
                       "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
-                      "success": [res.successes, res.trials]}), flush=True)
+                      "success": [res.successes, res.trials]})
+    print(out, flush=True)
+    if args.record:
+        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.record).write_text(out + "\n")
 
 
 if __name__ == "__main__":
