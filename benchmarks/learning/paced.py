@@ -122,6 +122,9 @@ EXPERIMENTS = {
                                                     "--demo-dir", "runs/results/starts/default/plug-charger/demos")),)),
     # Issue 42: the critic that earns its weights; the take-over as a cost against every weight 1 and the method.
     "critic": Experiment("critic", "critic_jobs.txt", "runs/results/starts/state", ("tc-plug-s0", "rapolicy-plug-s0")),
+    # Issue 42's third must-show: demo-actor on the state-rel start with the person-like operator.
+    "critic-rel": Experiment("critic-rel", "critic_rel_jobs.txt", "runs/results/starts/state-rel",
+                             ("da-plug-person-s0", "w1-plug-person-s0"), sft_preset="state-rel"),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
