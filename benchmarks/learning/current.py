@@ -306,6 +306,22 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
                                         and min(len(have[a]), len(have[b])) >= k)}
 
 
+def intervention_fall(got: list[dict]) -> tuple[float, float] | None:
+    """The share of episodes with a take-over among those ending in the first and in the last 5 robot minutes of
+    each run, averaged over the runs (the must-show: the last at most half the first)."""
+    pairs = []
+    for r in got:
+        eps = r.get("episodes_history") or []
+        end = r["robot_s"]
+        first = [e["intervened"] for e in eps if e["robot_total_s"] <= 300]
+        last = [e["intervened"] for e in eps if e["robot_total_s"] > end - 300]
+        if first and last:
+            pairs.append((statistics.mean(first), statistics.mean(last)))
+    if not pairs:
+        return None
+    return statistics.mean(p[0] for p in pairs), statistics.mean(p[1] for p in pairs)
+
+
 def paired(pairs: list[tuple[str, str]], have: dict[str, list[dict]]) -> list[str]:
     """The must-show's paired test: per seed both cells ran, A's final less B's; a one-sided t-test across seeds."""
     out = []
@@ -348,6 +364,9 @@ def critic() -> list[str]:
     extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
              ("A gap summoning (sd)", "critic/adv_gap_summoning")]
     lines = table([(f"plug-charger, `state` preset, {name}", CRITIC[name]) for name in done], extra)
+    falls = {n: intervention_fall(have[n]) for n in done}
+    lines += ["", "Episodes with a take-over, first 5 and last 5 robot minutes (mean over seeds): " + ", ".join(
+        f"{n} {f[0]:.0%} -> {f[1]:.0%}" for n, f in falls.items() if f)]
     lines += ["", "w operator / w own (the means over seeds): "
               + ", ".join(f"{n} {every['ratio'][n]:.2f}" for n in done if every["ratio"][n] == every["ratio"][n])]
     pairs = [(n, "every weight 1") for n in CRITIC if n.startswith("takeover")] + [
