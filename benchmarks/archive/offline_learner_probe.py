@@ -45,7 +45,7 @@ def main() -> None:
     buf.begin_group()
     lc = cfg.learner
     for g in range(args.groups):
-        m = learner.update_group(buf.sample(lc.critic_updates + lc.actor_updates, lc.batch_size))
+        m = learner.update_group(buf.sample(lc.critic_updates + lc.actor_updates, lc.batch_size, lc.demo_shares()))
         if g % 100 == 0:
             print(f"group {g}: " + ", ".join(f"{k} {m[k]:.3f}" for k in ("loss/actor", "actor/weight_mean")
                                              if k in m), flush=True)

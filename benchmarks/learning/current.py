@@ -68,7 +68,8 @@ def mean_of(pattern: str) -> float:
 def instrument(pattern: str, name: str) -> float:
     """An instrument of the last third of each run (records' ``instruments``), averaged over the seeds; "—" where
     no run has it (the notebook's cells)."""
-    got = [r["instruments"][name] for r in runs(pattern) if name in r.get("instruments", {})]
+    values = [r.get("instruments", {}).get(name) for r in runs(pattern)]
+    got = [v for v in values if v is not None and v == v]  # NaN: no rows of that kind in the run's batches
     return f"{statistics.mean(got):.3f}" if got else "—"
 
 
