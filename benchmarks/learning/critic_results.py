@@ -1,0 +1,210 @@
+"""docs/RESULTS.md §3.1's blocks (issue 42, rendered by current.py): the critic's variants and the actor's data on
+plug-charger against every weight 1 and the method, their instruments, the extraction gap against
+retrain_probe.py's records, the paired test across seeds, and each registered prediction on the seeds it was
+registered on."""
+
+from __future__ import annotations
+
+import json
+import statistics
+
+import headline
+from headline import cell
+from rapolicy_ray.core.stats import paired_t
+from result_blocks import P, compare, prediction, runs, table
+
+CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
+          "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
+          "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
+          "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
+          "demo-actor, every weight 1": "critic/w1da-plug-s*"}
+#: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
+RETRAINED = "critic/retrain/{}.json"
+#: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, the seeds it was registered on (a
+#: glob), held from the cells' statistics on those seeds).
+CRITIC_PREDICTIONS = [
+    ("session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
+     "operator within two chunks less the rest's, in sds of A, over each run's last third, averages at or below -0.5 "
+     "over its seeds, and rapolicy's (no cost) above -0.2. Wrong if takeover-cost's mean is above -0.5.",
+     ("takeover-cost",), "[0-2]", lambda s: s["gap"]["takeover-cost"] <= -0.5),
+    ("session 27", "takeover-cost's mean final success is above every weight 1's by more than the larger seed sd of "
+     "the two cells. Wrong if it is within the seed spread or below.", ("takeover-cost", "every weight 1"), "[0-2]",
+     lambda s: s["above"]("takeover-cost", "every weight 1")),
+    ("session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's code) by more than the larger "
+     "seed sd. Wrong otherwise.", ("takeover-cost", "rapolicy"), "[0-2]",
+     lambda s: s["above"]("takeover-cost", "rapolicy")),
+    ("session 27, 11:44", "tcstd's mean final success is above every weight 1's by more than the larger seed sd, and "
+     "its weight ESS (last third, mean over seeds) is between 0.3 and 0.9. Wrong if either fails.",
+     ("takeover-cost, batch-std", "every weight 1"), "[0-2]",
+     lambda s: s["above"]("takeover-cost, batch-std", "every weight 1")
+     and 0.3 <= s["ess"]["takeover-cost, batch-std"] <= 0.9),
+    ("session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
+     "A gap summoning at or below -0.5, and its w operator / w own above 1.0. Wrong if any fails.",
+     ("takeover-cost-own", "every weight 1"), "[0-2]", lambda s: s["above"]("takeover-cost-own", "every weight 1")
+     and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0),
+    ("session 27, 13:05", "rapolicy with 20 actor steps a group ends above rapolicy's 5 (rapolicy-plug) by more than the "
+     "larger seed sd.", ("rapolicy, 20 actor steps", "rapolicy"), "[0-2]",
+     lambda s: s["above"]("rapolicy, 20 actor steps", "rapolicy")),
+    ("session 27, 13:05", "every weight 1 with 20 likewise above every weight 1 with 5 (w1-plug). Wrong where not.",
+     ("every weight 1, 20 actor steps", "every weight 1"), "[0-2]",
+     lambda s: s["above"]("every weight 1, 20 actor steps", "every weight 1")),
+    ("session 28, 14:25", "demo-actor's mean final success over seeds 0-4 is above rapolicy's (seeds 0-4) by more "
+     "than the larger seed sd of the two cells. Wrong otherwise.", ("demo-actor", "rapolicy"), "[0-4]",
+     lambda s: s["above"]("demo-actor", "rapolicy", 5)),
+    ("session 28, 14:25", "demo-actor's mean over seeds 0-4 is above every weight 1's (seeds 0-4) by more than the "
+     "larger seed sd. Wrong otherwise.", ("demo-actor", "every weight 1"), "[0-4]",
+     lambda s: s["above"]("demo-actor", "every weight 1", 5)),
+    ("session 28, 14:25", "demo-actor's mean over seeds 0-2 is above demo-actor with every weight 1 (w1da, seeds "
+     "0-2) by more than the larger seed sd. Wrong otherwise.", ("demo-actor", "demo-actor, every weight 1"), "[0-2]",
+     lambda s: s["above"]("demo-actor", "demo-actor, every weight 1")),
+    ("session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
+     "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
+     ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
+     if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None)]
+
+
+def _mean_instrument(got: list[dict], key: str) -> float:
+    values = [r["instruments"][key] for r in got if key in r.get("instruments", {})]
+    return statistics.mean(values) if values else float("nan")
+
+
+def _retrained(pattern: str) -> list[tuple[str, int, int]]:
+    """(run, online final, retrained offline) of each run of a cell that has a retrain_probe record."""
+    out = []
+    for f in sorted(headline.RECORDS.glob(pattern if pattern.endswith(".json") else pattern + ".json")):
+        probe = headline.RECORDS / RETRAINED.format(f.stem)
+        if probe.exists():
+            online = json.loads(f.read_text())["final_success"][0]
+            out.append((f.stem, online, json.loads(probe.read_text())["success"][0]))
+    return out
+
+
+def critic_stats(cells: dict[str, str], seeds: str) -> dict:
+    """What the predictions read, from the cells' records restricted to ``seeds`` (a glob: the seeds registered)."""
+    narrowed = {n: p.replace("-s*", f"-s{seeds}.json") for n, p in cells.items()}
+    have = {n: runs(p) for n, p in narrowed.items()}
+    done = [n for n, got in have.items() if got]
+    return {"have": have, "gap": {n: _mean_instrument(have[n], "critic/adv_gap_summoning") for n in done},
+            "ess": {n: _mean_instrument(have[n], "actor/weight_ess") for n in done},
+            "ratio": {n: _mean_instrument(have[n], "actor/weight_mean_operator")
+                      / _mean_instrument(have[n], "actor/weight_mean_own") for n in done},
+            "retrain_gaps": {n: [r - o for _, o, r in _retrained(narrowed[n])] for n in done},
+            "above": lambda a, b, k=3: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
+                                        and min(len(have[a]), len(have[b])) >= k)}
+
+
+def intervention_fall(got: list[dict]) -> tuple[float, float] | None:
+    """The share of episodes with a take-over among those ending in the first and in the last 5 robot minutes of
+    each run, averaged over the runs (the must-show: the last at most half the first)."""
+    pairs = []
+    for r in got:
+        eps = r.get("episodes_history") or []
+        end = r["robot_s"]
+        first = [e["intervened"] for e in eps if e["robot_total_s"] <= 300]
+        last = [e["intervened"] for e in eps if e["robot_total_s"] > end - 300]
+        if first and last:
+            pairs.append((statistics.mean(first), statistics.mean(last)))
+    if not pairs:
+        return None
+    return statistics.mean(p[0] for p in pairs), statistics.mean(p[1] for p in pairs)
+
+
+def paired(pairs: list[tuple[str, str]], have: dict[str, list[dict]]) -> list[str]:
+    """The must-show's paired test: per seed both cells ran, A's final less B's; a one-sided t-test across seeds."""
+    out = []
+    for a, b in pairs:
+        by_seed = {n: {r["seed"]: r["final_success"][0] for r in have.get(n, [])} for n in (a, b)}
+        seeds = sorted(set(by_seed[a]) & set(by_seed[b]))
+        if len(seeds) < 5:
+            continue
+        t, p = paired_t([by_seed[a][k] for k in seeds], [by_seed[b][k] for k in seeds])
+        d = statistics.mean(by_seed[a][k] - by_seed[b][k] for k in seeds)
+        out.append(f"- paired over seeds {', '.join(map(str, seeds))}: {a} less {b}, mean {d:+.1f} of 50, "
+                   f"t = {t:.2f}, one-sided p = {p:.3f}")
+    return [""] + out if out else []
+
+
+def retrain_table(done: list[str]) -> list[str]:
+    """Each run's online final beside the fresh actor retrained offline on its demo rows (the extraction gap)."""
+    rows = [(n, _retrained(CRITIC[n])) for n in done]
+    rows = [(n, got) for n, got in rows if got]
+    if not rows:
+        return []
+    out = ["", "The extraction gap: each run's online final against a fresh actor trained offline on that run's demo "
+           "rows (`retrain_probe.py RUN SFT --rows demo --record ...`, 50 trials each):", "",
+           "| cell | online, per seed | retrained offline, per seed | mean gap |", "| --- | --- | --- | --- |"]
+    for n, got in rows:
+        gap = statistics.mean(r - o for _, o, r in got)
+        out.append(f"| {n} | {', '.join(str(o) for _, o, _ in got)} | {', '.join(str(r) for _, _, r in got)} | "
+                   f"{gap:+.1f} |")
+    return out
+
+
+def critic() -> list[str]:
+    """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
+    critic_jobs.txt: the cells run so far, their instruments, and each prediction once its cells have run."""
+    every = critic_stats(CRITIC, "*")
+    have = every["have"]
+    done = [name for name, got in have.items() if got]
+    if not done:
+        return ["Not run yet (python benchmarks/learning/paced.py --experiment critic)."]
+    extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
+             ("A gap summoning (sd)", "critic/adv_gap_summoning")]
+    lines = table([(f"plug-charger, `state` preset, {name}", CRITIC[name]) for name in done], extra)
+    falls = {n: intervention_fall(have[n]) for n in done}
+    lines += ["", "Episodes with a take-over, first 5 and last 5 robot minutes (mean over seeds): " + ", ".join(
+        f"{n} {f[0]:.0%} -> {f[1]:.0%}" for n, f in falls.items() if f)]
+    lines += ["", "w operator / w own (the means over seeds): "
+              + ", ".join(f"{n} {every['ratio'][n]:.2f}" for n in done if every["ratio"][n] == every["ratio"][n])]
+    pairs = [(n, "every weight 1") for n in CRITIC if n.startswith("takeover")] + [
+        ("rapolicy", "every weight 1"), ("rapolicy, 20 actor steps", "rapolicy"),
+        ("every weight 1, 20 actor steps", "every weight 1"),
+        ("rapolicy, 20 actor steps", "every weight 1, 20 actor steps"), ("demo-actor", "rapolicy"),
+        ("demo-actor", "every weight 1"), ("demo-actor", "demo-actor, every weight 1")]
+    lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
+    lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
+                    have)
+    lines += retrain_table(done)
+    missing = [n for n in CRITIC if n not in done]
+    if missing:
+        lines += ["", f"Not run yet: {', '.join(missing)}."]
+    for when, words, needs, seeds, held in CRITIC_PREDICTIONS:  # judged once its cells have the registered seeds
+        s = critic_stats({n: CRITIC[n] for n in needs}, seeds)
+        want = 5 if seeds == "[0-4]" else 3
+        verdict_now = held(s) if all(len(s["have"][n]) >= want for n in needs) else None
+        if verdict_now is not None:
+            lines += [""] + prediction(f"critic_jobs.txt, {when}", words, verdict_now)
+        elif any(s["have"][n] for n in needs):
+            lines += ["", f"Registered ({when}), not judged yet: its cells lack seeds or probes: \"{words}\""]
+    return lines
+
+
+#: critic_rel_jobs.txt's cells (today's code), and the same setting's earlier cells (older code) for reference.
+CRITIC_REL = {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
+              "hg-dagger": "critic-rel/hgdagger-plug-person-s*"}
+EARLIER_REL = {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
+               "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
+               "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"}
+
+
+def critic_rel() -> list[str]:
+    """Issue 42's third must-show: demo-actor on the state-rel start with the person-like operator (prediction 12)."""
+    have = {n: runs(p) for n, p in CRITIC_REL.items()}
+    if not any(have.values()):
+        return ["Not run yet (python benchmarks/learning/paced.py --experiment critic-rel)."]
+    rows = [(f"plug-charger, {P}, {n}", p) for n, p in {**CRITIC_REL, **EARLIER_REL}.items() if runs(p)]
+    lines = table(rows) + [""] + compare([(f"plug-charger, {P}", "demo-actor", CRITIC_REL["demo-actor"], b, CRITIC_REL[b])
+                                          for b in ("every weight 1", "hg-dagger") if have[b] and have["demo-actor"]])
+    words = ("demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight 1's and "
+             "hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. Wrong if any "
+             "fails.")
+    if all(len(got) >= 3 for got in have.values()):
+        da = cell(have["demo-actor"])
+        held = da[0] >= 47 and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1])
+                                   for b in ("every weight 1", "hg-dagger"))
+        lines += [""] + prediction("critic_rel_jobs.txt, session 28, 14:47", words, held)
+    else:
+        lines += ["", f"Registered (session 28, 14:47), not judged yet: its cells lack seeds: \"{words}\""]
+    return lines
+
+
