@@ -180,31 +180,52 @@ def critic() -> list[str]:
 
 
 #: critic_rel_jobs.txt's cells (today's code), and the same setting's earlier cells (older code) for reference.
-CRITIC_REL = {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
-              "hg-dagger": "critic-rel/hgdagger-plug-person-s*"}
-EARLIER_REL = {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
-               "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
-               "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"}
+#: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
+#: (older code) for reference, the jobs file and when its prediction was registered, its words, the mean it needs, the
+#: paced.py experiment that runs its cells).
+SETTINGS = {
+    "critic-rel": (f"plug-charger, {P}",
+                   {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
+                    "hg-dagger": "critic-rel/hgdagger-plug-person-s*"},
+                   {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
+                    "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
+                    "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"},
+                   "critic_rel_jobs.txt, session 28, 14:47",
+                   "demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight "
+                   "1's and hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. "
+                   "Wrong if any fails.", 47, "critic-rel"),
+    "critic-banana": ("pick-banana, `state` preset, catching operator",
+                      {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
+                       "hg-dagger": "critic/hgdagger-banana-s*"},
+                      {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
+                      "critic_jobs.txt, session 28, 15:13",
+                      "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
+                      "seeds, today's code) by more than the larger seed sd of each pair. Wrong if either fails.", 0,
+                      "critic")}
+
+
+def setting(name: str) -> list[str]:
+    """One of SETTINGS: demo-actor against every weight 1 and hg-dagger, and its registered prediction."""
+    where, cells, earlier, registered, words, aim, experiment = SETTINGS[name]
+    have = {n: runs(p) for n, p in cells.items()}
+    if not any(have.values()):
+        return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
+    rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
+    others = [b for b in cells if b != "demo-actor"]
+    lines = table(rows) + [""] + compare([(where, "demo-actor", cells["demo-actor"], b, cells[b]) for b in others
+                                          if have[b] and have["demo-actor"]])
+    if all(len(got) >= 3 for got in have.values()):
+        da = cell(have["demo-actor"])
+        held = da[0] >= aim and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1]) for b in others)
+        return lines + [""] + prediction(registered, words, held)
+    return lines + ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
 
 
 def critic_rel() -> list[str]:
     """Issue 42's third must-show: demo-actor on the state-rel start with the person-like operator (prediction 12)."""
-    have = {n: runs(p) for n, p in CRITIC_REL.items()}
-    if not any(have.values()):
-        return ["Not run yet (python benchmarks/learning/paced.py --experiment critic-rel)."]
-    rows = [(f"plug-charger, {P}, {n}", p) for n, p in {**CRITIC_REL, **EARLIER_REL}.items() if runs(p)]
-    lines = table(rows) + [""] + compare([(f"plug-charger, {P}", "demo-actor", CRITIC_REL["demo-actor"], b, CRITIC_REL[b])
-                                          for b in ("every weight 1", "hg-dagger") if have[b] and have["demo-actor"]])
-    words = ("demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight 1's and "
-             "hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. Wrong if any "
-             "fails.")
-    if all(len(got) >= 3 for got in have.values()):
-        da = cell(have["demo-actor"])
-        held = da[0] >= 47 and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1])
-                                   for b in ("every weight 1", "hg-dagger"))
-        lines += [""] + prediction("critic_rel_jobs.txt, session 28, 14:47", words, held)
-    else:
-        lines += ["", f"Registered (session 28, 14:47), not judged yet: its cells lack seeds: \"{words}\""]
-    return lines
+    return setting("critic-rel")
 
 
+def critic_banana() -> list[str]:
+    """Issue 42's fourth must-show: demo-actor on pick-banana with the catching operator (prediction 13)."""
+    return setting("critic-banana")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sys
 
-from critic_results import critic, critic_rel
+from critic_results import critic, critic_banana, critic_rel
 from headline import cell, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
 
@@ -141,7 +141,8 @@ def unrecorded() -> list[str]:
 
 
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,
-          "vision": vision, "noise": noise, "unrecorded": unrecorded, "critic": critic, "critic-rel": critic_rel}
+          "vision": vision, "noise": noise, "unrecorded": unrecorded, "critic": critic, "critic-rel": critic_rel,
+          "critic-banana": critic_banana}
 
 
 def markers(name: str) -> tuple[str, str]:
