@@ -269,11 +269,15 @@ def eval_curves(runs: dict[str, dict], path: Path) -> Path | None:
         return None
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    for row, seeds in sorted(cells.items()):
+    colours = plt.get_cmap("tab20").colors  # ten colours repeat past ten cells; a task's cells share a line style
+    tasks = sorted({r["task"] for r in runs.values()})
+    for i, (row, seeds) in enumerate(sorted(cells.items())):
         n = min(len(s) for s in seeds)
         x = np.mean([[p["robot_s"] / 60 for p in s[:n]] for s in seeds], axis=0)
         y = np.mean([[p["successes"] / p["trials"] for p in s[:n]] for s in seeds], axis=0)
-        ax.plot(x, y, marker="o", ms=3, label=f"{row} ({len(seeds)})")
+        task = next(r["task"] for r in runs.values() if r["row"] == row)
+        ax.plot(x, y, marker="o", ms=3, color=colours[i % len(colours)],
+                linestyle=("-", "--", ":", "-.")[tasks.index(task) % 4], label=f"{row} ({len(seeds)})")
     ax.set_xlabel("robot minutes (paced clock)")
     trials = next(iter(cells.values()))[0][0]["trials"]
     ax.set_ylabel(f"success, no exploration noise ({trials} trials)")
