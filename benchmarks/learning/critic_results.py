@@ -17,7 +17,7 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
           "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
           "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
-          "demo-actor, every weight 1": "critic/w1da-plug-s*"}
+          "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*"}
 #: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
 RETRAINED = "critic/retrain/{}.json"
 #: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, the seeds it was registered on (a
@@ -57,10 +57,24 @@ CRITIC_PREDICTIONS = [
     ("session 28, 14:25", "demo-actor's mean over seeds 0-2 is above demo-actor with every weight 1 (w1da, seeds "
      "0-2) by more than the larger seed sd. Wrong otherwise.", ("demo-actor", "demo-actor, every weight 1"), "[0-2]",
      lambda s: s["above"]("demo-actor", "demo-actor, every weight 1")),
+    ("session 28, 15:51", "with actor_demo_share 0.75, pick-banana's mean is above demo-actor's (da-banana) by more "
+     "than the larger seed sd, and plug-charger's mean is not below demo-actor's seeds 0-2 (da-plug: 42, 42, 45) by "
+     "more than the larger seed sd. Wrong if either fails.", ("actor demo share 0.75", "demo-actor"), "[0-2]",
+     lambda s: _prediction_14(s)),
     ("session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
      "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
      ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
      if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None)]
+
+
+def _prediction_14(s: dict) -> bool | None:
+    """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
+    below it beyond the spread. None until the pick-banana cells have their three seeds."""
+    a, b = runs("critic/da75-banana-s[0-2].json"), runs("critic/da-banana-s[0-2].json")
+    if min(len(a), len(b)) < 3:
+        return None
+    (ma, sa, _), (mb, sb, _) = cell(a), cell(b)
+    return ma - mb > max(sa, sb) and not s["above"]("demo-actor", "actor demo share 0.75")
 
 
 def _mean_instrument(got: list[dict], key: str) -> float:
@@ -196,7 +210,7 @@ SETTINGS = {
                    "Wrong if any fails.", 47, "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
-                       "hg-dagger": "critic/hgdagger-banana-s*"},
+                       "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*"},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
                       "critic_jobs.txt, session 28, 15:13",
                       "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
@@ -211,10 +225,10 @@ def setting(name: str) -> list[str]:
     if not any(have.values()):
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
-    others = [b for b in cells if b != "demo-actor"]
+    others = ("every weight 1", "hg-dagger")  # what the registered prediction compares demo-actor with
     lines = table(rows) + [""] + compare([(where, "demo-actor", cells["demo-actor"], b, cells[b]) for b in others
                                           if have[b] and have["demo-actor"]])
-    if all(len(got) >= 3 for got in have.values()):
+    if all(len(have[n]) >= 3 for n in ("demo-actor", *others)):
         da = cell(have["demo-actor"])
         held = da[0] >= aim and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1]) for b in others)
         return lines + [""] + prediction(registered, words, held)
