@@ -11,7 +11,7 @@ import statistics
 import headline
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
-from result_blocks import P, compare, prediction, runs, table
+from result_blocks import P, compare, mean_instrument, prediction, runs, table
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
@@ -20,6 +20,18 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*"}
 #: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
 RETRAINED = "critic/retrain/{}.json"
+
+
+def _prediction_14(s: dict) -> bool | None:
+    """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
+    below it beyond the spread. None until the pick-banana cells have their three seeds."""
+    a, b = runs("critic/da75-banana-s[0-2].json"), runs("critic/da-banana-s[0-2].json")
+    if min(len(a), len(b)) < 3:
+        return None
+    (ma, sa, _), (mb, sb, _) = cell(a), cell(b)
+    return ma - mb > max(sa, sb) and not s["above"]("demo-actor", "actor demo share 0.75")
+
+
 #: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, the seeds it was registered on (a
 #: glob), held from the cells' statistics on those seeds).
 CRITIC_PREDICTIONS = [
@@ -60,26 +72,11 @@ CRITIC_PREDICTIONS = [
     ("session 28, 15:51", "with actor_demo_share 0.75, pick-banana's mean is above demo-actor's (da-banana) by more "
      "than the larger seed sd, and plug-charger's mean is not below demo-actor's seeds 0-2 (da-plug: 42, 42, 45) by "
      "more than the larger seed sd. Wrong if either fails.", ("actor demo share 0.75", "demo-actor"), "[0-2]",
-     lambda s: _prediction_14(s)),
+     _prediction_14),
     ("session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
      "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
      ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
      if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None)]
-
-
-def _prediction_14(s: dict) -> bool | None:
-    """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
-    below it beyond the spread. None until the pick-banana cells have their three seeds."""
-    a, b = runs("critic/da75-banana-s[0-2].json"), runs("critic/da-banana-s[0-2].json")
-    if min(len(a), len(b)) < 3:
-        return None
-    (ma, sa, _), (mb, sb, _) = cell(a), cell(b)
-    return ma - mb > max(sa, sb) and not s["above"]("demo-actor", "actor demo share 0.75")
-
-
-def _mean_instrument(got: list[dict], key: str) -> float:
-    values = [r["instruments"][key] for r in got if key in r.get("instruments", {})]
-    return statistics.mean(values) if values else float("nan")
 
 
 def _retrained(pattern: str) -> list[tuple[str, int, int]]:
@@ -98,10 +95,10 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
     narrowed = {n: p.replace("-s*", f"-s{seeds}.json") for n, p in cells.items()}
     have = {n: runs(p) for n, p in narrowed.items()}
     done = [n for n, got in have.items() if got]
-    return {"have": have, "gap": {n: _mean_instrument(have[n], "critic/adv_gap_summoning") for n in done},
-            "ess": {n: _mean_instrument(have[n], "actor/weight_ess") for n in done},
-            "ratio": {n: _mean_instrument(have[n], "actor/weight_mean_operator")
-                      / _mean_instrument(have[n], "actor/weight_mean_own") for n in done},
+    return {"have": have, "gap": {n: mean_instrument(have[n], "critic/adv_gap_summoning") for n in done},
+            "ess": {n: mean_instrument(have[n], "actor/weight_ess") for n in done},
+            "ratio": {n: mean_instrument(have[n], "actor/weight_mean_operator")
+                      / mean_instrument(have[n], "actor/weight_mean_own") for n in done},
             "retrain_gaps": {n: [r - o for _, o, r in _retrained(narrowed[n])] for n in done},
             "above": lambda a, b, k=3: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
                                         and min(len(have[a]), len(have[b])) >= k)}
@@ -193,7 +190,6 @@ def critic() -> list[str]:
     return lines
 
 
-#: critic_rel_jobs.txt's cells (today's code), and the same setting's earlier cells (older code) for reference.
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
 #: (older code) for reference, the jobs file and when its prediction was registered, its words, the mean it needs, the
 #: paced.py experiment that runs its cells).

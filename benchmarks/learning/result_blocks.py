@@ -53,12 +53,18 @@ def mean_of(pattern: str) -> float:
     return cell(runs(pattern))[0]
 
 
-def instrument(pattern: str, name: str) -> float:
-    """An instrument of the last third of each run (records' ``instruments``), averaged over the seeds; "—" where
-    no run has it (the notebook's cells)."""
-    values = [r.get("instruments", {}).get(name) for r in runs(pattern)]
-    got = [v for v in values if v is not None and v == v]  # NaN: no rows of that kind in the run's batches
-    return f"{statistics.mean(got):.3f}" if got else "—"
+def mean_instrument(got: list[dict], name: str) -> float:
+    """An instrument of the last third of each run (records' ``instruments``) averaged over the runs; NaN where no
+    run has it (the notebook's cells; a NaN in a record: no rows of that kind in the run's batches)."""
+    values = [r.get("instruments", {}).get(name) for r in got]
+    values = [v for v in values if v is not None and v == v]
+    return statistics.mean(values) if values else float("nan")
+
+
+def instrument(pattern: str, name: str) -> str:
+    """``mean_instrument`` of a cell's runs for a table, "—" where it has none."""
+    value = mean_instrument(runs(pattern), name)
+    return f"{value:.3f}" if value == value else "—"
 
 
 def table(rows: list[tuple[str, str]], extra: list[tuple[str, str]] = ()) -> list[str]:

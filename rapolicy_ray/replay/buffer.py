@@ -259,13 +259,15 @@ class ReplayBuffer:
             raise ValueError(f"demo_shares must be {n_batches} values in [0, 1], got {demo_shares!r}")
         demo = self._frozen_demo[self._frozen_demo >= self.store.base]
         n_demo = (shares * batch_size).astype(int) if len(demo) else np.zeros(n_batches, int)
-        rows = self.rng.integers(lo, hi, n_batches * batch_size - n_demo.sum())
-        demo_rows = demo[self.rng.integers(0, len(demo), n_demo.sum())] if n_demo.sum() else rows[:0]
+        online = self.rng.integers(lo, hi, n_batches * batch_size - n_demo.sum())
+        demo_rows = demo[self.rng.integers(0, len(demo), n_demo.sum())] if n_demo.sum() else online[:0]
         # Batch b: its online rows, then its demo rows (every batch holds exactly its share).
-        cut_online = np.cumsum(batch_size - n_demo)[:-1]
-        rows = np.concatenate([x for pair in zip(np.split(rows, cut_online), np.split(demo_rows, np.cumsum(n_demo)[:-1]))
-                               for x in pair])
-        source = np.concatenate([np.repeat([False, True], [batch_size - d, d]) for d in n_demo])
+        parts, o, d = [], 0, 0
+        for k in n_demo:
+            parts += [online[o:o + batch_size - k], demo_rows[d:d + k]]
+            o, d = o + batch_size - k, d + k
+        rows = np.concatenate(parts)
+        source = np.concatenate([np.repeat([False, True], [batch_size - k, k]) for k in n_demo])
         out = self.store.take(rows)
         out["is_demo"] = source
         cols = self.store.cols  # rows of an episode are contiguous: the take-over marks read the next rows
