@@ -79,6 +79,11 @@ def test_the_summoning_gap_is_in_standard_deviations_of_a_on_the_policys_own_row
     soon = torch.tensor([True, True, False, False, True])
     assert summoning_gap(adv, own, soon)["critic/adv_gap_summoning"] == pytest.approx(-2.0 / float(adv.std()))
     assert summoning_gap(adv, own, torch.zeros(5, dtype=torch.bool)) == {}  # nothing to compare
+    # The truth's gap beside it: a return that the take-over costs nothing gives summoning chunks no lower G - V.
+    mc_adv = torch.tensor([2.0, 2.0, 0.0, 0.0, -9.0])
+    gaps = summoning_gap(adv, own, soon, mc_adv)
+    assert gaps["critic/mc_gap_summoning"] == pytest.approx(2.0 / float(mc_adv.std()))
+    assert gaps["critic/adv_gap_summoning"] == pytest.approx(-2.0 / float(adv.std()))
 
 
 def test_old_episodes_need_nothing_new():

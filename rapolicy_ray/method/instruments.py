@@ -81,13 +81,19 @@ def weight_instruments(adv: torch.Tensor, w: torch.Tensor, beta: float, clip: fl
 
 
 @torch.no_grad()
-def summoning_gap(adv: torch.Tensor, own: torch.Tensor, summons_soon: torch.Tensor) -> dict[str, float]:
+def summoning_gap(adv: torch.Tensor, own: torch.Tensor, summons_soon: torch.Tensor,
+                  mc_adv: torch.Tensor | None = None) -> dict[str, float]:
     """On the policy's own rows: mean A of the chunks that summon the operator within two chunks less that of the
-    rest, in standard deviations of A (issue 42: a critic that tells them apart reads below 0)."""
+    rest, in standard deviations of A (issue 42: a critic that tells them apart reads below 0). ``mc_adv``: the
+    Monte-Carlo return less the baseline, the same gap of the truth (the sparse return's: where a rescue costs
+    the episode nothing it reads near 0, and no critic of that return can separate the chunks)."""
     soon, rest = own & summons_soon, own & ~summons_soon
     if not bool(soon.any()) or not bool(rest.any()) or float(adv.std()) < 1e-12:
         return {}
-    return {"critic/adv_gap_summoning": float((adv[soon].mean() - adv[rest].mean()) / adv.std())}
+    out = {"critic/adv_gap_summoning": float((adv[soon].mean() - adv[rest].mean()) / adv.std())}
+    if mc_adv is not None and float(mc_adv.std()) > 1e-12:
+        out["critic/mc_gap_summoning"] = float((mc_adv[soon].mean() - mc_adv[rest].mean()) / mc_adv.std())
+    return out
 
 
 @torch.no_grad()

@@ -36,7 +36,7 @@ def weights_and_instruments(m: Models, b: Batch, baseline: torch.Tensor | None =
         mc = monte_carlo_return(b["step"], b["length"], success, m.gamma_step)
         metrics.update(critic_instruments(v, mc, ~is_demo))
         if "summons_soon" in b:
-            metrics.update(summoning_gap(adv, ~is_demo & ~operator_rows, b["summons_soon"].bool()))
+            metrics.update(summoning_gap(adv, ~is_demo & ~operator_rows, b["summons_soon"].bool(), mc - v))
     return w, metrics
 
 
