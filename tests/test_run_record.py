@@ -187,3 +187,25 @@ def test_a_window_logs_the_same_values_in_every_mode():
     assert v["operator/step_share"] == 0.15 and v["operator/takeovers_per_episode"] == 1.5
     assert v["operator/takeovers/no_progress"] == 1.0 and v["time/robot_idle_fraction"] == 0.05
     assert v["sync/latency_s"] == 0.2
+
+
+def test_a_records_instrument_cache_from_before_an_instrument_is_read_again(tmp_path):
+    """A cache beside a run that lacks an instrument recorded since is refreshed from the run's MLflow store."""
+    import json
+
+    from mlflow.tracking import MlflowClient
+
+    from rapolicy_ray.experiment.records import RECORDED, run_instruments
+
+    uri = sqlite_uri(tmp_path)
+    client = MlflowClient(uri)
+    run_id = client.create_run(client.create_experiment("e")).info.run_id
+    for step, value in enumerate([9.0, 9.0, 1.0]):  # the last third's mean: 1.0
+        client.log_metric(run_id, "critic/mc_gap_summoning", value, step=step)
+    summary = {"mlflow_uri": uri, "mlflow_run_id": run_id}
+    (tmp_path / "instruments_summary.json").write_text(json.dumps({"critic/adv_std": 0.5}))  # older, stale
+    got = run_instruments(summary, tmp_path)
+    assert got["critic/mc_gap_summoning"] == pytest.approx(1.0)
+    assert set(got) == {key for _, key in RECORDED}
+    assert got["critic/adv_std"] != got["critic/adv_std"]  # never logged here: NaN, not the stale cache's value
+    assert json.loads((tmp_path / "instruments_summary.json").read_text()).keys() == got.keys()

@@ -17,9 +17,12 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
           "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
           "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
-          "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*"}
+          "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
+          "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*"}
 #: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
 RETRAINED = "critic/retrain/{}.json"
+#: What a take-over costs each run's return (takeover_probe.py --record), per cell.
+TAKEOVER = "critic/takeover/{}.json"
 
 
 def _prediction_14(s: dict) -> bool | None:
@@ -76,7 +79,20 @@ CRITIC_PREDICTIONS = [
     ("session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
      "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
      ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
-     if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None)]
+     if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None),
+    ("session 29, 17:11", "tcown3 (takeover-cost-own, cost 3) and tcown10 (cost 10) each average an A gap summoning at "
+     "or below -0.5 over their seeds. Wrong if either is above -0.5.",
+     ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10"), "[0-2]",
+     lambda s: s["gap"]["takeover-cost-own, cost 3"] <= -0.5 and s["gap"]["takeover-cost-own, cost 10"] <= -0.5),
+    ("session 29, 17:11", "tcown3's or tcown10's mean final success is above every weight 1's seeds 0-2 (w1-plug: 41, "
+     "39, 38) by more than the larger seed sd of the pair. Wrong if neither is.",
+     ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10", "every weight 1"), "[0-2]",
+     lambda s: s["above"]("takeover-cost-own, cost 3", "every weight 1")
+     or s["above"]("takeover-cost-own, cost 10", "every weight 1")),
+    ("session 29, 17:11", "in tcown10 the share of episodes with a take-over in the last 5 robot minutes is at most "
+     "60% of the first 5's (mean over seeds; every cell so far: 75-100%). Wrong if above.",
+     ("takeover-cost-own, cost 10",), "[0-2]",
+     lambda s: s["falls"]["takeover-cost-own, cost 10"][1] <= 0.6 * s["falls"]["takeover-cost-own, cost 10"][0])]
 
 
 def _retrained(pattern: str) -> list[tuple[str, int, int]]:
@@ -100,6 +116,7 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
             "ratio": {n: mean_instrument(have[n], "actor/weight_mean_operator")
                       / mean_instrument(have[n], "actor/weight_mean_own") for n in done},
             "retrain_gaps": {n: [r - o for _, o, r in _retrained(narrowed[n])] for n in done},
+            "falls": {n: intervention_fall(have[n]) for n in done},
             "above": lambda a, b, k=3: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
                                         and min(len(have[a]), len(have[b])) >= k)}
 
@@ -151,6 +168,28 @@ def retrain_table(done: list[str]) -> list[str]:
     return out
 
 
+def takeover_table(done: list[str]) -> list[str]:
+    """Per cell, the means over its runs of takeover_probe.py's records: does a take-over cost the return anything?"""
+    rows = []
+    for n in done:
+        got = [json.loads(f.read_text()) for f in (headline.RECORDS / TAKEOVER.format(r.stem) for r in
+               sorted(headline.RECORDS.glob(CRITIC[n] + ".json"))) if f.exists()]
+        if got:
+            e = lambda kind, key: statistics.mean(g["episodes"][kind][key] for g in got)  # noqa: E731
+            gaps = [f"{statistics.mean(g[k] for g in got):+.2f}" for k in ("mc_gap", "adv_gap")]
+            rows.append(f"| {n} | {len(got)} | {e('with_takeover', 'success'):.0%}, {e('without', 'success'):.0%} | "
+                        f"{e('with_takeover', 'length_of_successes'):.1f}, {e('without', 'length_of_successes'):.1f} | "
+                        f"{' | '.join(gaps)} |")
+    if not rows:
+        return []
+    return ["", "What a take-over costs the return (`takeover_probe.py RUN --record ...`, each run's final replay and "
+            "critic, means over its runs): the success share and the steps of a successful episode, with a take-over "
+            "and without; on the policy's own chunks, the gap of those after which the operator takes over against "
+            "the rest, of G - V(s) (the sparse return's truth) and of the critic's A, in sds of each:", "",
+            "| cell | runs | success, with and without | steps of a success, with and without | G - V gap | A gap |",
+            "| --- | --- | --- | --- | --- | --- |"] + rows
+
+
 def critic() -> list[str]:
     """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
     critic_jobs.txt: the cells run so far, their instruments, and each prediction once its cells have run."""
@@ -160,7 +199,7 @@ def critic() -> list[str]:
     if not done:
         return ["Not run yet (python benchmarks/learning/paced.py --experiment critic)."]
     extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
-             ("A gap summoning (sd)", "critic/adv_gap_summoning")]
+             ("A gap summoning (sd)", "critic/adv_gap_summoning"), ("G - V gap summoning (sd)", "critic/mc_gap_summoning")]
     lines = table([(f"plug-charger, `state` preset, {name}", CRITIC[name]) for name in done], extra)
     falls = {n: intervention_fall(have[n]) for n in done}
     lines += ["", "Episodes with a take-over, first 5 and last 5 robot minutes (mean over seeds): " + ", ".join(
@@ -175,7 +214,7 @@ def critic() -> list[str]:
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
                     have)
-    lines += retrain_table(done)
+    lines += retrain_table(done) + takeover_table(done)
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]

@@ -23,9 +23,11 @@ INSTRUMENTS = (("V~MC corr", "critic/v_mc_corr"), ("std A", "critic/adv_std"), (
                ("clip", "actor/weight_clip_share"), ("w own", "actor/weight_mean_own"),
                ("w operator", "actor/weight_mean_operator"), ("w success", "actor/weight_mean_success"),
                ("w failure", "actor/weight_mean_failure"), ("spread z", "actor/latent_spread"))
-#: What a record keeps: the notebook table's instruments, and the issue-42 gap of A on chunks that summon the
-#: operator within two (logged since session 27; a run without it records NaN).
-RECORDED = INSTRUMENTS + (("A gap summoning", "critic/adv_gap_summoning"),)
+#: What a record keeps: the notebook table's instruments, the issue-42 gap of A on chunks that summon the operator
+#: within two (logged since session 27) and the same gap of the Monte-Carlo return (since session 29); a run
+#: without one records NaN.
+RECORDED = INSTRUMENTS + (("A gap summoning", "critic/adv_gap_summoning"),
+                          ("G - V gap summoning", "critic/mc_gap_summoning"))
 
 
 def compact(summary: dict, instruments: dict) -> dict:
@@ -39,8 +41,9 @@ def compact(summary: dict, instruments: dict) -> dict:
 def run_instruments(summary: dict, run_dir: Path) -> dict[str, float]:
     """Each instrument's mean over the last third of the run, from its MLflow store (cached beside the run)."""
     cache = Path(run_dir) / "instruments_summary.json"
-    if cache.exists():
-        return json.loads(cache.read_text())
+    cached = json.loads(cache.read_text()) if cache.exists() else {}
+    if all(key in cached for _, key in RECORDED):  # a cache from before an instrument was recorded is read again
+        return cached
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(summary["mlflow_uri"])
