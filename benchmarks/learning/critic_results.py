@@ -21,8 +21,11 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*"}
 #: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
 RETRAINED = "critic/retrain/{}.json"
-#: What a take-over costs each run's return (takeover_probe.py --record), per cell.
-TAKEOVER = "critic/takeover/{}.json"
+
+
+def takeover_record(record):
+    """Where takeover_probe.py's record of a run is kept: beside the run's record, under ``takeover/``."""
+    return record.parent / "takeover" / record.name
 
 
 def _prediction_14(s: dict) -> bool | None:
@@ -168,12 +171,13 @@ def retrain_table(done: list[str]) -> list[str]:
     return out
 
 
-def takeover_table(done: list[str]) -> list[str]:
-    """Per cell, the means over its runs of takeover_probe.py's records: does a take-over cost the return anything?"""
+def takeover_table(cells: dict[str, str]) -> list[str]:
+    """Per cell (name: its records' glob), the means over its runs of takeover_probe.py's records: does a take-over
+    cost the return anything?"""
     rows = []
-    for n in done:
-        got = [json.loads(f.read_text()) for f in (headline.RECORDS / TAKEOVER.format(r.stem) for r in
-               sorted(headline.RECORDS.glob(CRITIC[n] + ".json"))) if f.exists()]
+    for n, pattern in cells.items():
+        got = [json.loads(f.read_text()) for f in map(takeover_record, sorted(headline.RECORDS.glob(pattern + ".json")))
+               if f.exists()]
         if got:
             e = lambda kind, key: statistics.mean(g["episodes"][kind][key] for g in got)  # noqa: E731
             gaps = [f"{statistics.mean(g[k] for g in got):+.2f}" for k in ("mc_gap", "adv_gap")]
@@ -214,7 +218,7 @@ def critic() -> list[str]:
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
                     have)
-    lines += retrain_table(done) + takeover_table(done)
+    lines += retrain_table(done) + takeover_table({n: CRITIC[n] for n in done})
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]
@@ -263,6 +267,7 @@ def setting(name: str) -> list[str]:
     others = ("every weight 1", "hg-dagger")  # what the registered prediction compares demo-actor with
     lines = table(rows) + [""] + compare([(where, "demo-actor", cells["demo-actor"], b, cells[b]) for b in others
                                           if have[b] and have["demo-actor"]])
+    lines += takeover_table({n: p for n, p in cells.items() if have[n]})
     if all(len(have[n]) >= 3 for n in ("demo-actor", *others)):
         da = cell(have["demo-actor"])
         held = da[0] >= aim and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1]) for b in others)

@@ -7,8 +7,9 @@ Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noi
 if the stage held at any step. Prints one row per policy and, for stack-blocks, how close the yellow block
 came to a stack (the smallest centre distance and yaw error while it hung one block height above the green
 one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp; for
-plug-charger, how far the prong was from the hole's axis, and turned from its heading, near the rim.
-``expert`` runs the scripted expert. The PNG draws the funnel.
+plug-charger, how far the prong was from the hole's axis, and turned from its heading, near the rim. It also
+counts the episodes in which the operator's rule (the expert's ``risk``, as ``experts.operator`` calls it each
+step) would have taken over, and of them the ones that succeeded anyway. ``expert`` runs the scripted expert. The PNG draws the funnel.
 """
 from __future__ import annotations
 
@@ -89,12 +90,17 @@ PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-char
 
 
 class Tracker:
-    """The stages that held at some step of the episode, and the closest approach (an ``on_step`` hook)."""
+    """The stages that held at some step of the episode, the closest approach, and why the operator's rule
+    (``risk``: the expert's ``risk`` on this episode's memory) would have taken over, had one been watching
+    (an ``on_step`` hook)."""
 
-    def __init__(self, env, probe):
-        self.env, self.probe, self.reached, self.near = env, probe, {}, {}
+    def __init__(self, env, probe, risk=None):
+        self.env, self.probe, self.reached, self.near, self.risk, self.summons = env, probe, {}, {}, risk, set()
 
     def __call__(self, *_):
+        why = self.risk() if self.risk is not None else ""
+        if why:
+            self.summons.add(why)
         p = self.probe(self.env.sim, self.env.task)
         for k, v in p["stages"].items():
             self.reached[k] = self.reached.get(k, False) or bool(v)
@@ -113,22 +119,27 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
     policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
     env = make_env(task, env_config(policy))  # cameras only for a policy that reads them
     expert = make_expert(env)
-    counts, nears, wins = {}, [], 0
+    counts, nears, wins, summons = {}, [], 0, {}
     for i in range(trials):
         seed = EVAL_SEED + i
         rng = np.random.default_rng(seed)
         obs, _ = env.reset(seed=seed)
-        track = Tracker(env, PROBES[task])
         if policy is None:
             expert.reset(seed)
+        memory = {}  # the operator's rule keeps the last step in it (experts.operator)
+        track = Tracker(env, PROBES[task], risk=lambda: expert.risk(memory))
         act = closed_loop(expert.act) if policy is None else (lambda o: policy.act(o, evaluation_latent(policy, rng)))
         r = play_episode(env, obs, act, on_step=track)
         wins += bool(r.info["success"])
         for k, v in track.reached.items():
             counts[k] = counts.get(k, 0) + v
         nears.append(track.near)
+        won = {"any, in a success"} if track.summons and r.info["success"] else set()
+        for why in track.summons | ({"any"} if track.summons else set()) | won:
+            summons[why] = summons.get(why, 0) + 1
     env.close()
-    return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials}
+    return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials,
+            "would_summon": summons}
 
 
 def report(rows: list[dict]) -> None:
@@ -138,6 +149,11 @@ def report(rows: list[dict]) -> None:
     for r in rows:
         print(f"| {r['policy']} | " + " | ".join(f"{r['counts'][s]}/{r['trials']}" for s in stages)
               + f" | {r['success']}/{r['trials']} |")
+    print("Episodes in which the operator's rule would have taken over (none acted; its reasons):")
+    for r in rows:
+        why = ", ".join(f"{k} {v}" for k, v in sorted(r["would_summon"].items()) if not k.startswith("any"))
+        why += f"; in episodes that succeeded: {r['would_summon'].get('any, in a success', 0)}"
+        print(f"- {r['policy']}: {r['would_summon'].get('any', 0)}/{r['trials']} ({why})")
     print("Closest approach per episode (median over the episodes where it occurred; n of them):")
     for r in rows:
         parts = []
