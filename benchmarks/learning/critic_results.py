@@ -5,12 +5,11 @@ registered on."""
 
 from __future__ import annotations
 
-import json
 import statistics
 
-import headline
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
+from probe_results import funnel_line, retrain_table, retrained, takeover_table
 from result_blocks import P, compare, mean_instrument, prediction, runs, table
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
@@ -19,15 +18,6 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
           "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
           "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*"}
-#: The fresh actor retrained offline on each run's demo rows (retrain_probe.py --record), per cell.
-RETRAINED = "critic/retrain/{}.json"
-
-
-def takeover_record(record):
-    """Where takeover_probe.py's record of a run is kept: beside the run's record, under ``takeover/``."""
-    return record.parent / "takeover" / record.name
-
-
 def _prediction_14(s: dict) -> bool | None:
     """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
     below it beyond the spread. None until the pick-banana cells have their three seeds."""
@@ -98,17 +88,6 @@ CRITIC_PREDICTIONS = [
      lambda s: s["falls"]["takeover-cost-own, cost 10"][1] <= 0.6 * s["falls"]["takeover-cost-own, cost 10"][0])]
 
 
-def _retrained(pattern: str) -> list[tuple[str, int, int]]:
-    """(run, online final, retrained offline) of each run of a cell that has a retrain_probe record."""
-    out = []
-    for f in sorted(headline.RECORDS.glob(pattern if pattern.endswith(".json") else pattern + ".json")):
-        probe = headline.RECORDS / RETRAINED.format(f.stem)
-        if probe.exists():
-            online = json.loads(f.read_text())["final_success"][0]
-            out.append((f.stem, online, json.loads(probe.read_text())["success"][0]))
-    return out
-
-
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:
     """What the predictions read, from the cells' records restricted to ``seeds`` (a glob: the seeds registered)."""
     narrowed = {n: p.replace("-s*", f"-s{seeds}.json") for n, p in cells.items()}
@@ -118,7 +97,7 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
             "ess": {n: mean_instrument(have[n], "actor/weight_ess") for n in done},
             "ratio": {n: mean_instrument(have[n], "actor/weight_mean_operator")
                       / mean_instrument(have[n], "actor/weight_mean_own") for n in done},
-            "retrain_gaps": {n: [r - o for _, o, r in _retrained(narrowed[n])] for n in done},
+            "retrain_gaps": {n: [r - o for _, o, r in retrained(narrowed[n])] for n in done},
             "falls": {n: intervention_fall(have[n]) for n in done},
             "above": lambda a, b, k=3: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
                                         and min(len(have[a]), len(have[b])) >= k)}
@@ -155,45 +134,6 @@ def paired(pairs: list[tuple[str, str]], have: dict[str, list[dict]]) -> list[st
     return [""] + out if out else []
 
 
-def retrain_table(done: list[str]) -> list[str]:
-    """Each run's online final beside the fresh actor retrained offline on its demo rows (the extraction gap)."""
-    rows = [(n, _retrained(CRITIC[n])) for n in done]
-    rows = [(n, got) for n, got in rows if got]
-    if not rows:
-        return []
-    out = ["", "The extraction gap: each run's online final against a fresh actor trained offline on that run's demo "
-           "rows (`retrain_probe.py RUN SFT --rows demo --record ...`, 50 trials each):", "",
-           "| cell | online, per seed | retrained offline, per seed | mean gap |", "| --- | --- | --- | --- |"]
-    for n, got in rows:
-        gap = statistics.mean(r - o for _, o, r in got)
-        out.append(f"| {n} | {', '.join(str(o) for _, o, _ in got)} | {', '.join(str(r) for _, _, r in got)} | "
-                   f"{gap:+.1f} |")
-    return out
-
-
-def takeover_table(cells: dict[str, str]) -> list[str]:
-    """Per cell (name: its records' glob), the means over its runs of takeover_probe.py's records: does a take-over
-    cost the return anything?"""
-    rows = []
-    for n, pattern in cells.items():
-        got = [json.loads(f.read_text()) for f in map(takeover_record, sorted(headline.RECORDS.glob(pattern + ".json")))
-               if f.exists()]
-        if got:
-            e = lambda kind, key: statistics.mean(g["episodes"][kind][key] for g in got)  # noqa: E731
-            gaps = [f"{statistics.mean(g[k] for g in got):+.2f}" for k in ("mc_gap", "adv_gap")]
-            rows.append(f"| {n} | {len(got)} | {e('with_takeover', 'success'):.0%}, {e('without', 'success'):.0%} | "
-                        f"{e('with_takeover', 'length_of_successes'):.1f}, {e('without', 'length_of_successes'):.1f} | "
-                        f"{' | '.join(gaps)} |")
-    if not rows:
-        return []
-    return ["", "What a take-over costs the return (`takeover_probe.py RUN --record ...`, each run's final replay and "
-            "critic, means over its runs): the success share and the steps of a successful episode, with a take-over "
-            "and without; on the policy's own chunks, the gap of those after which the operator takes over against "
-            "the rest, of G - V(s) (the sparse return's truth) and of the critic's A, in sds of each:", "",
-            "| cell | runs | success, with and without | steps of a success, with and without | G - V gap | A gap |",
-            "| --- | --- | --- | --- | --- | --- |"] + rows
-
-
 def critic() -> list[str]:
     """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
     critic_jobs.txt: the cells run so far, their instruments, and each prediction once its cells have run."""
@@ -218,7 +158,8 @@ def critic() -> list[str]:
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
                     have)
-    lines += retrain_table(done) + takeover_table({n: CRITIC[n] for n in done})
+    ran = {n: CRITIC[n] for n in done}
+    lines += retrain_table(ran) + takeover_table(ran) + funnel_line(ran)
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]

@@ -1,6 +1,7 @@
 """Where policies fail: the stages each episode reaches (notebook §17, §20).
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
+        [--record FILE]
 
 Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noise, no operator, as
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
@@ -14,7 +15,9 @@ step) would have taken over, and of them the ones that succeeded anyway. ``exper
 from __future__ import annotations
 
 import argparse
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -190,9 +193,14 @@ def main() -> None:
     ap.add_argument("policies", nargs="+", help="policy directories, or 'expert'")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--png", default=None, help="where to draw the funnel")
+    ap.add_argument("--record", default=None, help="also write each policy's counts (JSON, one per line) here")
     args = ap.parse_args()
     rows = [run(args.task, p, args.trials) for p in args.policies]
     report(rows)
+    if args.record:
+        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.record).write_text("".join(json.dumps({k: v for k, v in r.items() if k != "near"}) + "\n"
+                                             for r in rows))
     if args.png:
         draw(args.task, rows, args.png)
 
