@@ -9,7 +9,7 @@ import statistics
 
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
-from probe_results import funnel_line, retrain_table, retrained, takeover_table
+from probe_results import funnel_line, probe_records, retrain_table, retrained, takeover_table
 from result_blocks import P, compare, mean_instrument, prediction, runs, table
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
@@ -17,7 +17,9 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
           "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
           "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
-          "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*"}
+          "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*",
+          "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
+          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*"}
 def _prediction_14(s: dict) -> bool | None:
     """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
     below it beyond the spread. None until the pick-banana cells have their three seeds."""
@@ -28,64 +30,78 @@ def _prediction_14(s: dict) -> bool | None:
     return ma - mb > max(sa, sb) and not s["above"]("demo-actor", "actor demo share 0.75")
 
 
-#: critic_jobs.txt's predictions: (when registered, its words, the cells it needs, the seeds it was registered on (a
+def _prediction_18(s: dict) -> bool | None:
+    """Fewer would-be take-overs (stage_funnel.py records) and a higher final success, each beyond the seed spread;
+    None until both cells' final policies have their funnel records."""
+    a, b = s["summon"]["takeover-cost-own, cost 10, sigma 0.05"], s["summon"]["every weight 1, sigma 0.05"]
+    if min(len(a), len(b)) < 3:
+        return None
+    fewer = statistics.mean(b) - statistics.mean(a) > max(statistics.stdev(a), statistics.stdev(b))
+    return fewer and s["above"]("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05")
+
+
+#: critic_jobs.txt's predictions: (its number there, when registered, its words, the cells it needs, the seeds it was registered on (a
 #: glob), held from the cells' statistics on those seeds).
 CRITIC_PREDICTIONS = [
-    ("session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
+    (1, "session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
      "operator within two chunks less the rest's, in sds of A, over each run's last third, averages at or below -0.5 "
      "over its seeds, and rapolicy's (no cost) above -0.2. Wrong if takeover-cost's mean is above -0.5.",
      ("takeover-cost",), "[0-2]", lambda s: s["gap"]["takeover-cost"] <= -0.5),
-    ("session 27", "takeover-cost's mean final success is above every weight 1's by more than the larger seed sd of "
+    (2, "session 27", "takeover-cost's mean final success is above every weight 1's by more than the larger seed sd of "
      "the two cells. Wrong if it is within the seed spread or below.", ("takeover-cost", "every weight 1"), "[0-2]",
      lambda s: s["above"]("takeover-cost", "every weight 1")),
-    ("session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's code) by more than the larger "
+    (3, "session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's code) by more than the larger "
      "seed sd. Wrong otherwise.", ("takeover-cost", "rapolicy"), "[0-2]",
      lambda s: s["above"]("takeover-cost", "rapolicy")),
-    ("session 27, 11:44", "tcstd's mean final success is above every weight 1's by more than the larger seed sd, and "
+    (4, "session 27, 11:44", "tcstd's mean final success is above every weight 1's by more than the larger seed sd, and "
      "its weight ESS (last third, mean over seeds) is between 0.3 and 0.9. Wrong if either fails.",
      ("takeover-cost, batch-std", "every weight 1"), "[0-2]",
      lambda s: s["above"]("takeover-cost, batch-std", "every weight 1")
      and 0.3 <= s["ess"]["takeover-cost, batch-std"] <= 0.9),
-    ("session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
+    (5, "session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
      "A gap summoning at or below -0.5, and its w operator / w own above 1.0. Wrong if any fails.",
      ("takeover-cost-own", "every weight 1"), "[0-2]", lambda s: s["above"]("takeover-cost-own", "every weight 1")
      and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0),
-    ("session 27, 13:05", "rapolicy with 20 actor steps a group ends above rapolicy's 5 (rapolicy-plug) by more than the "
+    (6, "session 27, 13:05", "rapolicy with 20 actor steps a group ends above rapolicy's 5 (rapolicy-plug) by more than the "
      "larger seed sd.", ("rapolicy, 20 actor steps", "rapolicy"), "[0-2]",
      lambda s: s["above"]("rapolicy, 20 actor steps", "rapolicy")),
-    ("session 27, 13:05", "every weight 1 with 20 likewise above every weight 1 with 5 (w1-plug). Wrong where not.",
+    (7, "session 27, 13:05", "every weight 1 with 20 likewise above every weight 1 with 5 (w1-plug). Wrong where not.",
      ("every weight 1, 20 actor steps", "every weight 1"), "[0-2]",
      lambda s: s["above"]("every weight 1, 20 actor steps", "every weight 1")),
-    ("session 28, 14:25", "demo-actor's mean final success over seeds 0-4 is above rapolicy's (seeds 0-4) by more "
+    (8, "session 28, 14:25", "demo-actor's mean final success over seeds 0-4 is above rapolicy's (seeds 0-4) by more "
      "than the larger seed sd of the two cells. Wrong otherwise.", ("demo-actor", "rapolicy"), "[0-4]",
      lambda s: s["above"]("demo-actor", "rapolicy", 5)),
-    ("session 28, 14:25", "demo-actor's mean over seeds 0-4 is above every weight 1's (seeds 0-4) by more than the "
+    (9, "session 28, 14:25", "demo-actor's mean over seeds 0-4 is above every weight 1's (seeds 0-4) by more than the "
      "larger seed sd. Wrong otherwise.", ("demo-actor", "every weight 1"), "[0-4]",
      lambda s: s["above"]("demo-actor", "every weight 1", 5)),
-    ("session 28, 14:25", "demo-actor's mean over seeds 0-2 is above demo-actor with every weight 1 (w1da, seeds "
+    (10, "session 28, 14:25", "demo-actor's mean over seeds 0-2 is above demo-actor with every weight 1 (w1da, seeds "
      "0-2) by more than the larger seed sd. Wrong otherwise.", ("demo-actor", "demo-actor, every weight 1"), "[0-2]",
      lambda s: s["above"]("demo-actor", "demo-actor, every weight 1")),
-    ("session 28, 15:51", "with actor_demo_share 0.75, pick-banana's mean is above demo-actor's (da-banana) by more "
+    (14, "session 28, 15:51", "with actor_demo_share 0.75, pick-banana's mean is above demo-actor's (da-banana) by more "
      "than the larger seed sd, and plug-charger's mean is not below demo-actor's seeds 0-2 (da-plug: 42, 42, 45) by "
      "more than the larger seed sd. Wrong if either fails.", ("actor demo share 0.75", "demo-actor"), "[0-2]",
      _prediction_14),
-    ("session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
+    (11, "session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
      "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
      ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
      if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None),
-    ("session 29, 17:11", "tcown3 (takeover-cost-own, cost 3) and tcown10 (cost 10) each average an A gap summoning at "
+    (15, "session 29, 17:11", "tcown3 (takeover-cost-own, cost 3) and tcown10 (cost 10) each average an A gap summoning at "
      "or below -0.5 over their seeds. Wrong if either is above -0.5.",
      ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10"), "[0-2]",
      lambda s: s["gap"]["takeover-cost-own, cost 3"] <= -0.5 and s["gap"]["takeover-cost-own, cost 10"] <= -0.5),
-    ("session 29, 17:11", "tcown3's or tcown10's mean final success is above every weight 1's seeds 0-2 (w1-plug: 41, "
+    (16, "session 29, 17:11", "tcown3's or tcown10's mean final success is above every weight 1's seeds 0-2 (w1-plug: 41, "
      "39, 38) by more than the larger seed sd of the pair. Wrong if neither is.",
      ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10", "every weight 1"), "[0-2]",
      lambda s: s["above"]("takeover-cost-own, cost 3", "every weight 1")
      or s["above"]("takeover-cost-own, cost 10", "every weight 1")),
-    ("session 29, 17:11", "in tcown10 the share of episodes with a take-over in the last 5 robot minutes is at most "
+    (17, "session 29, 17:11", "in tcown10 the share of episodes with a take-over in the last 5 robot minutes is at most "
      "60% of the first 5's (mean over seeds; every cell so far: 75-100%). Wrong if above.",
      ("takeover-cost-own, cost 10",), "[0-2]",
-     lambda s: s["falls"]["takeover-cost-own, cost 10"][1] <= 0.6 * s["falls"]["takeover-cost-own, cost 10"][0])]
+     lambda s: s["falls"]["takeover-cost-own, cost 10"][1] <= 0.6 * s["falls"]["takeover-cost-own, cost 10"][0]),
+    (18, "session 29, 17:30", "at sigma 0.05 tcown10's final policies would summon the operator (stage_funnel.py, no "
+     "operator) in fewer evaluation episodes than every weight 1's at 0.05 by more than the larger seed sd, and "
+     "tcown10's mean final success is above every weight 1's at 0.05 by more than the larger seed sd. Wrong if either "
+     "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18)]
 
 
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:
@@ -99,6 +115,8 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
                       / mean_instrument(have[n], "actor/weight_mean_own") for n in done},
             "retrain_gaps": {n: [r - o for _, o, r in retrained(narrowed[n])] for n in done},
             "falls": {n: intervention_fall(have[n]) for n in done},
+            "summon": {n: [g["would_summon"].get("any", 0) for g in probe_records(narrowed[n][:-5], "funnel")]
+                       for n in done},
             "above": lambda a, b, k=3: (cell(have[a])[0] - cell(have[b])[0] > max(cell(have[a])[1], cell(have[b])[1])
                                         and min(len(have[a]), len(have[b])) >= k)}
 
@@ -134,6 +152,16 @@ def paired(pairs: list[tuple[str, str]], have: dict[str, list[dict]]) -> list[st
     return [""] + out if out else []
 
 
+def _weight_ratio(got: list[dict]) -> str:
+    ratio = mean_instrument(got, "actor/weight_mean_operator") / mean_instrument(got, "actor/weight_mean_own")
+    return f"{ratio:.2f}" if ratio == ratio else "—"
+
+
+def _falls(got: list[dict]) -> str:
+    f = intervention_fall(got)
+    return f"{f[0]:.0%} -> {f[1]:.0%}" if f else "—"
+
+
 def critic() -> list[str]:
     """Issue 42's variants on plug-charger (`state` preset, the 11/50 start, the perfect operator), registered in
     critic_jobs.txt: the cells run so far, their instruments, and each prediction once its cells have run."""
@@ -143,18 +171,12 @@ def critic() -> list[str]:
     if not done:
         return ["Not run yet (python benchmarks/learning/paced.py --experiment critic)."]
     extra = [("advantage sd", "critic/adv_std"), ("weight ESS", "actor/weight_ess"),
-             ("A gap summoning (sd)", "critic/adv_gap_summoning"), ("G - V gap summoning (sd)", "critic/mc_gap_summoning")]
+             ("A gap summoning (sd)", "critic/adv_gap_summoning"), ("w operator / w own", _weight_ratio),
+             ("episodes with a take-over, first and last 5 robot min", _falls)]
     lines = table([(f"plug-charger, `state` preset, {name}", CRITIC[name]) for name in done], extra)
-    falls = {n: intervention_fall(have[n]) for n in done}
-    lines += ["", "Episodes with a take-over, first 5 and last 5 robot minutes (mean over seeds): " + ", ".join(
-        f"{n} {f[0]:.0%} -> {f[1]:.0%}" for n, f in falls.items() if f)]
-    lines += ["", "w operator / w own (the means over seeds): "
-              + ", ".join(f"{n} {every['ratio'][n]:.2f}" for n in done if every["ratio"][n] == every["ratio"][n])]
-    pairs = [(n, "every weight 1") for n in CRITIC if n.startswith("takeover")] + [
-        ("rapolicy", "every weight 1"), ("rapolicy, 20 actor steps", "rapolicy"),
-        ("every weight 1, 20 actor steps", "every weight 1"),
-        ("rapolicy, 20 actor steps", "every weight 1, 20 actor steps"), ("demo-actor", "rapolicy"),
-        ("demo-actor", "every weight 1"), ("demo-actor", "demo-actor, every weight 1")]
+    # The verdicts the predictions do not already give.
+    pairs = [("rapolicy", "every weight 1"), ("rapolicy, 20 actor steps", "every weight 1, 20 actor steps"),
+             ("actor demo share 0.75", "every weight 1")]
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
                     have)
@@ -163,14 +185,19 @@ def critic() -> list[str]:
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]
-    for when, words, needs, seeds, held in CRITIC_PREDICTIONS:  # judged once its cells have the registered seeds
+    rows = []
+    for k, when, words, needs, seeds, held in sorted(CRITIC_PREDICTIONS, key=lambda p: p[0]):  # on its seeds
         s = critic_stats({n: CRITIC[n] for n in needs}, seeds)
         want = 5 if seeds == "[0-4]" else 3
         verdict_now = held(s) if all(len(s["have"][n]) >= want for n in needs) else None
-        if verdict_now is not None:
-            lines += [""] + prediction(f"critic_jobs.txt, {when}", words, verdict_now)
-        elif any(s["have"][n] for n in needs):
-            lines += ["", f"Registered ({when}), not judged yet: its cells lack seeds or probes: \"{words}\""]
+        if verdict_now is not None or any(s["have"][n] for n in needs):
+            verdict = "not judged yet: its cells lack seeds or probes" if verdict_now is None else (
+                "**Held**" if verdict_now else "**Failed**")
+            rows.append(f"| {k} | {when} | \"{words}\" | {verdict} |")
+    if rows:
+        lines += ["", "The predictions, each written in critic_jobs.txt before its cells ran, judged on the seeds it "
+                  "was registered on:", "", "| # | registered | prediction | verdict |", "| --- | --- | --- | --- |",
+                  *rows]
     return lines
 
 

@@ -68,7 +68,8 @@ def instrument(pattern: str, name: str) -> str:
 
 
 def table(rows: list[tuple[str, str]], extra: list[tuple[str, str]] = ()) -> list[str]:
-    """One line per cell: label, SFT start, robot minutes, seeds' successes, mean ± sd; ``extra``: instruments."""
+    """One line per cell: label, SFT start, robot minutes, seeds' successes, mean ± sd; ``extra``: (column, an
+    instrument's key, or a function of the cell's records giving the column's text)."""
     head = "| cell | SFT start | robot min | successes per seed (of 50) | mean ± sd (seeds) |"
     rule = "| --- | --- | --- | --- | --- |"
     if extra:
@@ -81,7 +82,8 @@ def table(rows: list[tuple[str, str]], extra: list[tuple[str, str]] = ()) -> lis
         minutes = ", ".join(sorted({f"{r['robot_s'] / 60:.0f}" for r in got}))
         seeds = ", ".join(str(r["final_success"][0]) for r in got)
         line = f"| {label} | {starts} | {minutes} | {seeds} | {text(cell(got))} |"
-        out.append(line + "".join(f" {instrument(pattern, key)} |" for _, key in extra))
+        out.append(line + "".join(f" {instrument(pattern, key) if isinstance(key, str) else key(got)} |"
+                                  for _, key in extra))
     return out
 
 
