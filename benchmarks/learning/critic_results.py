@@ -40,8 +40,8 @@ def _prediction_18(s: dict) -> bool | None:
     return fewer and s["above"]("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05")
 
 
-#: critic_jobs.txt's predictions: (its number there, when registered, its words, the cells it needs, the seeds it was registered on (a
-#: glob), held from the cells' statistics on those seeds).
+#: critic_jobs.txt's predictions: (its number there, when registered, its words, the cells it needs, the seeds it was
+#: registered on (a glob), held from the cells' statistics on those seeds).
 CRITIC_PREDICTIONS = [
     (1, "session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
      "operator within two chunks less the rest's, in sds of A, over each run's last third, averages at or below -0.5 "
@@ -201,46 +201,70 @@ def critic() -> list[str]:
     return lines
 
 
+def _beyond(have: dict, a: str, b: str) -> float:
+    """A's mean less B's, in units of the larger seed sd (above 1: A higher beyond the spread)."""
+    (ma, sa, _), (mb, sb, _) = cell(have[a]), cell(have[b])
+    return (ma - mb) / max(sa, sb, 1e-9)
+
+
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
-#: (older code) for reference, the jobs file and when its prediction was registered, its words, the mean it needs, the
-#: paced.py experiment that runs its cells).
+#: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, how
+#: from their records), the paced.py experiment that runs its cells).
 SETTINGS = {
     "critic-rel": (f"plug-charger, {P}",
                    {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
-                    "hg-dagger": "critic-rel/hgdagger-plug-person-s*"},
+                    "hg-dagger": "critic-rel/hgdagger-plug-person-s*", "rapolicy": "critic-rel/rapolicy-plug-person-s*"},
                    {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
                     "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
                     "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"},
-                   "critic_rel_jobs.txt, session 28, 14:47",
-                   "demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight "
-                   "1's and hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. "
-                   "Wrong if any fails.", 47, "critic-rel"),
+                   [("critic_rel_jobs.txt, session 28, 14:47",
+                     "demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight "
+                     "1's and hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. "
+                     "Wrong if any fails.", ("demo-actor", "every weight 1", "hg-dagger"),
+                     lambda h: cell(h["demo-actor"])[0] >= 47 and _beyond(h, "demo-actor", "every weight 1") > 1
+                     and _beyond(h, "demo-actor", "hg-dagger") > 1),
+                    ("critic_rel_jobs.txt, session 29, 17:42",
+                     "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-plug-person: "
+                     "39, 43, 45) and above hg-dagger's (30, 38, 33) by more than the larger seed sd of that pair. "
+                     "Wrong if either fails.", ("rapolicy", "every weight 1", "hg-dagger"),
+                     lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1
+                     and _beyond(h, "rapolicy", "hg-dagger") > 1)],
+                   "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
-                       "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*"},
+                       "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*",
+                       "rapolicy": "critic/rapolicy-banana-s*"},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
-                      "critic_jobs.txt, session 28, 15:13",
-                      "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
-                      "seeds, today's code) by more than the larger seed sd of each pair. Wrong if either fails.", 0,
+                      [("critic_jobs.txt, session 28, 15:13",
+                        "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
+                        "seeds, today's code) by more than the larger seed sd of each pair. Wrong if either fails.",
+                        ("demo-actor", "every weight 1", "hg-dagger"),
+                        lambda h: _beyond(h, "demo-actor", "every weight 1") > 1
+                        and _beyond(h, "demo-actor", "hg-dagger") > 1),
+                       ("critic_jobs.txt, session 29, 17:42",
+                        "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-banana: 16, "
+                        "14, 19). Wrong if it is above or below it beyond the spread.", ("rapolicy", "every weight 1"),
+                        lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1)],
                       "critic")}
 
 
 def setting(name: str) -> list[str]:
-    """One of SETTINGS: demo-actor against every weight 1 and hg-dagger, and its registered prediction."""
-    where, cells, earlier, registered, words, aim, experiment = SETTINGS[name]
+    """One of SETTINGS: its cells on today's code beside the earlier ones, demo-actor and the method against every
+    weight 1 and hg-dagger, what a take-over costs there, and each registered prediction once its cells have 3 seeds."""
+    where, cells, earlier, predictions, experiment = SETTINGS[name]
     have = {n: runs(p) for n, p in cells.items()}
     if not any(have.values()):
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
-    others = ("every weight 1", "hg-dagger")  # what the registered prediction compares demo-actor with
-    lines = table(rows) + [""] + compare([(where, "demo-actor", cells["demo-actor"], b, cells[b]) for b in others
-                                          if have[b] and have["demo-actor"]])
+    pairs = [(a, b) for a in ("demo-actor", "rapolicy") for b in ("every weight 1", "hg-dagger") if have[a] and have[b]]
+    lines = table(rows) + [""] + compare([(where, a, cells[a], b, cells[b]) for a, b in pairs])
     lines += takeover_table({n: p for n, p in cells.items() if have[n]})
-    if all(len(have[n]) >= 3 for n in ("demo-actor", *others)):
-        da = cell(have["demo-actor"])
-        held = da[0] >= aim and all(da[0] - cell(have[b])[0] > max(da[1], cell(have[b])[1]) for b in others)
-        return lines + [""] + prediction(registered, words, held)
-    return lines + ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
+    for registered, words, needs, judge in predictions:
+        if all(len(have[n]) >= 3 for n in needs):
+            lines += [""] + prediction(registered, words, judge(have))
+        else:
+            lines += ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
+    return lines
 
 
 def critic_rel() -> list[str]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 
 from critic_results import critic, critic_banana, critic_rel
-from headline import cell, verdict
+from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
 
 T1 = {task: (f"table1/{p}-rapolicy-person-s*", f"table1/{p}-hgdagger-person-s*")
@@ -103,16 +103,20 @@ def noise() -> list[str]:
     notebook's tables (sections 6.4, 7.3, 9.1, 10)."""
     settings = (("plug-charger, 5/50 start", "paced", "plug"), ("plug-charger, 11/50 start", "clip", "plug"),
                 ("pick-banana, catching operator", "clip", "banana"))
-    rows, pairs = [], []
+    out = ["| setting | learner | sigma 0.1, per seed | mean ± sd | sigma 0.02, per seed | mean ± sd | 0.02 against 0.1 |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    verdicts = []
     for where, block, task in settings:
         catch = "-catch" if task == "banana" else ""
         for m, name in (("rapolicy", "rapolicy"), ("w1", "every weight 1"), ("hgdagger", "hg-dagger")):
-            low, high = f"notebook:{block}/{task}-{m}{catch}-sigma02", f"notebook:{block}/{task}-{m}{catch}"
-            rows += [(f"{where}, {name}, sigma 0.1", high), (f"{where}, {name}, sigma 0.02", low)]
-            pairs.append((f"{where}, {name}", "sigma 0.02", low, "sigma 0.1", high))
-    verdicts = [verdict(cell(runs(a)), cell(runs(b)), "higher", "lower") for _, _, a, _, b in pairs]
+            high, low = (runs(f"notebook:{block}/{task}-{m}{catch}{s}") for s in ("", "-sigma02"))
+            verdicts.append(verdict(cell(low), cell(high), "higher", "lower"))
+            seeds = [", ".join(str(r["final_success"][0]) for r in got) for got in (high, low)]
+            out.append(f"| {where} | {name} | {seeds[0]} | {text(cell(high))} | {seeds[1]} | {text(cell(low))} | "
+                       f"**{verdicts[-1]}** |")
     count = ", ".join(f"{verdicts.count(v)} {v}" for v in ("higher", "within the seed spread", "lower"))
-    return table(rows) + [""] + compare(pairs) + ["", f"sigma 0.02 against 0.1, of {len(pairs)} comparisons: {count}."]
+    return out + ["", f"sigma 0.02 against 0.1, of {len(verdicts)} comparisons (the notebook's tables; runs not "
+                  f"kept): {count}."]
 
 
 def unrecorded() -> list[str]:
