@@ -40,6 +40,14 @@ def _prediction_18(s: dict) -> bool | None:
     return fewer and s["above"]("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05")
 
 
+def _paired_win(s: dict, name: str) -> bool:
+    """The second must-show: a mean of at least 45, at least 5 above every weight 1 at paired p < 0.05."""
+    a, b = ({r["seed"]: r["final_success"][0] for r in s["have"][n]} for n in (name, "every weight 1"))
+    seeds = sorted(set(a) & set(b))
+    _, p = paired_t([a[k] for k in seeds], [b[k] for k in seeds])
+    return statistics.mean(a.values()) >= 45 and statistics.mean(a[k] - b[k] for k in seeds) >= 5 and p < 0.05
+
+
 #: critic_jobs.txt's predictions: (its number there, when registered, its words, the cells it needs, the seeds it was
 #: registered on (a glob), held from the cells' statistics on those seeds).
 CRITIC_PREDICTIONS = [
@@ -101,7 +109,10 @@ CRITIC_PREDICTIONS = [
     (18, "session 29, 17:30", "at sigma 0.05 tcown10's final policies would summon the operator (stage_funnel.py, no "
      "operator) in fewer evaluation episodes than every weight 1's at 0.05 by more than the larger seed sd, and "
      "tcown10's mean final success is above every weight 1's at 0.05 by more than the larger seed sd. Wrong if either "
-     "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18)]
+     "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18),
+    (21, "session 29, 17:51", "over seeds 0-4 the 0.75 share's mean is at least 45 of 50 and above every weight 1's "
+     "(seeds 0-4) by at least 5 of 50 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
+     ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75"))]
 
 
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:
@@ -178,7 +189,8 @@ def critic() -> list[str]:
     pairs = [("rapolicy", "every weight 1"), ("rapolicy, 20 actor steps", "every weight 1, 20 actor steps"),
              ("actor demo share 0.75", "every weight 1")]
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
-    lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1")],
+    lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1"),
+                     ("actor demo share 0.75", "every weight 1")],
                     have)
     ran = {n: CRITIC[n] for n in done}
     lines += retrain_table(ran) + takeover_table(ran) + funnel_line(ran)
