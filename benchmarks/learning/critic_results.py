@@ -110,7 +110,7 @@ CRITIC_PREDICTIONS = [
      "operator) in fewer evaluation episodes than every weight 1's at 0.05 by more than the larger seed sd, and "
      "tcown10's mean final success is above every weight 1's at 0.05 by more than the larger seed sd. Wrong if either "
      "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18),
-    (21, "session 29, 17:51", "over seeds 0-4 the 0.75 share's mean is at least 45 of 50 and above every weight 1's "
+    (21, "session 29, 17:50", "over seeds 0-4 the 0.75 share's mean is at least 45 of 50 and above every weight 1's "
      "(seeds 0-4) by at least 5 of 50 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
      ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75"))]
 
