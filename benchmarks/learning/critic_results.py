@@ -124,7 +124,7 @@ def critic_stats(cells: dict[str, str], seeds: str) -> dict:
             "ess": {n: mean_instrument(have[n], "actor/weight_ess") for n in done},
             "ratio": {n: mean_instrument(have[n], "actor/weight_mean_operator")
                       / mean_instrument(have[n], "actor/weight_mean_own") for n in done},
-            "retrain_gaps": {n: [r - o for _, o, r in retrained(narrowed[n])] for n in done},
+            "retrain_gaps": {n: [r - o for _, o, r, _ in retrained(narrowed[n])] for n in done},
             "falls": {n: intervention_fall(have[n]) for n in done},
             "summon": {n: [g["would_summon"].get("any", 0) for g in probe_records(narrowed[n][:-5], "funnel")]
                        for n in done},

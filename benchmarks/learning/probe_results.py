@@ -22,14 +22,16 @@ def probe_records(pattern: str, kind: str) -> list[dict]:
             sorted(headline.RECORDS.glob(pattern + ".json"))) if f.exists()]
 
 
-def retrained(pattern: str) -> list[tuple[str, int, int]]:
-    """(run, online final, retrained offline) of each run of a cell that has a retrain_probe record."""
+def retrained(pattern: str) -> list[tuple[str, int, int, int | None]]:
+    """(run, online final, retrained offline, the SFT start fine-tuned on the same rows or None) of each run of a cell
+    that has a retrain_probe record."""
     out = []
     for f in sorted(headline.RECORDS.glob(pattern if pattern.endswith(".json") else pattern + ".json")):
-        probe = probe_record(f, "retrain")
-        if probe.exists():
+        fresh, tuned = probe_record(f, "retrain"), probe_record(f, "retrain-from-sft")
+        if fresh.exists():
             online = json.loads(f.read_text())["final_success"][0]
-            out.append((f.stem, online, json.loads(probe.read_text())["success"][0]))
+            out.append((f.stem, online, json.loads(fresh.read_text())["success"][0],
+                        json.loads(tuned.read_text())["success"][0] if tuned.exists() else None))
     return out
 
 
@@ -40,12 +42,15 @@ def retrain_table(cells: dict[str, str]) -> list[str]:
     if not rows:
         return []
     out = ["", "The extraction gap: each run's online final against a fresh actor trained offline on that run's demo "
-           "rows (`retrain_probe.py RUN SFT --rows demo --record ...`, 50 trials each):", "",
-           "| cell | online, per seed | retrained offline, per seed | mean gap |", "| --- | --- | --- | --- |"]
+           "rows (`retrain_probe.py RUN SFT --rows demo --record ...`, 50 trials each), and where probed, the SFT start "
+           "fine-tuned on the same rows with its input statistics refit (`... --from-sft --restandardise`):", "",
+           "| cell | online, per seed | retrained offline, per seed | mean gap | the SFT start fine-tuned, per seed |",
+           "| --- | --- | --- | --- | --- |"]
     for n, got in rows:
-        gap = statistics.mean(r - o for _, o, r in got)
-        out.append(f"| {n} | {', '.join(str(o) for _, o, _ in got)} | {', '.join(str(r) for _, _, r in got)} | "
-                   f"{gap:+.1f} |")
+        gap = statistics.mean(r - o for _, o, r, _ in got)
+        tuned = ", ".join(str(t) for *_, t in got if t is not None) or "—"
+        out.append(f"| {n} | {', '.join(str(o) for _, o, _, _ in got)} | {', '.join(str(r) for _, _, r, _ in got)} | "
+                   f"{gap:+.1f} | {tuned} |")
     return out
 
 
