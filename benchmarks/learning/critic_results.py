@@ -6,11 +6,15 @@ registered on."""
 from __future__ import annotations
 
 import statistics
+from pathlib import Path
 
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
-from probe_results import funnel_line, probe_records, retrain_table, retrained, takeover_table
+from probe_results import funnel_line, probe_records, retrain_table, retrained, takeover_figure, takeover_table
 from result_blocks import P, compare, mean_instrument, prediction, runs, table
+
+#: Where §3.1's figures are written.
+P_FIGURES = Path(__file__).resolve().parents[2] / "docs" / "images" / "results" / "critic"
 
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
@@ -261,22 +265,29 @@ SETTINGS = {
 
 
 def setting(name: str) -> list[str]:
-    """One of SETTINGS: its cells on today's code beside the earlier ones, demo-actor and the method against every
-    weight 1 and hg-dagger, what a take-over costs there, and each registered prediction once its cells have 3 seeds."""
+    """One of SETTINGS: its cells on today's code beside the earlier ones, what a take-over costs there, and each
+    registered prediction (demo-actor's and the method's against every weight 1 and hg-dagger) once its cells have
+    3 seeds."""
     where, cells, earlier, predictions, experiment = SETTINGS[name]
     have = {n: runs(p) for n, p in cells.items()}
     if not any(have.values()):
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
-    pairs = [(a, b) for a in ("demo-actor", "rapolicy") for b in ("every weight 1", "hg-dagger") if have[a] and have[b]]
-    lines = table(rows) + [""] + compare([(where, a, cells[a], b, cells[b]) for a, b in pairs])
-    lines += takeover_table({n: p for n, p in cells.items() if have[n]})
+    lines = table(rows) + takeover_table({n: p for n, p in cells.items() if have[n]})  # the predictions compare
     for registered, words, needs, judge in predictions:
         if all(len(have[n]) >= 3 for n in needs):
             lines += [""] + prediction(registered, words, judge(have))
         else:
             lines += ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
     return lines
+
+
+def figures() -> None:
+    """The PNGs §3.1 links, from the probes' records: what a take-over costs the return, per cell and run."""
+    cells = {f"plug, {n}": p for n, p in CRITIC.items()}
+    cells.update({f"plug, person-like, {n}": p for n, p in SETTINGS["critic-rel"][1].items()})
+    cells.update({f"banana, {n}": p for n, p in SETTINGS["critic-banana"][1].items()})
+    takeover_figure(cells, P_FIGURES / "takeover_gaps.png")
 
 
 def critic_rel() -> list[str]:

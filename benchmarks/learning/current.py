@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sys
 
-from critic_results import critic, critic_banana, critic_rel
+from critic_results import critic, critic_banana, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
 
@@ -174,6 +174,7 @@ def main(argv: list[str]) -> int:
             return 1
         return 0
     RESULTS.write_text(fresh)
+    figures()
     return 0
 
 

@@ -93,3 +93,31 @@ def funnel_line(cells: dict[str, str]) -> list[str]:
     return ["", "The final policies on the 50 evaluation seeds with no operator (`stage_funnel.py --record`): the "
             "episodes in which the perfect operator's rule would have taken over, mean over runs: the SFT start "
             f"{s0.get('any', 0)} (of them {s0.get('any, in a success', 0)} succeeded alone), " + ", ".join(parts)]
+
+
+def takeover_figure(cells: dict[str, str], path) -> None:
+    """A PNG of takeover_table's gaps, one line per cell, each run a dot: the sparse return's G - V gap of the
+    policy's chunks before a take-over beside the critic's A gap, with 0 and the must-show's -0.5 marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    got = {n: probe_records(p, "takeover") for n, p in cells.items()}
+    got = {n: g for n, g in got.items() if g}
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(got) + 1.4))
+    for y, (n, g) in enumerate(got.items()):
+        for k, (key, colour, label) in enumerate((("mc_gap", "tab:blue", "G - V (the sparse return)"),
+                                                  ("adv_gap", "tab:red", "the critic's A"))):
+            xs = [r[key] for r in g]
+            ax.scatter(xs, [y + 0.15 * (k - 0.5)] * len(xs), s=14, color=colour, label=label if y == 0 else None)
+            ax.plot([statistics.mean(xs)] * 2, [y + 0.15 * (k - 0.5) - 0.12, y + 0.15 * (k - 0.5) + 0.12], color=colour)
+    ax.axvline(0.0, color="grey", lw=0.8)
+    ax.axvline(-0.5, color="grey", lw=0.8, ls="--")
+    ax.set_yticks(range(len(got)), list(got), fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("chunks before a take-over less the policy's other chunks (sd); dashed: the aim, -0.5")
+    ax.set_title("Does the return see a take-over? Each dot a run (takeover_probe.py), bars the means", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
