@@ -209,3 +209,10 @@ def test_a_records_instrument_cache_from_before_an_instrument_is_read_again(tmp_
     assert set(got) == {key for _, key in RECORDED}
     assert got["critic/adv_std"] != got["critic/adv_std"]  # never logged here: NaN, not the stale cache's value
     assert json.loads((tmp_path / "instruments_summary.json").read_text()).keys() == got.keys()
+
+    # A run copied without its MLflow store: the cache's values stand, the instrument recorded since reads NaN.
+    other = tmp_path / "copied"
+    other.mkdir()
+    (other / "instruments_summary.json").write_text(json.dumps({"critic/adv_std": 0.5}))
+    kept = run_instruments({"mlflow_uri": sqlite_uri(other), "mlflow_run_id": "0" * 32}, other)
+    assert kept["critic/adv_std"] == 0.5 and kept["critic/mc_gap_summoning"] != kept["critic/mc_gap_summoning"]

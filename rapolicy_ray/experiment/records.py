@@ -44,9 +44,15 @@ def run_instruments(summary: dict, run_dir: Path) -> dict[str, float]:
     cached = json.loads(cache.read_text()) if cache.exists() else {}
     if all(key in cached for _, key in RECORDED):  # a cache from before an instrument was recorded is read again
         return cached
+    from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(summary["mlflow_uri"])
+    try:
+        client.get_run(summary["mlflow_run_id"])
+    except MlflowException:  # the store does not hold the run (copied without it): what the cache has stands
+        if cached:
+            return {key: cached.get(key, float("nan")) for _, key in RECORDED}
     out = {}
     for _, key in RECORDED:
         values = [m.value for m in sorted(client.get_metric_history(summary["mlflow_run_id"], key),
