@@ -1,6 +1,7 @@
 """The whole online system on a real local Ray: rollout and learning at once, MLflow, Arrow shards."""
 
 import time
+from dataclasses import replace
 
 import mlflow
 import numpy as np
@@ -17,6 +18,8 @@ from rapolicy_ray.config.train_config import train_preset
 def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
     # offline_demos: the SFT start's 2 demos initialise the replay (SPEC §2), as the five-task setting asks.
     cfg = train_preset("debug").replace(task="pick-banana", learner_workers=2, offline_demos=True, record_episodes=True)
+    # The actor reset (variant actor-reset) at group 3, on both workers at once: a fresh actor from demo rows.
+    cfg = cfg.replace(learner=replace(cfg.learner, actor_reset_group=3, actor_reset_steps=30))
     t0 = time.time()
     lines = []
     s = train(cfg, tmp_path / "run", experiment="e2e", progress=False, log=lines.append)
@@ -41,6 +44,7 @@ def test_end_to_end_debug_run_two_learner_workers(ray_local, tmp_path):
                 "critic/v_mc_bias", "critic/adv_std", "actor/weight_ess", "actor/weight_mean_demo",
                 "actor/latent_spread", "operator/step_share", "time/learner_pace_wait_s"):
         assert client.get_metric_history(rid, key), key
+    assert [m.value for m in client.get_metric_history(rid, "actor/reset_steps")] == [30.0]  # once, every step
     assert (tmp_path / "run" / "instruments.png").stat().st_size > 10_000  # rapolicy diagnose's figure
     # Periodic noise-free evaluation (every 0.1 robot minutes in debug): published weights, on both clocks,
     # each with its Wilson interval; the final evaluation is the latest eval/ value.

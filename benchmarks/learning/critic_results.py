@@ -23,7 +23,7 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
           "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*",
           "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
-          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*"}
+          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*", "actor-reset": "critic/areset-plug-s*"}
 def _prediction_14(s: dict) -> bool | None:
     """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
     below it beyond the spread. None until the pick-banana cells have their three seeds."""
@@ -116,7 +116,11 @@ CRITIC_PREDICTIONS = [
      "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18),
     (21, "session 29, 17:50", "over seeds 0-4 the 0.75 share's mean is at least 45 of 50 and above every weight 1's "
      "(seeds 0-4) by at least 5 of 50 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
-     ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75"))]
+     ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75")),
+    (22, "session 29, 18:18", "actor-reset's mean over seeds 0-2 is at least 45 of 50 and above demo-actor's seeds 0-2 "
+     "(da-plug: 42, 42, 45) by more than the larger seed sd of the two. Wrong if either fails.",
+     ("actor-reset", "demo-actor"), "[0-2]",
+     lambda s: cell(s["have"]["actor-reset"])[0] >= 45 and s["above"]("actor-reset", "demo-actor"))]
 
 
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:

@@ -199,6 +199,9 @@ class TrainConfig:
                              f"({self.start_sft_steps}) must be >= 0")
         if self.learner_slowdown_s < 0:
             raise ValueError(f"TrainConfig.learner_slowdown_s must be >= 0, got {self.learner_slowdown_s}")
+        if self.learner.actor_reset_group and self.mode != "concurrent":
+            raise ValueError(f"learner.actor_reset_group resets the actor inside the concurrent learner's loop; mode "
+                             f"{self.mode!r} has none: set mode concurrent, or actor_reset_group 0")
         if self.learner.batch_size % self.learner_workers:
             b = self.learner.batch_size
             raise ValueError(f"batch size {b} is not divisible by {self.learner_workers} learner workers; pick a "

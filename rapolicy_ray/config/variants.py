@@ -75,6 +75,17 @@ def demo_actor(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, actor_demo_share=1.0))
 
 
+#: The actor-reset variant's group: 20 of the 30 robot minutes at the paced 2 robot s a group (SPEC §8).
+RESET_GROUP = 600
+
+
+def actor_reset(cfg: TrainConfig) -> TrainConfig:
+    """Beyond the paper (issue 42, docs/DEPARTURES.md): demo-actor, and at group 600 the actor is replaced by a
+    fresh one trained on the demo buffer by the SFT recipe (``learner/reset.py``). Why: offline, a fresh actor on a
+    run's demo rows ended at 45-48 of 50 where the SFT start fine-tuned on them ended at 36-44."""
+    return cfg.replace(learner=replace(cfg.learner, actor_demo_share=1.0, actor_reset_group=RESET_GROUP))
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -95,6 +106,7 @@ VARIANTS: dict[str, Variant] = {
     "takeover-cost": takeover_cost,
     "takeover-cost-own": takeover_cost_own,
     "demo-actor": demo_actor,
+    "actor-reset": actor_reset,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 
 from ..learner.learner import Learner
+from ..learner.reset import RESET_BATCH, chunk_sizes, retrain_actor
 
 CHECKPOINT_FILE = "learner.pt"
 
@@ -126,6 +127,16 @@ def _start_learner(config: dict, rank: int) -> Learner:
     return learner
 
 
+def _reset_actor(learner: Learner, replay, world: int) -> dict[str, float]:
+    """The actor reset of ``LearnerConfig.actor_reset_group``: a fresh actor trained on demo-buffer batches drawn
+    a chunk at a time (every worker its own rows, the same steps, gradients averaged)."""
+    import ray
+
+    steps, per_worker = learner.config.actor_reset_steps, max(1, RESET_BATCH // world)
+    chunks = (ray.get(replay.sample.remote(k, per_worker, (1.0,) * k)) for k in chunk_sizes(steps))
+    return retrain_actor(learner, chunks, steps, seed=learner.config.actor_reset_group)
+
+
 def train_loop_per_worker(config: dict) -> None:
     import ray
     import ray.train
@@ -159,9 +170,10 @@ def train_loop_per_worker(config: dict) -> None:
             sizes = ray.get(replay.begin_group.remote())
         _barrier(world)
         t1 = time.perf_counter()
+        reset = _reset_actor(learner, replay, world) if lcfg.actor_reset_group == learner.groups > 0 else {}
         batches = ray.get(replay.sample.remote(n_batches, per_worker, lcfg.demo_shares()))
         t2 = time.perf_counter()
-        metrics = learner.update_group(batches)
+        metrics = {**learner.update_group(batches), **reset}
         t3 = time.perf_counter()
         bad = [k for k in ("loss/q", "loss/v", "loss/actor") if k in metrics and not math.isfinite(metrics[k])]
         if bad:

@@ -75,6 +75,10 @@ class LearnerConfig:
     #: Share of each actor batch drawn from the demo buffer: 0.5, the method's symmetric sampling (SPEC §3), as
     #: the critic's; 1.0, the actor learns from the demo buffer only (variant "demo-actor", docs/DEPARTURES.md).
     actor_demo_share: float = 0.5
+    #: At this update group the actor is replaced by a fresh one trained on the demo buffer for actor_reset_steps
+    #: flow-matching steps (``learner/reset.py``; variant "actor-reset", docs/DEPARTURES.md); 0: never (the method).
+    actor_reset_group: int = 0
+    actor_reset_steps: int = 1500
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
@@ -83,6 +87,9 @@ class LearnerConfig:
             raise ValueError(f"LearnerConfig.lr and actor_lr must be > 0, got {self.lr} and {self.actor_lr}")
         if self.input_refit_every < 0:
             raise ValueError(f"LearnerConfig.input_refit_every must be >= 0 (0: never), got {self.input_refit_every}")
+        if self.actor_reset_group < 0 or self.actor_reset_steps <= 0:
+            raise ValueError(f"LearnerConfig.actor_reset_group must be >= 0 (0: never) and actor_reset_steps > 0, got "
+                             f"{self.actor_reset_group} and {self.actor_reset_steps}")
         if not 0.0 <= self.actor_demo_share <= 1.0:
             raise ValueError(f"LearnerConfig.actor_demo_share must be in [0, 1], got {self.actor_demo_share}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
