@@ -105,14 +105,19 @@ def main() -> None:
         cfg = SFTConfig(steps=args.steps, batch_size=args.batch, lr=args.lr, weight_decay=1e-4, seed=args.seed)
         train_sft(policy, data, cfg, progress=False)
     res = evaluate(policy, sft.task, args.trials, progress=False)
-    out = json.dumps({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
-                      "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
-                      "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
-                      "success": [res.successes, res.trials]})
+    emit({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
+          "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
+          "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
+          "success": [res.successes, res.trials]}, args.record)
+
+
+def emit(result: dict, record: str | None) -> None:
+    """A probe's result as one JSON line on stdout and, with ``--record FILE``, in that file (the records RESULTS reads)."""
+    out = json.dumps(result)
     print(out, flush=True)
-    if args.record:
-        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.record).write_text(out + "\n")
+    if record:
+        Path(record).parent.mkdir(parents=True, exist_ok=True)
+        Path(record).write_text(out + "\n")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from rapolicy_ray.analysis.checkpoints import load, load_state
 from rapolicy_ray.method.instruments import monte_carlo_return
 from rapolicy_ray.replay.buffer import ReplayBuffer
 from rapolicy_ray.replay.takeovers import takeover_marks
+from retrain_probe import emit
 
 
 def episodes(cols: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
@@ -84,11 +85,7 @@ def main() -> None:
     ap.add_argument("--task", default="plug-charger")
     ap.add_argument("--record", help="also write the result (JSON) to this file")
     args = ap.parse_args()
-    out = json.dumps(probe(args.run_dir, args.task))
-    print(out, flush=True)
-    if args.record:
-        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.record).write_text(out + "\n")
+    emit(probe(args.run_dir, args.task), args.record)
 
 
 if __name__ == "__main__":
