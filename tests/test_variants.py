@@ -139,6 +139,7 @@ EXPECTED_CHANGES = {
     "takeover-cost": {"learner.q_target"},
     "takeover-cost-own": {"learner.q_target"},
     "demo-actor": {"learner.actor_demo_share"},
+    "actor-reset": {"learner.actor_demo_share", "learner.actor_reset_group"},
     "sequential": {"mode"},
     "sft": {"mode"},
     "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},
