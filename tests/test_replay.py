@@ -94,6 +94,19 @@ def test_intervention_chunks_join_the_demo_buffer():
     assert list(rows) == [1, 4]
 
 
+def test_the_buffer_as_of_a_version_holds_only_what_older_policies_recorded():
+    buf = ReplayBuffer(DIMS, top_k=2)
+    for version, length, intervene in ((0, 30, [1]), (1, 20, ()), (2, 10, [0]), (1, 25, ())):
+        ep = episode(3, success=True, length=length, intervene=intervene)
+        ep.policy_version = np.r_[np.zeros(2, int), version]  # the version of each chunk's policy
+        buf.add_episode(ep)
+    old = buf.as_of(2)
+    assert old.episodes == 3 and old.online_size == 9 and old.dir is None
+    assert old.fastest_episodes() == [1, 3] and buf.fastest_episodes() == [2, 1]
+    assert list(old.demo_rows()) == [1, 3, 4, 5, 6, 7, 8]  # episode 0's intervention, episodes 1 and 3 (rows anew)
+    assert np.array_equal(old.store.cols["actions"][:9], buf.store.cols["actions"][[0, 1, 2, 3, 4, 5, 9, 10, 11]])
+
+
 def test_persistence_round_trip(tmp_path):
     buf = ReplayBuffer(DIMS, tmp_path, shard_rows=25)
     for i in range(12):

@@ -7,7 +7,7 @@ and evaluates it on the project's unseen seeds. If a fresh actor trained on the 
 the online run's final policy, the online optimisation, not the data, is what holds learning back.
 
     python benchmarks/learning/retrain_probe.py RUN_DIR SFT_POLICY_DIR [--rows demo|success|all|operator]
-        [--steps 1500] [--trials 50] [--from-sft] [--record FILE]
+        [--steps 1500] [--trials 50] [--from-sft] [--before-version N] [--record FILE]
 
 Issue 42's measuring stick for the extraction gap: the online final against this probe's fresh actor on the same
 run's demo rows (docs/RESULTS.md §3.1 renders the records ``--record`` writes).
@@ -85,12 +85,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and flow noise")
     ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
     ap.add_argument("--record", help="also write the result (JSON) to this file")
+    ap.add_argument("--before-version", type=int,
+                    help="only the episodes older policies than update group N recorded (the buffer N groups in)")
     ap.add_argument("--sft-stats", action="store_true",
                     help="a fresh actor on the SFT start's input statistics (not refit on these rows)")
     args = ap.parse_args()
     sft = Policy.load(args.sft_policy)
     policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1 + args.seed)
     buf = ReplayBuffer.recover(Path(args.run_dir) / "replay")
+    if args.before_version is not None:
+        buf = buf.as_of(args.before_version)
     rows = select(buf, args.rows)
     data = dataset(buf, rows)
     if args.sft_stats:
@@ -108,7 +112,7 @@ def main() -> None:
     emit({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
           "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
           "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
-          "success": [res.successes, res.trials]}, args.record)
+          "before_version": args.before_version, "success": [res.successes, res.trials]}, args.record)
 
 
 def emit(result: dict, record: str | None) -> None:

@@ -213,6 +213,17 @@ class ReplayBuffer:
         parts += [np.arange(s, s + n) for s, n in (self._episodes[e] for e in self.fastest_episodes())]
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
 
+    def as_of(self, version: int) -> "ReplayBuffer":
+        """An in-memory buffer of the episodes every chunk of which a policy older than ``version`` chose, in their
+        order: about the buffer (its demo rows, its fastest successes) when update group ``version`` began."""
+        sub = ReplayBuffer(self.dims, top_k=self.top_k)
+        for e in self._order:
+            s, n = self._episodes[e]
+            cols = self.store.take(np.arange(s, s + n))
+            if int(cols["policy_version"].max()) < version:
+                sub._index(cols)
+        return sub
+
     @property
     def online_size(self) -> int:
         return self.store.n
