@@ -10,7 +10,7 @@ import torch
 from rapolicy_ray.config.train_config import TrainConfig
 from rapolicy_ray.config.variants import RESET_GROUP, apply_variant
 from rapolicy_ray.learner.learner import Learner, LearnerConfig
-from rapolicy_ray.learner.reset import chunk_sizes, fresh_weights, retrain_actor
+from rapolicy_ray.learner.reset import chunk_sizes, fresh_actor, fresh_weights, retrain_actor
 from rapolicy_ray.policy.actor import FlowActor
 from rapolicy_ray.policy.config import ActorConfig
 
@@ -54,6 +54,24 @@ def test_the_reset_fits_a_fresh_actor_to_the_demo_rows_with_their_statistics_and
     assert torch.allclose(learner.critic.obs_mean, learner.actor.obs_mean)  # the critic reads the same inputs
     assert not learner.opt_actor.state  # the old actor's Adam moments are gone
     assert not learner.actor.training
+
+
+def test_the_fresh_actor_is_drawn_in_the_new_statistics_space_and_the_critic_keeps_its_function():
+    """A start whose statistics are narrow (an SFT start's 10 demos) and rows four times wider: the fresh actor's
+    weights are a new actor's, not rescaled by the ratio, and the critic answers as before inside the clip."""
+    learner = Learner(actor(), F, P, LearnerConfig(batch_size=16, actor_reset_group=3))
+    with torch.no_grad():
+        for m in (learner.actor, learner.critic, learner.target):
+            m.obs_std.fill_(0.5)
+    first = rows(64, 1, seed=7)
+    probe = (torch.full((8, F), 0.5), torch.linspace(-0.4, 0.4, 8 * P).view(8, P))  # inside both clips
+    v_before = learner.critic.v(*probe).detach()
+    fresh_actor(learner, first, seed=11)
+    new = actor(1)
+    fresh_weights(new, seed=11)
+    assert all(torch.equal(x, y) for x, y in zip(learner.actor.parameters(), new.parameters()))
+    assert learner.actor.obs_std.mean() > 1.0  # the rows' statistics (std about 2), not the start's 0.5
+    assert torch.allclose(learner.critic.v(*probe), v_before, atol=1e-4)
 
 
 def test_the_variant_and_the_configs_it_refuses():

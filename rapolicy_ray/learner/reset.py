@@ -36,6 +36,15 @@ def fresh_weights(actor: torch.nn.Module, seed: int) -> None:
                 module.reset_parameters()
 
 
+def fresh_actor(learner, first: dict[str, np.ndarray], seed: int) -> None:
+    """The statistics of ``first``'s rows into every model (the critic's function unchanged), then the actor's
+    weights drawn anew: a fresh actor in those statistics' space, as the offline probe's (built, then fit). In the
+    other order the fresh input layer is rescaled by the new over the old statistics (one input 11x on a run's
+    demo rows against the SFT start's: notebook session 30)."""
+    learner.restandardise(first)
+    fresh_weights(learner.actor, seed)
+
+
 def chunk_sizes(steps: int) -> list[int]:
     """The reset's steps in the chunks the replay samples at once."""
     return [min(RESET_CHUNK, steps - k) for k in range(0, steps, RESET_CHUNK)]
@@ -45,14 +54,13 @@ def retrain_actor(learner, chunks: Iterable[dict[str, np.ndarray]], steps: int, 
     """Replace ``learner``'s actor by a fresh one trained for ``steps`` flow-matching steps on ``chunks`` (batches of
     demo-buffer rows shaped (k, batch, ...), ``steps`` of them in all); the actor's optimiser starts over. The input
     statistics are the first chunk's rows' (pooled over the workers), the critic's too, its function unchanged."""
-    fresh_weights(learner.actor, seed)
     opt = torch.optim.AdamW(learner.actor_params, lr=RESET_LR, weight_decay=RESET_WEIGHT_DECAY)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, steps))
     losses: list[float] = []
     learner.actor.train()
     for i, chunk in enumerate(chunks):
         if i == 0:  # the statistics of these rows (notebook §8: of the 10 demos, a fresh actor learned far less)
-            learner.restandardise(chunk)
+            fresh_actor(learner, chunk, seed)
         for k in range(len(chunk["actions"])):
             b = learner.prepare(to_torch({key: v[k] for key, v in chunk.items()}, learner.device))
             ones = torch.ones(len(b["actions"]), device=learner.device)
