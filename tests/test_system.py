@@ -129,10 +129,18 @@ def test_non_finite_loss_stops_the_learner_and_keeps_the_last_good_weights(ray_l
 def test_learner_checkpoint_holds_models_counters_and_the_mlflow_run(ray_local, tmp_path):
     import torch
 
+    from rapolicy_ray.policy.policy import Policy
+
+    # The averaged actor (variant actor-average): the weight store's policy, so the run ends on it.
     cfg = train_preset("debug").replace(task="stack-blocks")
+    cfg = cfg.replace(learner=replace(cfg.learner, actor_average=0.3))
     s = train(cfg, tmp_path / "run", experiment="ckpt", progress=False, log=lambda *a: None)
     files = sorted((tmp_path / "run" / "ray_results").rglob("learner.pt"))
     assert files, "no learner checkpoint written"
     state = torch.load(files[-1], weights_only=True)
     assert state["mlflow_run_id"] == s["mlflow_run_id"]
     assert state["counters"]["groups"] in {4, 8, 12} and {"critic", "target", "actor", "opt_critic"} <= set(state)
+    final = Policy.load(tmp_path / "run" / "final_policy").actor.state_dict()
+    assert state["counters"]["groups"] == s["groups"]  # the last checkpoint is the last group's
+    assert all(torch.equal(v, state["actor_average"][k]) for k, v in final.items())
+    assert not torch.equal(final["out.1.weight"], state["actor"]["out.1.weight"])

@@ -140,6 +140,7 @@ EXPECTED_CHANGES = {
     "takeover-cost-own": {"learner.q_target"},
     "demo-actor": {"learner.actor_demo_share"},
     "actor-reset": {"learner.actor_demo_share", "learner.actor_reset_group"},
+    "actor-average": {"learner.actor_average"},
     "sequential": {"mode"},
     "sft": {"mode"},
     "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},

@@ -23,7 +23,8 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
           "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*",
           "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
-          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*", "actor-reset": "critic/areset-plug-s*"}
+          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*",
+          "actor-reset, weights drawn before the refit (a defect)": "critic/areset-plug-s*", "actor-reset": "critic/areset2-plug-s*"}
 def _prediction_14(s: dict) -> bool | None:
     """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
     below it beyond the spread. None until the pick-banana cells have their three seeds."""
@@ -119,8 +120,14 @@ CRITIC_PREDICTIONS = [
      ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75")),
     (22, "session 29, 18:18", "actor-reset's mean over seeds 0-2 is at least 45 of 50 and above demo-actor's seeds 0-2 "
      "(da-plug: 42, 42, 45) by more than the larger seed sd of the two. Wrong if either fails.",
-     ("actor-reset", "demo-actor"), "[0-2]",
-     lambda s: cell(s["have"]["actor-reset"])[0] >= 45 and s["above"]("actor-reset", "demo-actor"))]
+     ("actor-reset, weights drawn before the refit (a defect)", "demo-actor"), "[0-2]",
+     lambda s: cell(s["have"]["actor-reset, weights drawn before the refit (a defect)"])[0] >= 45 and s["above"]("actor-reset, weights drawn before the refit (a defect)", "demo-actor")),
+    (23, "session 30, 20:24", "over seeds 0-4 the fixed actor-reset's mean is at least 45 of 50 and above every weight "
+     "1's by at least 5 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
+     ("actor-reset", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor-reset")),
+    (24, "session 30, 20:24", "over seeds 0-4 the fixed actor-reset's mean is above demo-actor's (da-plug: 42, 42, 45, "
+     "40, 30) by more than the larger seed sd of the two. Wrong otherwise.", ("actor-reset", "demo-actor"), "[0-4]",
+     lambda s: s["above"]("actor-reset", "demo-actor", 5))]
 
 
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:

@@ -202,6 +202,9 @@ class TrainConfig:
         if self.learner.actor_reset_group and self.mode != "concurrent":
             raise ValueError(f"learner.actor_reset_group resets the actor inside the concurrent learner's loop; mode "
                              f"{self.mode!r} has none: set mode concurrent, or actor_reset_group 0")
+        if self.learner.actor_average and self.mode != "concurrent":
+            raise ValueError(f"learner.actor_average is the weight store's policy of the concurrent loop; mode "
+                             f"{self.mode!r} runs the live actor: set mode concurrent, or actor_average 0")
         if self.learner.batch_size % self.learner_workers:
             b = self.learner.batch_size
             raise ValueError(f"batch size {b} is not divisible by {self.learner_workers} learner workers; pick a "

@@ -86,6 +86,17 @@ def actor_reset(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, actor_demo_share=1.0, actor_reset_group=RESET_GROUP))
 
 
+#: The actor-average variant's rate per actor step: a time constant of 500 steps, 100 groups, 200 robot s (SPEC §8).
+AVERAGE_RATE = 0.002
+
+
+def actor_average(cfg: TrainConfig) -> TrainConfig:
+    """Beyond the paper (issue 42, docs/DEPARTURES.md): the robot runs, and the run ends on, a Polyak average of the
+    actor's weights (``learner/average.py``). Why: a run's periodic evaluations swing between versions far beyond
+    their binomial noise (16, 13, then 3 of 20 in one run's last six robot minutes): last-iterate noise."""
+    return cfg.replace(learner=replace(cfg.learner, actor_average=AVERAGE_RATE))
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -107,6 +118,7 @@ VARIANTS: dict[str, Variant] = {
     "takeover-cost-own": takeover_cost_own,
     "demo-actor": demo_actor,
     "actor-reset": actor_reset,
+    "actor-average": actor_average,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

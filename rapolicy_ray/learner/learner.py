@@ -39,6 +39,7 @@ from ..method.instruments import latent_spread, valid_steps
 from ..method.losses import Behaviour, LossConfig, ema_update, q_loss, v_loss
 from ..objectives import ACTOR_OBJECTIVES, CRITIC_TARGETS, Models, actor_mismatch, noise_mismatch
 from ..policy.actor import FlowActor
+from .average import ActorAverage
 from .collective import allreduce_mean_, allreduce_sum, allreduce_sum_tensor, process_rank, to_torch
 
 #: Valid ``LearnerConfig.q_target`` values.
@@ -79,6 +80,9 @@ class LearnerConfig:
     #: flow-matching steps (``learner/reset.py``; variant "actor-reset", docs/DEPARTURES.md); 0: never (the method).
     actor_reset_group: int = 0
     actor_reset_steps: int = 1500
+    #: Rate per actor step of the average of the actor's weights that is published (``learner/average.py``;
+    #: variant "actor-average", docs/DEPARTURES.md); 0: the live actor is published (the method).
+    actor_average: float = 0.0
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0 or self.critic_updates < 0 or self.actor_updates < 0 or self.critic_warmup < 0:
@@ -90,6 +94,9 @@ class LearnerConfig:
         if self.actor_reset_group < 0 or self.actor_reset_steps <= 0:
             raise ValueError(f"LearnerConfig.actor_reset_group must be >= 0 (0: never) and actor_reset_steps > 0, got "
                              f"{self.actor_reset_group} and {self.actor_reset_steps}")
+        if not 0.0 <= self.actor_average < 1.0:
+            raise ValueError(f"LearnerConfig.actor_average must be in [0, 1) (0: the live actor), got "
+                             f"{self.actor_average}")
         if not 0.0 <= self.actor_demo_share <= 1.0:
             raise ValueError(f"LearnerConfig.actor_demo_share must be in [0, 1], got {self.actor_demo_share}")
         if self.actor_objective not in ACTOR_OBJECTIVES:
@@ -151,6 +158,7 @@ class Learner:
         if why:  # HIL-SERL's Gaussian, EXPO-FT's edited flow: checked once here, not in every step's loss
             raise ValueError(why)
         self.critic_target = CRITIC_TARGETS[config.q_target](actor)
+        self.average = ActorAverage(self.actor, config.actor_average) if config.actor_average else None
 
     def policy_updated(self) -> None:
         """After the actor moved (a group's actor steps, the start, a restore): targets that query it follow."""
@@ -167,6 +175,8 @@ class Learner:
             for module in (self.critic, self.target, self.actor):
                 for p in module.parameters():
                     dist.broadcast(p.data, 0)
+        if self.average is not None:
+            self.average.reset(self.actor)
         self.policy_updated()
 
     def prepare(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -205,6 +215,8 @@ class Learner:
         loss.backward()
         allreduce_mean_(self.actor_params)
         self.opt_actor.step()
+        if self.average is not None:
+            self.average.update(self.actor)
         self.actor_steps += 1
         return {"loss/actor": float(loss.detach()), **metrics}
 
@@ -224,8 +236,9 @@ class Learner:
         std = ((moments[d:2 * d] / n - mean ** 2).clamp(min=0.0) * n / (n - 1).clamp(min=1.0)).sqrt()
         before = self.actor.obs_std.clone()
         self.actor.restandardise(mean.float().to(self.device), std.float().to(self.device))
-        for critic in (self.critic, self.target):
-            critic.restandardise(self.actor.obs_mean.clone(), self.actor.obs_std.clone())
+        others = (self.critic, self.target) + ((self.average.model,) if self.average is not None else ())
+        for model in others:
+            model.restandardise(self.actor.obs_mean.clone(), self.actor.obs_std.clone())
         self.policy_updated()
         return {"learner/input_std_change": float((self.actor.obs_std / before).log().abs().max().exp())}
 
@@ -277,8 +290,10 @@ class Learner:
         return out
 
     def actor_numpy_state(self) -> dict[str, np.ndarray]:
-        """The actor's weights by value, for the weight store (numpy, not torch: RESEARCH.md)."""
-        return {k: v.detach().cpu().numpy().copy() for k, v in self.actor.state_dict().items()}
+        """The published actor's weights (the average's, where kept) by value, for the weight store (numpy, not
+        torch: RESEARCH.md)."""
+        published = self.average.model if self.average is not None else self.actor
+        return {k: v.detach().cpu().numpy().copy() for k, v in published.state_dict().items()}
 
     # -- checkpoints ----------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -286,7 +301,8 @@ class Learner:
                 "actor": self.actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
                 "opt_actor": self.opt_actor.state_dict(), "generator": self.generator.get_state(),
                 "counters": {"critic_steps": self.critic_steps, "actor_steps": self.actor_steps,
-                             "groups": self.groups}}
+                             "groups": self.groups},
+                **({"actor_average": self.average.model.state_dict()} if self.average is not None else {})}
 
     def load_state_dict(self, state: dict) -> None:
         # Optimiser state is loaded by reference: copy, or two learners would share their moments.
@@ -296,6 +312,8 @@ class Learner:
         self.actor.load_state_dict(state["actor"])
         self.opt_critic.load_state_dict(state["opt_critic"])
         self.opt_actor.load_state_dict(state["opt_actor"])
+        if self.average is not None:  # a checkpoint of a run without one: the average starts at the actor
+            self.average.model.load_state_dict(state.get("actor_average", state["actor"]))
         if "generator" in state and process_rank() == 0:  # rank 0's stream; older checkpoints have none
             self.generator.set_state(state["generator"])
         self.policy_updated()  # checkpoints fall between groups: the copy equals the actor there

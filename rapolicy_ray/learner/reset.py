@@ -75,6 +75,8 @@ def retrain_actor(learner, chunks: Iterable[dict[str, np.ndarray]], steps: int, 
     learner.actor.eval()
     learner.opt_actor = torch.optim.Adam(learner.actor_params, lr=learner.config.actor_lr or learner.config.lr,
                                          fused=True)
+    if learner.average is not None:  # no weights of the replaced actor in the published average
+        learner.average.reset(learner.actor)
     learner.policy_updated()
     return {"actor/reset_steps": float(len(losses)), "actor/reset_loss_first": float(np.mean(losses[:50])),
             "actor/reset_loss_last": float(np.mean(losses[-50:]))}

@@ -1,0 +1,40 @@
+"""Issue 42's averaged actor (beyond the paper; docs/DEPARTURES.md, variant ``actor-average``): the policy the robot
+runs and the run ends on is a Polyak average of the actor's weights, theta_bar <- (1 - rate) theta_bar + rate theta
+after every actor step; the live actor goes on learning as the method's.
+
+Why: the online actor's quality swings between versions far beyond the evaluation's binomial noise (a run's
+periodic evaluations 16, 13, then 3 of 20 in its last six robot minutes; notebook session 30), the last-iterate
+noise of a constant-rate optimiser. Averaging weights for the deployed policy is what diffusion-policy and LeRobot
+training do for the policy they evaluate.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+
+from ..method.losses import ema_update
+
+
+class ActorAverage:
+    """The average of one actor: ``model`` is the actor's architecture, never trained directly."""
+
+    def __init__(self, actor: torch.nn.Module, rate: float):
+        self.rate = rate
+        self.model = copy.deepcopy(actor).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self._params, self._buffers = list(self.model.parameters()), list(self.model.buffers())
+
+    @torch.no_grad()
+    def update(self, actor: torch.nn.Module) -> None:
+        """One step toward ``actor``'s weights; its buffers (the input statistics) are copied as they are."""
+        ema_update(self._params, [p.detach() for p in actor.parameters()], self.rate)
+        for mine, theirs in zip(self._buffers, actor.buffers()):
+            mine.copy_(theirs)
+
+    @torch.no_grad()
+    def reset(self, actor: torch.nn.Module) -> None:
+        """The average becomes ``actor`` (the start, a fresh actor after a reset): no older weights in it."""
+        self.model.load_state_dict(actor.state_dict())
