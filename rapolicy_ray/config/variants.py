@@ -92,8 +92,8 @@ AVERAGE_RATE = 0.002
 
 def actor_average(cfg: TrainConfig) -> TrainConfig:
     """Beyond the paper (issue 42, docs/DEPARTURES.md): the robot runs, and the run ends on, a Polyak average of the
-    actor's weights (``learner/average.py``). Why: a run's periodic evaluations swing between versions far beyond
-    their binomial noise (16, 13, then 3 of 20 in one run's last six robot minutes): last-iterate noise."""
+    actor's weights (``learner/average.py``). Why: a few runs collapse in their last minutes (16, 13, then 3 of 20
+    in one run's last evaluations), beyond the evaluations' binomial noise: last-iterate noise (notebook session 30)."""
     return cfg.replace(learner=replace(cfg.learner, actor_average=AVERAGE_RATE))
 
 

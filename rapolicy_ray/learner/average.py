@@ -2,9 +2,9 @@
 runs and the run ends on is a Polyak average of the actor's weights, theta_bar <- (1 - rate) theta_bar + rate theta
 after every actor step; the live actor goes on learning as the method's.
 
-Why: the online actor's quality swings between versions far beyond the evaluation's binomial noise (a run's
-periodic evaluations 16, 13, then 3 of 20 in its last six robot minutes; notebook session 30), the last-iterate
-noise of a constant-rate optimiser. Averaging weights for the deployed policy is what diffusion-policy and LeRobot
+Why: a few runs collapse in their last robot minutes beyond the evaluations' binomial noise (periodic evaluations
+of 16, 13, then 3 of 20), though across 53 runs the changes between consecutive evaluations are of that noise's
+size (notebook session 30): rare last-iterate collapses of a constant-rate optimiser. Averaging weights for the deployed policy is what diffusion-policy and LeRobot
 training do for the policy they evaluate.
 """
 
