@@ -7,7 +7,7 @@ and evaluates it on the project's unseen seeds. If a fresh actor trained on the 
 the online run's final policy, the online optimisation, not the data, is what holds learning back.
 
     python benchmarks/learning/retrain_probe.py RUN_DIR SFT_POLICY_DIR [--rows demo|success|all|operator]
-        [--steps 1500] [--trials 50] [--from-sft] [--before-version N] [--record FILE]
+        [--steps 1500] [--trials 50] [--from-sft] [--before-version N] [--with-demos] [--record FILE]
 
 Issue 42's measuring stick for the extraction gap: the online final against this probe's fresh actor on the same
 run's demo rows (docs/RESULTS.md §3.1 renders the records ``--record`` writes).
@@ -22,9 +22,11 @@ import numpy as np
 import torch
 
 from rapolicy_ray.method.flow_matching import flow_matching_loss
+from rapolicy_ray.method.losses import Behaviour
 from rapolicy_ray.policy.config import SFTConfig
 from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.policy import Policy
+from rapolicy_ray.workflows.offline import initial_episodes
 from rapolicy_ray.workflows.sft import ChunkDataset, train_sft
 from rapolicy_ray.replay.buffer import ReplayBuffer
 
@@ -85,6 +87,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and flow noise")
     ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
     ap.add_argument("--record", help="also write the result (JSON) to this file")
+    ap.add_argument("--with-demos", action="store_true",
+                    help="add the SFT start's demonstrations to the replay first, as a run with offline_demos holds them")
     ap.add_argument("--before-version", type=int,
                     help="only the episodes older policies than update group N recorded (the buffer N groups in)")
     ap.add_argument("--sft-stats", action="store_true",
@@ -93,8 +97,11 @@ def main() -> None:
     sft = Policy.load(args.sft_policy)
     policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1 + args.seed)
     buf = ReplayBuffer.recover(Path(args.run_dir) / "replay")
-    if args.before_version is not None:
-        buf = buf.as_of(args.before_version)
+    if args.before_version is not None or args.with_demos:  # in memory: the run's replay is never written
+        buf = buf.as_of(np.iinfo(np.int64).max if args.before_version is None else args.before_version)
+    if args.with_demos:
+        for ep in initial_episodes(args.sft_policy, sft, gamma_step=Behaviour().gamma_step, seed=0):
+            buf.add_episode(ep)
     rows = select(buf, args.rows)
     data = dataset(buf, rows)
     if args.sft_stats:
@@ -112,7 +119,8 @@ def main() -> None:
     emit({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
           "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
           "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
-          "before_version": args.before_version, "success": [res.successes, res.trials]}, args.record)
+          "before_version": args.before_version,
+          "with_demos": args.with_demos, "success": [res.successes, res.trials]}, args.record)
 
 
 def emit(result: dict, record: str | None) -> None:
