@@ -87,6 +87,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="initialisation, batches and flow noise")
     ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
     ap.add_argument("--record", help="also write the result (JSON) to this file")
+    ap.add_argument("--fastest-autonomous", action="store_true",
+                    help="the demo rows' fastest successes from the episodes without a take-over only")
     ap.add_argument("--with-demos", action="store_true",
                     help="add the SFT start's demonstrations to the replay first, as a run with offline_demos holds them")
     ap.add_argument("--before-version", type=int,
@@ -97,8 +99,9 @@ def main() -> None:
     sft = Policy.load(args.sft_policy)
     policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1 + args.seed)
     buf = ReplayBuffer.recover(Path(args.run_dir) / "replay")
-    if args.before_version is not None or args.with_demos:  # in memory: the run's replay is never written
-        buf = buf.as_of(np.iinfo(np.int64).max if args.before_version is None else args.before_version)
+    if args.before_version is not None or args.with_demos or args.fastest_autonomous:  # in memory: never written
+        buf = buf.as_of(np.iinfo(np.int64).max if args.before_version is None else args.before_version,
+                        fastest_autonomous=args.fastest_autonomous or None)
     if args.with_demos:
         for ep in initial_episodes(args.sft_policy, sft, gamma_step=Behaviour().gamma_step, seed=0):
             buf.add_episode(ep)
@@ -120,7 +123,7 @@ def main() -> None:
           "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
           "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
           "before_version": args.before_version,
-          "with_demos": args.with_demos, "success": [res.successes, res.trials]}, args.record)
+          "with_demos": args.with_demos, "fastest_autonomous": args.fastest_autonomous, "success": [res.successes, res.trials]}, args.record)
 
 
 def emit(result: dict, record: str | None) -> None:

@@ -123,7 +123,7 @@ class Builder:
 
         c = self.cfg
         kwargs = {"shard_rows": c.shard_rows, "capacity": c.replay_capacity, "top_k": c.fastest_successes,
-                  "seed": c.seed, "mirror": mirror}
+                  "fastest_autonomous": c.fastest_autonomous, "seed": c.seed, "mirror": mirror}
         return ReplayBuffer.recover(directory, dims, **kwargs) if recover else ReplayBuffer(dims, directory, **kwargs)
 
     def learner(self, policy, device=None):

@@ -151,6 +151,9 @@ class TrainConfig:
     start_sft_steps: int | None = None
     #: Fastest successful episodes the demo buffer keeps beside the interventions (SPEC §2: 20; HIL-SERL: 0).
     fastest_successes: int = 20
+    #: Only successes without a take-over race for that set (variant "fastest-autonomous", docs/DEPARTURES.md);
+    #: False: every success (SPEC §2), the operator's fast rescues among them.
+    fastest_autonomous: bool = False
     #: Also keep every episode whole (each step's observation, frames if rendered, the executed action, the
     #: operator's mask) in RUN_DIR/episodes/robot-R, a demo directory `rapolicy demos export` reads.
     record_episodes: bool = False

@@ -94,10 +94,13 @@ class ColumnStore:
 
 class ReplayBuffer:
     def __init__(self, dims: Dims, directory=None, *, shard_rows: int = 8192, capacity: int | None = None,
-                 top_k: int = 20, seed: int = 0, mirror=None, _recovering: bool = False):
+                 top_k: int = 20, seed: int = 0, mirror=None, fastest_autonomous: bool = False,
+                 _recovering: bool = False):
         if capacity is not None and capacity <= 0:
             raise ValueError(f"replay capacity must be a positive number of transitions or None, got {capacity}")
         self.dims, self.shard_rows, self.capacity, self.top_k = dims, shard_rows, capacity, top_k
+        #: Only episodes without a take-over race for the fastest set (``TrainConfig.fastest_autonomous``).
+        self.fastest_autonomous = fastest_autonomous
         self.store = ColumnStore(dims)
         self.schema = arrow_schema(dims)
         self.rng = np.random.default_rng(seed)
@@ -152,7 +155,7 @@ class ReplayBuffer:
         if int(cols["policy_version"][0]) < 0:
             # An offline demonstration (replay.offline): all of it in the demo buffer, not in the fastest-20 race.
             self._offline_rows.append(np.arange(start, start + n))
-        elif bool(cols["success"][0]):
+        elif bool(cols["success"][0]) and not (self.fastest_autonomous and len(hits)):
             self._consider_fastest(eid, int(cols["length"][0]))
 
     def _consider_fastest(self, eid: int, length: int) -> None:
@@ -213,10 +216,12 @@ class ReplayBuffer:
         parts += [np.arange(s, s + n) for s, n in (self._episodes[e] for e in self.fastest_episodes())]
         return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
 
-    def as_of(self, version: int) -> "ReplayBuffer":
+    def as_of(self, version: int, fastest_autonomous: bool | None = None) -> "ReplayBuffer":
         """An in-memory buffer of the episodes every chunk of which a policy older than ``version`` chose, in their
-        order: about the buffer (its demo rows, its fastest successes) when update group ``version`` began."""
-        sub = ReplayBuffer(self.dims, top_k=self.top_k)
+        order: about the buffer (its demo rows, its fastest successes) when update group ``version`` began; its
+        fastest set by this buffer's rule or by ``fastest_autonomous``'s."""
+        rule = self.fastest_autonomous if fastest_autonomous is None else fastest_autonomous
+        sub = ReplayBuffer(self.dims, top_k=self.top_k, fastest_autonomous=rule)
         for e in self._order:
             s, n = self._episodes[e]
             cols = self.store.take(np.arange(s, s + n))
