@@ -86,6 +86,30 @@ def test_demo_buffer_keeps_the_twenty_fastest_successes():
     assert len(buf.fastest_episodes()) == 20 and buf.demo_size == 20 * 3
 
 
+def test_with_fastest_autonomous_a_rescue_never_enters_the_fastest_set():
+    runs = [dict(length=10, intervene=[1]), dict(length=30), dict(length=20), dict(length=12, intervene=[0])]
+    every, alone = ReplayBuffer(DIMS, top_k=2), ReplayBuffer(DIMS, top_k=2, fastest_autonomous=True)
+    for kw in runs:
+        every.add_episode(episode(3, success=True, **kw))
+        alone.add_episode(episode(3, success=True, **kw))
+    assert every.fastest_episodes() == [0, 3] and alone.fastest_episodes() == [2, 1]
+    assert list(alone.demo_rows()) == [1, 3, 4, 5, 6, 7, 8, 9]  # the rescues' operator chunks stay demo rows
+    assert every.as_of(10, fastest_autonomous=True).fastest_episodes() == [2, 1]
+    assert alone.as_of(10).fastest_episodes() == [2, 1]  # a copy keeps the buffer's rule
+
+
+def test_the_variant_builds_and_recovers_the_autonomous_rule(tmp_path):
+    from rapolicy_ray.config.builder import Builder
+    from rapolicy_ray.config.train_config import TrainConfig
+    from rapolicy_ray.config.variants import apply_variant
+
+    builder = Builder(apply_variant(TrainConfig(), "fastest-autonomous"))
+    buf = builder.replay(DIMS, tmp_path)
+    buf.add_episode(episode(3, success=True, length=5, intervene=[0]))
+    assert buf.fastest_autonomous and buf.fastest_episodes() == []
+    assert builder.replay(DIMS, tmp_path, recover=True).fastest_autonomous
+
+
 def test_intervention_chunks_join_the_demo_buffer():
     buf = ReplayBuffer(DIMS)
     buf.add_episode(episode(6, intervene=[1, 4]))

@@ -141,6 +141,7 @@ EXPECTED_CHANGES = {
     "demo-actor": {"learner.actor_demo_share"},
     "actor-reset": {"learner.actor_demo_share", "learner.actor_reset_group"},
     "actor-average": {"learner.actor_average"},
+    "fastest-autonomous": {"fastest_autonomous"},
     "sequential": {"mode"},
     "sft": {"mode"},
     "aloe": {"learner.actor_objective", "learner.q_target", "learner.critic.ensemble", "learner.critic.aggregate"},

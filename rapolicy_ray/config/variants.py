@@ -97,6 +97,14 @@ def actor_average(cfg: TrainConfig) -> TrainConfig:
     return cfg.replace(learner=replace(cfg.learner, actor_average=AVERAGE_RATE))
 
 
+def fastest_autonomous(cfg: TrainConfig) -> TrainConfig:
+    """Beyond the paper (issue 42, docs/DEPARTURES.md): only the successes without a take-over race for the demo
+    buffer's 20 fastest (``TrainConfig.fastest_autonomous``); the interventions' chunks stay demo rows. Why: with an
+    operator who inserts faster than the policy, 16-20 of the fastest 20 are rescues, whose policy chunks are the
+    ones that summoned the operator (notebook session 30)."""
+    return cfg.replace(fastest_autonomous=True)
+
+
 def sequential(cfg: TrainConfig) -> TrainConfig:
     """The rapolicy losses in collect-then-train rounds (rapolicy_ray.distributed.sequential) instead of concurrency."""
     return cfg.replace(mode="sequential")
@@ -119,6 +127,7 @@ VARIANTS: dict[str, Variant] = {
     "demo-actor": demo_actor,
     "actor-reset": actor_reset,
     "actor-average": actor_average,
+    "fastest-autonomous": fastest_autonomous,
     "sequential": sequential,
     "sft": sft,
     **BASELINES,

@@ -64,8 +64,8 @@ def run_dir_name(cfg) -> str:
 #: equal to TRAIN_PRESETS and VARIANTS).
 PRESET_NAMES = "debug, state, state-rel, vision, default"
 VARIANT_NAMES = ("rapolicy, flow-steps-2, flow-steps-3, predicted-action-target, flow-matching-actor, hg-dagger, "
-                 "takeover-cost, takeover-cost-own, demo-actor, actor-reset, actor-average, sequential, sft, "
-                 "hil-serl, expo-ft, aloe")
+                 "takeover-cost, takeover-cost-own, demo-actor, actor-reset, actor-average, fastest-autonomous, "
+                 "sequential, sft, hil-serl, expo-ft, aloe")
 
 
 def add_budget_arguments(p, each: str = "") -> None:
