@@ -11,123 +11,11 @@ from pathlib import Path
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
 from probe_results import funnel_line, probe_records, retrain_table, retrained, takeover_figure, takeover_table
+from critic_predictions import AUTONOMOUS, CRITIC, CRITIC_PREDICTIONS
 from result_blocks import P, compare, mean_instrument, prediction, runs, table
 
 #: Where §3.1's figures are written.
 P_FIGURES = Path(__file__).resolve().parents[2] / "docs" / "images" / "results" / "critic"
-
-CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
-          "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
-          "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
-          "every weight 1, 20 actor steps": "critic/w1au20-plug-s*", "demo-actor": "critic/da-plug-s*",
-          "demo-actor, every weight 1": "critic/w1da-plug-s*", "actor demo share 0.75": "critic/da75-plug-s*",
-          "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*",
-          "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
-          "every weight 1, sigma 0.05": "critic/w1s05-plug-s*",
-          "actor-reset, weights drawn before the refit (a defect)": "critic/areset-plug-s*", "actor-reset": "critic/areset2-plug-s*"}
-def _prediction_14(s: dict) -> bool | None:
-    """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
-    below it beyond the spread. None until the pick-banana cells have their three seeds."""
-    a, b = runs("critic/da75-banana-s[0-2].json"), runs("critic/da-banana-s[0-2].json")
-    if min(len(a), len(b)) < 3:
-        return None
-    (ma, sa, _), (mb, sb, _) = cell(a), cell(b)
-    return ma - mb > max(sa, sb) and not s["above"]("demo-actor", "actor demo share 0.75")
-
-
-def _prediction_18(s: dict) -> bool | None:
-    """Fewer would-be take-overs (stage_funnel.py records) and a higher final success, each beyond the seed spread;
-    None until both cells' final policies have their funnel records."""
-    a, b = s["summon"]["takeover-cost-own, cost 10, sigma 0.05"], s["summon"]["every weight 1, sigma 0.05"]
-    if min(len(a), len(b)) < 3:
-        return None
-    fewer = statistics.mean(b) - statistics.mean(a) > max(statistics.stdev(a), statistics.stdev(b))
-    return fewer and s["above"]("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05")
-
-
-def _paired_win(s: dict, name: str) -> bool:
-    """The second must-show: a mean of at least 45, at least 5 above every weight 1 at paired p < 0.05."""
-    a, b = ({r["seed"]: r["final_success"][0] for r in s["have"][n]} for n in (name, "every weight 1"))
-    seeds = sorted(set(a) & set(b))
-    _, p = paired_t([a[k] for k in seeds], [b[k] for k in seeds])
-    return statistics.mean(a.values()) >= 45 and statistics.mean(a[k] - b[k] for k in seeds) >= 5 and p < 0.05
-
-
-#: critic_jobs.txt's predictions: (its number there, when registered, its words, the cells it needs, the seeds it was
-#: registered on (a glob), held from the cells' statistics on those seeds).
-CRITIC_PREDICTIONS = [
-    (1, "session 27", "takeover-cost's critic/adv_gap_summoning, the mean A of the policy's own chunks that summon the "
-     "operator within two chunks less the rest's, in sds of A, over each run's last third, averages at or below -0.5 "
-     "over its seeds, and rapolicy's (no cost) above -0.2. Wrong if takeover-cost's mean is above -0.5.",
-     ("takeover-cost",), "[0-2]", lambda s: s["gap"]["takeover-cost"] <= -0.5),
-    (2, "session 27", "takeover-cost's mean final success is above every weight 1's by more than the larger seed sd of "
-     "the two cells. Wrong if it is within the seed spread or below.", ("takeover-cost", "every weight 1"), "[0-2]",
-     lambda s: s["above"]("takeover-cost", "every weight 1")),
-    (3, "session 27", "takeover-cost's mean is above rapolicy's (the same seeds, today's code) by more than the larger "
-     "seed sd. Wrong otherwise.", ("takeover-cost", "rapolicy"), "[0-2]",
-     lambda s: s["above"]("takeover-cost", "rapolicy")),
-    (4, "session 27, 11:44", "tcstd's mean final success is above every weight 1's by more than the larger seed sd, and "
-     "its weight ESS (last third, mean over seeds) is between 0.3 and 0.9. Wrong if either fails.",
-     ("takeover-cost, batch-std", "every weight 1"), "[0-2]",
-     lambda s: s["above"]("takeover-cost, batch-std", "every weight 1")
-     and 0.3 <= s["ess"]["takeover-cost, batch-std"] <= 0.9),
-    (5, "session 27, 11:51", "tcown's mean final success is above every weight 1's by more than the larger seed sd, its "
-     "A gap summoning at or below -0.5, and its w operator / w own above 1.0. Wrong if any fails.",
-     ("takeover-cost-own", "every weight 1"), "[0-2]", lambda s: s["above"]("takeover-cost-own", "every weight 1")
-     and s["gap"]["takeover-cost-own"] <= -0.5 and s["ratio"]["takeover-cost-own"] > 1.0),
-    (6, "session 27, 13:05", "rapolicy with 20 actor steps a group ends above rapolicy's 5 (rapolicy-plug) by more than the "
-     "larger seed sd.", ("rapolicy, 20 actor steps", "rapolicy"), "[0-2]",
-     lambda s: s["above"]("rapolicy, 20 actor steps", "rapolicy")),
-    (7, "session 27, 13:05", "every weight 1 with 20 likewise above every weight 1 with 5 (w1-plug). Wrong where not.",
-     ("every weight 1, 20 actor steps", "every weight 1"), "[0-2]",
-     lambda s: s["above"]("every weight 1, 20 actor steps", "every weight 1")),
-    (8, "session 28, 14:25", "demo-actor's mean final success over seeds 0-4 is above rapolicy's (seeds 0-4) by more "
-     "than the larger seed sd of the two cells. Wrong otherwise.", ("demo-actor", "rapolicy"), "[0-4]",
-     lambda s: s["above"]("demo-actor", "rapolicy", 5)),
-    (9, "session 28, 14:25", "demo-actor's mean over seeds 0-4 is above every weight 1's (seeds 0-4) by more than the "
-     "larger seed sd. Wrong otherwise.", ("demo-actor", "every weight 1"), "[0-4]",
-     lambda s: s["above"]("demo-actor", "every weight 1", 5)),
-    (10, "session 28, 14:25", "demo-actor's mean over seeds 0-2 is above demo-actor with every weight 1 (w1da, seeds "
-     "0-2) by more than the larger seed sd. Wrong otherwise.", ("demo-actor", "demo-actor, every weight 1"), "[0-2]",
-     lambda s: s["above"]("demo-actor", "demo-actor, every weight 1")),
-    (14, "session 28, 15:51", "with actor_demo_share 0.75, pick-banana's mean is above demo-actor's (da-banana) by more "
-     "than the larger seed sd, and plug-charger's mean is not below demo-actor's seeds 0-2 (da-plug: 42, 42, 45) by "
-     "more than the larger seed sd. Wrong if either fails.", ("actor demo share 0.75", "demo-actor"), "[0-2]",
-     _prediction_14),
-    (11, "session 28, 14:25", "on at least 4 of demo-actor's 5 runs the online final is within 5 of 50 of a fresh actor "
-     "retrained offline on that run's demo rows (retrain_probe.py RUN SFT --rows demo). Wrong otherwise.",
-     ("demo-actor",), "[0-4]", lambda s: sum(abs(g) <= 5 for g in s["retrain_gaps"]["demo-actor"]) >= 4
-     if len(s["retrain_gaps"]["demo-actor"]) >= 5 else None),
-    (15, "session 29, 17:11", "tcown3 (takeover-cost-own, cost 3) and tcown10 (cost 10) each average an A gap summoning at "
-     "or below -0.5 over their seeds. Wrong if either is above -0.5.",
-     ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10"), "[0-2]",
-     lambda s: s["gap"]["takeover-cost-own, cost 3"] <= -0.5 and s["gap"]["takeover-cost-own, cost 10"] <= -0.5),
-    (16, "session 29, 17:11", "tcown3's or tcown10's mean final success is above every weight 1's seeds 0-2 (w1-plug: 41, "
-     "39, 38) by more than the larger seed sd of the pair. Wrong if neither is.",
-     ("takeover-cost-own, cost 3", "takeover-cost-own, cost 10", "every weight 1"), "[0-2]",
-     lambda s: s["above"]("takeover-cost-own, cost 3", "every weight 1")
-     or s["above"]("takeover-cost-own, cost 10", "every weight 1")),
-    (17, "session 29, 17:11", "in tcown10 the share of episodes with a take-over in the last 5 robot minutes is at most "
-     "60% of the first 5's (mean over seeds; every cell so far: 75-100%). Wrong if above.",
-     ("takeover-cost-own, cost 10",), "[0-2]",
-     lambda s: s["falls"]["takeover-cost-own, cost 10"][1] <= 0.6 * s["falls"]["takeover-cost-own, cost 10"][0]),
-    (18, "session 29, 17:30", "at sigma 0.05 tcown10's final policies would summon the operator (stage_funnel.py, no "
-     "operator) in fewer evaluation episodes than every weight 1's at 0.05 by more than the larger seed sd, and "
-     "tcown10's mean final success is above every weight 1's at 0.05 by more than the larger seed sd. Wrong if either "
-     "fails.", ("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05"), "[0-2]", _prediction_18),
-    (21, "session 29, 17:50", "over seeds 0-4 the 0.75 share's mean is at least 45 of 50 and above every weight 1's "
-     "(seeds 0-4) by at least 5 of 50 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
-     ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75")),
-    (22, "session 29, 18:18", "actor-reset's mean over seeds 0-2 is at least 45 of 50 and above demo-actor's seeds 0-2 "
-     "(da-plug: 42, 42, 45) by more than the larger seed sd of the two. Wrong if either fails.",
-     ("actor-reset, weights drawn before the refit (a defect)", "demo-actor"), "[0-2]",
-     lambda s: cell(s["have"]["actor-reset, weights drawn before the refit (a defect)"])[0] >= 45 and s["above"]("actor-reset, weights drawn before the refit (a defect)", "demo-actor")),
-    (23, "session 30, 20:24", "over seeds 0-4 the fixed actor-reset's mean is at least 45 of 50 and above every weight "
-     "1's by at least 5 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
-     ("actor-reset", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor-reset")),
-    (24, "session 30, 20:24", "over seeds 0-4 the fixed actor-reset's mean is above demo-actor's (da-plug: 42, 42, 45, "
-     "40, 30) by more than the larger seed sd of the two. Wrong otherwise.", ("actor-reset", "demo-actor"), "[0-4]",
-     lambda s: s["above"]("actor-reset", "demo-actor", 5))]
 
 
 def critic_stats(cells: dict[str, str], seeds: str) -> dict:
@@ -205,7 +93,8 @@ def critic() -> list[str]:
              ("actor demo share 0.75", "every weight 1")]
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1"),
-                     ("actor demo share 0.75", "every weight 1")],
+                     ("actor demo share 0.75", "every weight 1"), ("actor-reset", "every weight 1"),
+                     (AUTONOMOUS, "every weight 1")],
                     have)
     ran = {n: CRITIC[n] for n in done}
     lines += retrain_table(ran) + takeover_table(ran) + funnel_line(ran)
@@ -240,7 +129,8 @@ def _beyond(have: dict, a: str, b: str) -> float:
 SETTINGS = {
     "critic-rel": (f"plug-charger, {P}",
                    {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
-                    "hg-dagger": "critic-rel/hgdagger-plug-person-s*", "rapolicy": "critic-rel/rapolicy-plug-person-s*"},
+                    "hg-dagger": "critic-rel/hgdagger-plug-person-s*", "rapolicy": "critic-rel/rapolicy-plug-person-s*",
+                    "actor-reset": "critic-rel/areset2-plug-person-s*"},
                    {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
                     "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
                     "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"},
@@ -255,12 +145,18 @@ SETTINGS = {
                      "39, 43, 45) and above hg-dagger's (30, 38, 33) by more than the larger seed sd of that pair. "
                      "Wrong if either fails.", ("rapolicy", "every weight 1", "hg-dagger"),
                      lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1
-                     and _beyond(h, "rapolicy", "hg-dagger") > 1)],
+                     and _beyond(h, "rapolicy", "hg-dagger") > 1),
+                    ("critic_rel_jobs.txt, session 30, 20:35",
+                     "the fixed actor-reset's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's "
+                     "(w1-plug-person: 39, 43, 45) and hg-dagger's (30, 38, 33) by more than the larger seed sd of each "
+                     "pair. Wrong if any fails.", ("actor-reset", "every weight 1", "hg-dagger"),
+                     lambda h: cell(h["actor-reset"])[0] >= 47 and _beyond(h, "actor-reset", "every weight 1") > 1
+                     and _beyond(h, "actor-reset", "hg-dagger") > 1)],
                    "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
                        "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*",
-                       "rapolicy": "critic/rapolicy-banana-s*"},
+                       "rapolicy": "critic/rapolicy-banana-s*", "actor-reset": "critic/areset2-banana-s*"},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
@@ -271,7 +167,13 @@ SETTINGS = {
                        ("critic_jobs.txt, session 29, 17:42",
                         "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-banana: 16, "
                         "14, 19). Wrong if it is above or below it beyond the spread.", ("rapolicy", "every weight 1"),
-                        lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1)],
+                        lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1),
+                       ("critic_jobs.txt, session 30, 20:35",
+                        "the fixed actor-reset's mean over seeds 0-2 on pick-banana is above both every weight 1's "
+                        "(w1-banana: 16, 14, 19) and hg-dagger's (16, 17, 29) by more than the larger seed sd of each "
+                        "pair. Wrong if either fails.", ("actor-reset", "every weight 1", "hg-dagger"),
+                        lambda h: _beyond(h, "actor-reset", "every weight 1") > 1
+                        and _beyond(h, "actor-reset", "hg-dagger") > 1)],
                       "critic")}
 
 
