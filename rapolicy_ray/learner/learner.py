@@ -1,27 +1,15 @@
 """Learner: critic and actor updates in update groups (SPEC §1, §4). Plain torch, no Ray.
 
-An update group is ``critic_updates`` (20) critic steps, then ``actor_updates``
-(5) actor steps once the critic has had ``critic_warmup`` (2,560) steps. Both
-learn only from recorded behaviour: the critic bootstraps from V'(s_{t+1}),
-the actor maximises the advantage-weighted likelihood of the recorded chunk
-under the stored latent z_t.
+An update group is ``critic_updates`` (20) critic steps, then ``actor_updates`` (5) actor steps once the critic has
+had ``critic_warmup`` (2,560) steps. Both learn only from recorded behaviour: the critic bootstraps from
+V'(s_{t+1}), the actor maximises the advantage-weighted likelihood of the recorded chunk under the stored latent z_t.
 
-The comparison variants of SPEC §5 are objects, not other learners
-(``rapolicy_ray.objectives``): ``LearnerConfig.actor_objective`` names the
-actor loss (the stored-latent likelihood, ALOE's weighted flow matching,
-HG-DAgger's behaviour cloning, which trains no critic) and ``q_target`` the
-critic's bootstrap (V'(s_{t+1}) or the predicted action's Q'); this loop calls
-them through one small interface each and knows none by name. ``flow_steps``
-2, 3 are the multi-step ablations.
-
-Across several workers, gradients are averaged explicitly (``collective.py``
-says why not DDP).
-
-On a GPU (``device``) the models, every batch and every tensor handed to a
-collective live on that device (NCCL refuses CPU tensors); the fresh noise
-of the variants is drawn on the CPU generator and moved, so a run draws the
-same numbers on either device; published weights and checkpoints come back
-to CPU.
+The comparison variants of SPEC §5 are objects, not other learners (``rapolicy_ray.objectives``):
+``LearnerConfig.actor_objective`` names the actor loss and ``q_target`` the critic's bootstrap; this loop calls them
+through one small interface each and knows none by name. Across several workers, gradients are averaged explicitly
+(``collective.py`` says why not DDP). On a GPU (``device``) the models, batches and collective tensors live on that
+device; the variants' fresh noise is drawn on the CPU generator and moved (the same numbers on either device);
+published weights and checkpoints come back to CPU.
 """
 
 from __future__ import annotations
