@@ -130,7 +130,7 @@ SETTINGS = {
     "critic-rel": (f"plug-charger, {P}",
                    {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
                     "hg-dagger": "critic-rel/hgdagger-plug-person-s*", "rapolicy": "critic-rel/rapolicy-plug-person-s*",
-                    "actor-reset": "critic-rel/areset2-plug-person-s*"},
+                    "actor-reset": "critic-rel/areset2-plug-person-s*", AUTONOMOUS: "critic-rel/areset3-plug-person-s*"},
                    {"rapolicy (table1_jobs.txt, older code)": "table1/plug-rapolicy-person-s*",
                     "every weight 1 (operator_jobs.txt, older code)": "operator/plug-w1-person-s*",
                     "hg-dagger (table1_jobs.txt, older code)": "table1/plug-hgdagger-person-s*"},
@@ -151,12 +151,19 @@ SETTINGS = {
                      "(w1-plug-person: 39, 43, 45) and hg-dagger's (30, 38, 33) by more than the larger seed sd of each "
                      "pair. Wrong if any fails.", ("actor-reset", "every weight 1", "hg-dagger"),
                      lambda h: cell(h["actor-reset"])[0] >= 47 and _beyond(h, "actor-reset", "every weight 1") > 1
-                     and _beyond(h, "actor-reset", "hg-dagger") > 1)],
+                     and _beyond(h, "actor-reset", "hg-dagger") > 1),
+                    ("critic_rel_jobs.txt, session 30, 21:21",
+                     "areset3's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's (39, 43, 45) "
+                     "and hg-dagger's (30, 38, 33) by more than the larger seed sd of each pair. Wrong if any fails.",
+                     (AUTONOMOUS, "every weight 1", "hg-dagger"),
+                     lambda h: cell(h[AUTONOMOUS])[0] >= 47 and _beyond(h, AUTONOMOUS, "every weight 1") > 1
+                     and _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
                    "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
                        "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*",
-                       "rapolicy": "critic/rapolicy-banana-s*", "actor-reset": "critic/areset2-banana-s*"},
+                       "rapolicy": "critic/rapolicy-banana-s*", "actor-reset": "critic/areset2-banana-s*",
+                       AUTONOMOUS: "critic/areset3-banana-s*"},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
@@ -173,7 +180,12 @@ SETTINGS = {
                         "(w1-banana: 16, 14, 19) and hg-dagger's (16, 17, 29) by more than the larger seed sd of each "
                         "pair. Wrong if either fails.", ("actor-reset", "every weight 1", "hg-dagger"),
                         lambda h: _beyond(h, "actor-reset", "every weight 1") > 1
-                        and _beyond(h, "actor-reset", "hg-dagger") > 1)],
+                        and _beyond(h, "actor-reset", "hg-dagger") > 1),
+                       ("critic_jobs.txt, session 30, 21:21",
+                        "areset3's mean over seeds 0-2 on pick-banana is above both every weight 1's (16, 14, 19) and "
+                        "hg-dagger's (16, 17, 29) by more than the larger seed sd of each pair. Wrong if either fails.",
+                        (AUTONOMOUS, "every weight 1", "hg-dagger"),
+                        lambda h: _beyond(h, AUTONOMOUS, "every weight 1") > 1 and _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
                       "critic")}
 
 

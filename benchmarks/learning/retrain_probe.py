@@ -88,7 +88,8 @@ def main() -> None:
     ap.add_argument("--floor", type=float, default=0.0, help="with --sft-stats: a larger std floor")
     ap.add_argument("--record", help="also write the result (JSON) to this file")
     ap.add_argument("--fastest-autonomous", action="store_true",
-                    help="the demo rows' fastest successes from the episodes without a take-over only")
+                    help="the demo rows' fastest successes from the episodes without a take-over only (the rule "
+                    "of a run that had it, always)")
     ap.add_argument("--with-demos", action="store_true",
                     help="add the SFT start's demonstrations to the replay first, as a run with offline_demos holds them")
     ap.add_argument("--before-version", type=int,
@@ -98,6 +99,8 @@ def main() -> None:
     args = ap.parse_args()
     sft = Policy.load(args.sft_policy)
     policy = sft if args.from_sft else Policy.build(sft.task, sft.chunk_len, sft.config, state_dim=sft.state_dim, seed=1 + args.seed)
+    run_cfg = Path(args.run_dir) / "train_config.json"  # the run's own demo-buffer rule, unless asked otherwise
+    args.fastest_autonomous |= run_cfg.exists() and bool(json.loads(run_cfg.read_text()).get("fastest_autonomous"))
     buf = ReplayBuffer.recover(Path(args.run_dir) / "replay")
     if args.before_version is not None or args.with_demos or args.fastest_autonomous:  # in memory: never written
         buf = buf.as_of(np.iinfo(np.int64).max if args.before_version is None else args.before_version,
