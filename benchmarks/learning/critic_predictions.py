@@ -10,6 +10,8 @@ from headline import cell
 from rapolicy_ray.core.stats import paired_t
 from result_blocks import runs
 
+#: The cell of prediction 22: the reset whose fresh weights were drawn before the statistics' refit.
+DEFECT = "actor-reset, weights drawn before the refit (a defect)"
 #: The cell of predictions 27-28: the fixed reset with the fastest set autonomous and the SFT demos in the replay.
 AUTONOMOUS = "actor-reset, fastest-autonomous, offline demos"
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
@@ -20,8 +22,10 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "takeover-cost-own, cost 3": "critic/tcown3-plug-s*", "takeover-cost-own, cost 10": "critic/tcown10-plug-s*",
           "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
           "every weight 1, sigma 0.05": "critic/w1s05-plug-s*",
-          "actor-reset, weights drawn before the refit (a defect)": "critic/areset-plug-s*",
+          DEFECT: "critic/areset-plug-s*",
           "actor-reset": "critic/areset2-plug-s*", AUTONOMOUS: "critic/areset3-plug-s*"}
+
+
 def _prediction_14(s: dict) -> bool | None:
     """pick-banana: the 0.75 share above demo-actor beyond the larger seed sd; plug-charger (``s``, seeds 0-2): not
     below it beyond the spread. None until the pick-banana cells have their three seeds."""
@@ -117,8 +121,7 @@ CRITIC_PREDICTIONS = [
      ("actor demo share 0.75", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor demo share 0.75")),
     (22, "session 29, 18:18", "actor-reset's mean over seeds 0-2 is at least 45 of 50 and above demo-actor's seeds 0-2 "
      "(da-plug: 42, 42, 45) by more than the larger seed sd of the two. Wrong if either fails.",
-     ("actor-reset, weights drawn before the refit (a defect)", "demo-actor"), "[0-2]",
-     lambda s: cell(s["have"]["actor-reset, weights drawn before the refit (a defect)"])[0] >= 45 and s["above"]("actor-reset, weights drawn before the refit (a defect)", "demo-actor")),
+     (DEFECT, "demo-actor"), "[0-2]", lambda s: cell(s["have"][DEFECT])[0] >= 45 and s["above"](DEFECT, "demo-actor")),
     (23, "session 30, 20:24", "over seeds 0-4 the fixed actor-reset's mean is at least 45 of 50 and above every weight "
      "1's by at least 5 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
      ("actor-reset", "every weight 1"), "[0-4]", lambda s: _paired_win(s, "actor-reset")),

@@ -123,6 +123,13 @@ def _beyond(have: dict, a: str, b: str) -> float:
     return (ma - mb) / max(sa, sb, 1e-9)
 
 
+def _above_both(name: str, at_least: float = 0.0):
+    """A judge: ``name``'s mean at least ``at_least`` and above every weight 1's and hg-dagger's by more than the
+    larger seed sd of each pair (the third and fourth must-shows' words)."""
+    return lambda h: (cell(h[name])[0] >= at_least and _beyond(h, name, "every weight 1") > 1
+                      and _beyond(h, name, "hg-dagger") > 1)
+
+
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
 #: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, how
 #: from their records), the paced.py experiment that runs its cells).
@@ -137,9 +144,7 @@ SETTINGS = {
                    [("critic_rel_jobs.txt, session 28, 14:47",
                      "demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight "
                      "1's and hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. "
-                     "Wrong if any fails.", ("demo-actor", "every weight 1", "hg-dagger"),
-                     lambda h: cell(h["demo-actor"])[0] >= 47 and _beyond(h, "demo-actor", "every weight 1") > 1
-                     and _beyond(h, "demo-actor", "hg-dagger") > 1),
+                     "Wrong if any fails.", ("demo-actor", "every weight 1", "hg-dagger"), _above_both("demo-actor", 47)),
                     ("critic_rel_jobs.txt, session 29, 17:42",
                      "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-plug-person: "
                      "39, 43, 45) and above hg-dagger's (30, 38, 33) by more than the larger seed sd of that pair. "
@@ -150,14 +155,11 @@ SETTINGS = {
                      "the fixed actor-reset's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's "
                      "(w1-plug-person: 39, 43, 45) and hg-dagger's (30, 38, 33) by more than the larger seed sd of each "
                      "pair. Wrong if any fails.", ("actor-reset", "every weight 1", "hg-dagger"),
-                     lambda h: cell(h["actor-reset"])[0] >= 47 and _beyond(h, "actor-reset", "every weight 1") > 1
-                     and _beyond(h, "actor-reset", "hg-dagger") > 1),
+                     _above_both("actor-reset", 47)),
                     ("critic_rel_jobs.txt, session 30, 21:21",
                      "areset3's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's (39, 43, 45) "
                      "and hg-dagger's (30, 38, 33) by more than the larger seed sd of each pair. Wrong if any fails.",
-                     (AUTONOMOUS, "every weight 1", "hg-dagger"),
-                     lambda h: cell(h[AUTONOMOUS])[0] >= 47 and _beyond(h, AUTONOMOUS, "every weight 1") > 1
-                     and _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
+                     (AUTONOMOUS, "every weight 1", "hg-dagger"), _above_both(AUTONOMOUS, 47))],
                    "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
@@ -168,9 +170,7 @@ SETTINGS = {
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
                         "seeds, today's code) by more than the larger seed sd of each pair. Wrong if either fails.",
-                        ("demo-actor", "every weight 1", "hg-dagger"),
-                        lambda h: _beyond(h, "demo-actor", "every weight 1") > 1
-                        and _beyond(h, "demo-actor", "hg-dagger") > 1),
+                        ("demo-actor", "every weight 1", "hg-dagger"), _above_both("demo-actor")),
                        ("critic_jobs.txt, session 29, 17:42",
                         "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-banana: 16, "
                         "14, 19). Wrong if it is above or below it beyond the spread.", ("rapolicy", "every weight 1"),
@@ -179,13 +179,11 @@ SETTINGS = {
                         "the fixed actor-reset's mean over seeds 0-2 on pick-banana is above both every weight 1's "
                         "(w1-banana: 16, 14, 19) and hg-dagger's (16, 17, 29) by more than the larger seed sd of each "
                         "pair. Wrong if either fails.", ("actor-reset", "every weight 1", "hg-dagger"),
-                        lambda h: _beyond(h, "actor-reset", "every weight 1") > 1
-                        and _beyond(h, "actor-reset", "hg-dagger") > 1),
+                        _above_both("actor-reset")),
                        ("critic_jobs.txt, session 30, 21:21",
                         "areset3's mean over seeds 0-2 on pick-banana is above both every weight 1's (16, 14, 19) and "
                         "hg-dagger's (16, 17, 29) by more than the larger seed sd of each pair. Wrong if either fails.",
-                        (AUTONOMOUS, "every weight 1", "hg-dagger"),
-                        lambda h: _beyond(h, AUTONOMOUS, "every weight 1") > 1 and _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
+                        (AUTONOMOUS, "every weight 1", "hg-dagger"), _above_both(AUTONOMOUS))],
                       "critic")}
 
 

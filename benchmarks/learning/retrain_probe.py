@@ -125,8 +125,8 @@ def main() -> None:
     emit({"run": args.run_dir, "rows": args.rows, "n_rows": int(len(rows)), "from_sft": args.from_sft,
           "sft_stats": args.sft_stats, "restandardise": args.restandardise, "floor": args.floor,
           "seed": args.seed, "steps": args.steps, "lr": args.lr, "batch": args.batch, "constant": args.constant,
-          "before_version": args.before_version,
-          "with_demos": args.with_demos, "fastest_autonomous": args.fastest_autonomous, "success": [res.successes, res.trials]}, args.record)
+          "before_version": args.before_version, "with_demos": args.with_demos,
+          "fastest_autonomous": args.fastest_autonomous, "success": [res.successes, res.trials]}, args.record)
 
 
 def emit(result: dict, record: str | None) -> None:

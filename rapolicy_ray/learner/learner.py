@@ -204,7 +204,7 @@ class Learner:
         allreduce_mean_(self.actor_params)
         self.opt_actor.step()
         if self.average is not None:
-            self.average.update(self.actor)
+            self.average.update()
         self.actor_steps += 1
         return {"loss/actor": float(loss.detach()), **metrics}
 
