@@ -6,7 +6,7 @@ of the SFT start's architecture on those chunks by flow matching with the SFT re
 and evaluates it on the project's unseen seeds. If a fresh actor trained on the same data scores far above
 the online run's final policy, the online optimisation, not the data, is what holds learning back.
 
-    python benchmarks/learning/retrain_probe.py RUN_DIR SFT_POLICY_DIR [--rows demo|success|all|operator]
+    python benchmarks/learning/retrain_probe.py RUN_DIR SFT_POLICY_DIR [--rows demo|success|autonomous|all|operator]
         [--steps 1500] [--trials 50] [--from-sft] [--before-version N] [--with-demos] [--record FILE]
 
 Issue 42's measuring stick for the extraction gap: the online final against this probe's fresh actor on the same
@@ -41,9 +41,12 @@ def select(buf: ReplayBuffer, rows: str) -> np.ndarray:
         return np.flatnonzero(cols["intervened"].any(axis=1)) + buf.store.base
     if rows == "success":
         return np.flatnonzero(cols["success"]) + buf.store.base
+    if rows == "autonomous":  # every chunk of every success without a take-over: filtered self-imitation
+        taken = np.isin(cols["episode_id"], cols["episode_id"][cols["intervened"].any(axis=1)])
+        return np.flatnonzero(cols["success"].astype(bool) & ~taken) + buf.store.base
     if rows == "all":
         return np.arange(buf.store.base, buf.store.base + n)
-    raise ValueError(f"--rows must be demo, success, operator or all, got {rows!r}")
+    raise ValueError(f"--rows must be demo, success, autonomous, operator or all, got {rows!r}")
 
 
 def dataset(buf: ReplayBuffer, rows: np.ndarray) -> ChunkDataset:
