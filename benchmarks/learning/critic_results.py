@@ -131,8 +131,8 @@ def _above_both(name: str, at_least: float = 0.0):
 
 
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
-#: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, how
-#: from their records), the paced.py experiment that runs its cells).
+#: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, the
+#: seeds it was registered on (a glob), how from those seeds' records), the paced.py experiment that runs its cells).
 SETTINGS = {
     "critic-rel": (f"plug-charger, {P}",
                    {"demo-actor": "critic-rel/da-plug-person-s*", "every weight 1": "critic-rel/w1-plug-person-s*",
@@ -144,22 +144,23 @@ SETTINGS = {
                    [("critic_rel_jobs.txt, session 28, 14:47",
                      "demo-actor's mean final success over seeds 0-2 is at least 47 of 50 and above both every weight "
                      "1's and hg-dagger's (the same seeds, today's code) by more than the larger seed sd of each pair. "
-                     "Wrong if any fails.", ("demo-actor", "every weight 1", "hg-dagger"), _above_both("demo-actor", 47)),
+                     "Wrong if any fails.", ("demo-actor", "every weight 1", "hg-dagger"), "[0-2]",
+                     _above_both("demo-actor", 47)),
                     ("critic_rel_jobs.txt, session 29, 17:42",
                      "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-plug-person: "
                      "39, 43, 45) and above hg-dagger's (30, 38, 33) by more than the larger seed sd of that pair. "
-                     "Wrong if either fails.", ("rapolicy", "every weight 1", "hg-dagger"),
+                     "Wrong if either fails.", ("rapolicy", "every weight 1", "hg-dagger"), "[0-2]",
                      lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1
                      and _beyond(h, "rapolicy", "hg-dagger") > 1),
                     ("critic_rel_jobs.txt, session 30, 20:35",
                      "the fixed actor-reset's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's "
                      "(w1-plug-person: 39, 43, 45) and hg-dagger's (30, 38, 33) by more than the larger seed sd of each "
-                     "pair. Wrong if any fails.", ("actor-reset", "every weight 1", "hg-dagger"),
+                     "pair. Wrong if any fails.", ("actor-reset", "every weight 1", "hg-dagger"), "[0-2]",
                      _above_both("actor-reset", 47)),
                     ("critic_rel_jobs.txt, session 30, 21:21",
                      "areset3's mean over seeds 0-2 is at least 47 of 50 and above both every weight 1's (39, 43, 45) "
                      "and hg-dagger's (30, 38, 33) by more than the larger seed sd of each pair. Wrong if any fails.",
-                     (AUTONOMOUS, "every weight 1", "hg-dagger"), _above_both(AUTONOMOUS, 47))],
+                     (AUTONOMOUS, "every weight 1", "hg-dagger"), "[0-2]", _above_both(AUTONOMOUS, 47))],
                    "critic-rel"),
     "critic-banana": ("pick-banana, `state` preset, catching operator",
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
@@ -170,20 +171,24 @@ SETTINGS = {
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
                         "seeds, today's code) by more than the larger seed sd of each pair. Wrong if either fails.",
-                        ("demo-actor", "every weight 1", "hg-dagger"), _above_both("demo-actor")),
+                        ("demo-actor", "every weight 1", "hg-dagger"), "[0-2]", _above_both("demo-actor")),
                        ("critic_jobs.txt, session 29, 17:42",
                         "rapolicy's mean over seeds 0-2 is within the seed spread of every weight 1's (w1-banana: 16, "
                         "14, 19). Wrong if it is above or below it beyond the spread.", ("rapolicy", "every weight 1"),
-                        lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1),
+                        "[0-2]", lambda h: abs(_beyond(h, "rapolicy", "every weight 1")) <= 1),
                        ("critic_jobs.txt, session 30, 20:35",
                         "the fixed actor-reset's mean over seeds 0-2 on pick-banana is above both every weight 1's "
                         "(w1-banana: 16, 14, 19) and hg-dagger's (16, 17, 29) by more than the larger seed sd of each "
-                        "pair. Wrong if either fails.", ("actor-reset", "every weight 1", "hg-dagger"),
+                        "pair. Wrong if either fails.", ("actor-reset", "every weight 1", "hg-dagger"), "[0-2]",
                         _above_both("actor-reset")),
                        ("critic_jobs.txt, session 30, 21:21",
                         "areset3's mean over seeds 0-2 on pick-banana is above both every weight 1's (16, 14, 19) and "
                         "hg-dagger's (16, 17, 29) by more than the larger seed sd of each pair. Wrong if either fails.",
-                        (AUTONOMOUS, "every weight 1", "hg-dagger"), _above_both(AUTONOMOUS))],
+                        (AUTONOMOUS, "every weight 1", "hg-dagger"), "[0-2]", _above_both(AUTONOMOUS)),
+                       ("critic_jobs.txt, session 31, 23:38",
+                        "over seeds 0-4 areset3's mean on pick-banana is above hg-dagger's by more than the larger seed "
+                        "sd of the two cells. Wrong if within the spread or below.", (AUTONOMOUS, "hg-dagger"), "[0-4]",
+                        lambda h: _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
                       "critic")}
 
 
@@ -197,9 +202,10 @@ def setting(name: str) -> list[str]:
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
     lines = table(rows) + takeover_table({n: p for n, p in cells.items() if have[n]})  # the predictions compare
-    for registered, words, needs, judge in predictions:
-        if all(len(have[n]) >= 3 for n in needs):
-            lines += [""] + prediction(registered, words, judge(have))
+    for registered, words, needs, seeds, judge in predictions:
+        on = {n: runs(cells[n].replace("-s*", f"-s{seeds}.json")) for n in needs}
+        if all(len(on[n]) >= (5 if seeds == "[0-4]" else 3) for n in needs):
+            lines += [""] + prediction(registered, words, judge(on))
         else:
             lines += ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
     return lines
