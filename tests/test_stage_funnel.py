@@ -6,6 +6,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "learning"))
 import stage_funnel  # noqa: E402
 
@@ -26,3 +28,36 @@ def test_the_tracker_keeps_every_reason_the_rule_gave():
     for _ in range(5):
         track()
     assert track.summons == {"dropped", "knocked away"}
+
+
+def test_the_expert_carries_the_banana_closed_and_never_drops_it():
+    got = stage_funnel.run("pick-banana", "expert", 2)
+    assert got["success"] == 2 and got["carry"]["carried steps"] > 10
+    assert got["carry"]["open commands"] == got["carry"]["drops"] == got["carry"]["episodes with a drop"] == 0
+
+
+def test_the_tracker_counts_an_open_command_while_carried_and_the_drop_after_it():
+    """Issue 43's release rate: a step counts as carried when the object was carried before its action; the drop is
+    the step after which it is no longer held."""
+    held = iter([True, True, True, False])  # grasped() after each of four steps
+
+    class Sim:
+        holding = False
+
+        def grasped(self, _):
+            return self.holding
+
+        def pos(self, name):
+            return np.array([0.0, 0.0, 0.2 if name == "banana" else 0.0]) + (name == "basket") * 0.5
+
+    class Env:
+        sim, task = Sim(), None
+
+    env = Env()
+    track = stage_funnel.Tracker(env, lambda sim, task: {"stages": {}, "near": {}},
+                                 carried=stage_funnel.CARRIED["pick-banana"])
+    for grip in (1.0, 0.1, 0.9, -0.5):
+        env.sim.holding = next(held)
+        track(np.array([0, 0, 0, 0, grip]))
+    # Carried before steps 2-4 (held and lifted after step 1); the last one opens and drops it.
+    assert track.carry == {"carried steps": 3, "open commands": 1, "near the threshold": 1, "drops": 1}

@@ -8,12 +8,15 @@ import statistics
 
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
+from probe_results import probe_records
 from result_blocks import runs
 
 #: The cell of prediction 22: the reset whose fresh weights were drawn before the statistics' refit.
 DEFECT = "actor-reset, weights drawn before the refit (a defect)"
 #: The cell of predictions 27-28: the fixed reset with the fastest set autonomous and the SFT demos in the replay.
 AUTONOMOUS = "actor-reset, fastest-autonomous, offline demos"
+#: Predictions 32-33's cells: areset3 with every weight 1, and with a critic that prices the take-over (cost 10).
+AUTONOMOUS_W1, AUTONOMOUS_COST = f"{AUTONOMOUS}, every weight 1", f"{AUTONOMOUS}, takeover-cost-own, cost 10"
 CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "critic/tcstd-plug-s*",
           "takeover-cost-own": "critic/tcown-plug-s*", "every weight 1": "critic/w1-plug-s*",
           "rapolicy": "critic/rapolicy-plug-s*", "rapolicy, 20 actor steps": "critic/au20-plug-s*",
@@ -23,7 +26,8 @@ CRITIC = {"takeover-cost": "critic/tc-plug-s*", "takeover-cost, batch-std": "cri
           "takeover-cost-own, cost 10, sigma 0.05": "critic/tcown10s05-plug-s*",
           "every weight 1, sigma 0.05": "critic/w1s05-plug-s*",
           DEFECT: "critic/areset-plug-s*",
-          "actor-reset": "critic/areset2-plug-s*", AUTONOMOUS: "critic/areset3-plug-s*"}
+          "actor-reset": "critic/areset2-plug-s*", AUTONOMOUS: "critic/areset3-plug-s*",
+          AUTONOMOUS_W1: "critic/areset3w1-plug-s*", AUTONOMOUS_COST: "critic/areset3tc10-plug-s*"}
 
 
 def _prediction_14(s: dict) -> bool | None:
@@ -44,6 +48,15 @@ def _prediction_18(s: dict) -> bool | None:
         return None
     fewer = statistics.mean(b) - statistics.mean(a) > max(statistics.stdev(a), statistics.stdev(b))
     return fewer and s["above"]("takeover-cost-own, cost 10, sigma 0.05", "every weight 1, sigma 0.05")
+
+
+def _prediction_33(s: dict) -> bool | None:
+    """A mean of at least 45 and takeover_probe.py's A gap at or below -0.5 sd (mean over the runs); None until every
+    run has its probe record."""
+    gaps = [g["adv_gap"] for g in probe_records(CRITIC[AUTONOMOUS_COST].replace("-s*", "-s[0-2]"), "takeover")]
+    if len(gaps) < 3:
+        return None
+    return cell(s["have"][AUTONOMOUS_COST])[0] >= 45 and statistics.mean(gaps) <= -0.5
 
 
 def _paired_win(s: dict, name: str) -> bool:
@@ -132,4 +145,11 @@ CRITIC_PREDICTIONS = [
      "38, 31, 38) by at least 5 with a one-sided paired t-test p < 0.05. Wrong if any fails.",
      (AUTONOMOUS, "every weight 1"), "[0-4]", lambda s: _paired_win(s, AUTONOMOUS)),
     (28, "session 30, 20:54", "areset3's lowest seed is at least 40 of 50 (the fixed reset's lowest: 21). Wrong if below.",
-     (AUTONOMOUS,), "[0-4]", lambda s: min(r["final_success"][0] for r in s["have"][AUTONOMOUS]) >= 40)]
+     (AUTONOMOUS,), "[0-4]", lambda s: min(r["final_success"][0] for r in s["have"][AUTONOMOUS]) >= 40),
+    (32, "session 31, 23:48", "areset3 with every weight 1 (beta 1e6) over seeds 0-4 is within the seed spread of "
+     "areset3's mean (47.8 +- 1.1). Wrong if areset3's mean is above it by more than the larger seed sd (the weights "
+     "earn) or below it by more (the weights cost).", (AUTONOMOUS, AUTONOMOUS_W1), "[0-4]",
+     lambda s: not s["above"](AUTONOMOUS, AUTONOMOUS_W1, 5) and not s["above"](AUTONOMOUS_W1, AUTONOMOUS, 5)),
+    (33, "session 31, 23:48", "areset3 with takeover-cost-own at cost 10 ends at a mean of at least 45 over seeds 0-2, "
+     "and takeover_probe.py's A gap on its final replays (mean over its runs) is at or below -0.5 sd. Wrong if either "
+     "fails.", (AUTONOMOUS_COST,), "[0-2]", _prediction_33)]

@@ -11,8 +11,8 @@ from pathlib import Path
 from headline import cell
 from rapolicy_ray.core.stats import paired_t
 from probe_results import funnel_line, probe_records, retrain_table, retrained, takeover_figure, takeover_table
-from critic_predictions import AUTONOMOUS, CRITIC, CRITIC_PREDICTIONS
-from result_blocks import P, compare, mean_instrument, prediction, runs, table
+from critic_predictions import AUTONOMOUS, AUTONOMOUS_W1, CRITIC, CRITIC_PREDICTIONS
+from result_blocks import P, compare, mean_instrument, runs, table
 
 #: Where §3.1's figures are written.
 P_FIGURES = Path(__file__).resolve().parents[2] / "docs" / "images" / "results" / "critic"
@@ -94,7 +94,7 @@ def critic() -> list[str]:
     lines += [""] + compare([("plug-charger", a, CRITIC[a], b, CRITIC[b]) for a, b in pairs if a in done and b in done])
     lines += paired([("demo-actor", "every weight 1"), ("demo-actor", "rapolicy"), ("rapolicy", "every weight 1"),
                      ("actor demo share 0.75", "every weight 1"), ("actor-reset", "every weight 1"),
-                     (AUTONOMOUS, "every weight 1")],
+                     (AUTONOMOUS, "every weight 1"), (AUTONOMOUS, AUTONOMOUS_W1)],
                     have)
     ran = {n: CRITIC[n] for n in done}
     lines += retrain_table(ran) + takeover_table(ran) + funnel_line(ran)
@@ -202,13 +202,14 @@ def setting(name: str) -> list[str]:
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
     lines = table(rows) + takeover_table({n: p for n, p in cells.items() if have[n]})  # the predictions compare
+    verdicts = []
     for registered, words, needs, seeds, judge in predictions:
         on = {n: runs(cells[n].replace("-s*", f"-s{seeds}.json")) for n in needs}
-        if all(len(on[n]) >= (5 if seeds == "[0-4]" else 3) for n in needs):
-            lines += [""] + prediction(registered, words, judge(on))
-        else:
-            lines += ["", f"Registered ({registered.split(', ', 1)[1]}), not judged yet: its cells lack seeds: \"{words}\""]
-    return lines
+        judged = all(len(on[n]) >= (5 if seeds == "[0-4]" else 3) for n in needs)
+        verdict = ("**Held**" if judge(on) else "**Failed**") if judged else "not judged yet: its cells lack seeds"
+        verdicts.append(f"| {registered} | \"{words}\" | {verdict} |")
+    return lines + ["", "| registered (before its cells ran) | prediction, judged on the seeds it names | verdict |",
+                    "| --- | --- | --- |", *verdicts]
 
 
 def figures() -> None:

@@ -10,7 +10,9 @@ came to a stack (the smallest centre distance and yaw error while it hung one bl
 one); for wipe-whiteboard, the share of marks left; for both, how close the hand came to a grasp; for
 plug-charger, how far the prong was from the hole's axis, and turned from its heading, near the rim. It also
 counts the episodes in which the operator's rule (the expert's ``risk``, as ``experts.operator`` calls it each
-step) would have taken over, and of them the ones that succeeded anyway. ``expert`` runs the scripted expert. The PNG draws the funnel.
+step) would have taken over, and of them the ones that succeeded anyway. For the tasks that carry an object
+(pick-banana, stack-blocks; issue 43's release rate), per carried step: the gripper command open, near its threshold,
+and the object dropped. ``expert`` runs the scripted expert. The PNG draws the funnel.
 """
 from __future__ import annotations
 
@@ -92,15 +94,42 @@ PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-char
           "pick-banana": banana_probe}
 
 
+def is_carried(sim, obj: str, goal: str, lifted: float, over: float) -> bool:
+    """``obj`` held, lifted ``lifted`` m and not yet within ``over`` m (xy) of ``goal``: letting go now drops it
+    (issue 43: the object let go while carried)."""
+    p = sim.pos(obj)
+    return bool(sim.grasped(obj) and p[2] > lifted and np.linalg.norm(p[:2] - sim.pos(goal)[:2]) >= over)
+
+
+#: The tasks that carry an object to a place: (the object, where it goes, the lift and the xy distance of is_carried).
+CARRIED = {"pick-banana": ("banana", "basket", 0.03 + BANANA_RADIUS, 0.03),
+           "stack-blocks": ("yellow_block", "green_block", 1.5 * BLOCK, 0.02)}
+#: A gripper command within this of the open/close threshold (0: action[4] > 0 closes) counts as near it.
+NEAR_THRESHOLD = 0.25
+
+
 class Tracker:
     """The stages that held at some step of the episode, the closest approach, and why the operator's rule
     (``risk``: the expert's ``risk`` on this episode's memory) would have taken over, had one been watching
     (an ``on_step`` hook)."""
 
-    def __init__(self, env, probe, risk=None):
+    def __init__(self, env, probe, risk=None, carried=None):
         self.env, self.probe, self.reached, self.near, self.risk, self.summons = env, probe, {}, {}, risk, set()
+        #: Per carried step (carried before its action): the steps, the open commands, those near the threshold, and
+        #: the drops (no longer grasped after it).
+        self.carried, self.was_carried = carried, False
+        self.carry = {"carried steps": 0, "open commands": 0, "near the threshold": 0, "drops": 0}
 
-    def __call__(self, *_):
+    def __call__(self, action=None, *_):
+        if self.carried is not None:
+            if self.was_carried:
+                grip = float(action[4])
+                self.carry["carried steps"] += 1
+                self.carry["open commands"] += grip <= 0
+                self.carry["near the threshold"] += abs(grip) < NEAR_THRESHOLD
+            now = is_carried(self.env.sim, *self.carried)
+            self.carry["drops"] += self.was_carried and not self.env.sim.grasped(self.carried[0])
+            self.was_carried = now
         why = self.risk() if self.risk is not None else ""
         if why:
             self.summons.add(why)
@@ -122,7 +151,7 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
     policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
     env = make_env(task, env_config(policy))  # cameras only for a policy that reads them
     expert = make_expert(env)
-    counts, nears, wins, summons = {}, [], 0, {}
+    counts, nears, wins, summons, carry = {}, [], 0, {}, {}
     for i in range(trials):
         seed = EVAL_SEED + i
         rng = np.random.default_rng(seed)
@@ -130,7 +159,7 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
         if policy is None:
             expert.reset(seed)
         memory = {}  # the operator's rule keeps the last step in it (experts.operator)
-        track = Tracker(env, PROBES[task], risk=lambda: expert.risk(memory))
+        track = Tracker(env, PROBES[task], risk=lambda: expert.risk(memory), carried=CARRIED.get(task))
         act = closed_loop(expert.act) if policy is None else (lambda o: policy.act(o, evaluation_latent(policy, rng)))
         r = play_episode(env, obs, act, on_step=track)
         wins += bool(r.info["success"])
@@ -140,9 +169,11 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
         won = {"any, in a success"} if track.summons and r.info["success"] else set()
         for why in track.summons | ({"any"} if track.summons else set()) | won:
             summons[why] = summons.get(why, 0) + 1
+        for k, v in {**track.carry, "episodes with a drop": track.carry["drops"] > 0}.items():
+            carry[k] = carry.get(k, 0) + int(v)
     env.close()
     return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials,
-            "would_summon": summons}
+            "would_summon": summons, **({"carry": carry} if task in CARRIED else {})}
 
 
 def report(rows: list[dict]) -> None:
@@ -157,6 +188,14 @@ def report(rows: list[dict]) -> None:
         why = ", ".join(f"{k} {v}" for k, v in sorted(r["would_summon"].items()) if not k.startswith("any"))
         why += f"; in episodes that succeeded: {r['would_summon'].get('any, in a success', 0)}"
         print(f"- {r['policy']}: {r['would_summon'].get('any', 0)}/{r['trials']} ({why})")
+    if "carry" in rows[0]:
+        print("While the object was carried (held, lifted, not yet at its place): per carried step, the gripper "
+              f"command open, within {NEAR_THRESHOLD} of the threshold, and the object dropped:")
+    for r in rows if "carry" in rows[0] else []:
+        c, n = r["carry"], max(r["carry"]["carried steps"], 1)
+        print(f"- {r['policy']}: {c['carried steps']} carried steps; open {c['open commands'] / n:.1%}, near the "
+              f"threshold {c['near the threshold'] / n:.1%}, dropped {c['drops'] / n:.1%} "
+              f"({c['drops']} drops in {c['episodes with a drop']} of {r['trials']} episodes)")
     print("Closest approach per episode (median over the episodes where it occurred; n of them):")
     for r in rows:
         parts = []
