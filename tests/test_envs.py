@@ -122,3 +122,20 @@ def test_time_limit_truncates(state_env):
     env.reset(seed=0)
     flags = [env.step(np.zeros(5))[2:4] for _ in range(4)]
     assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
+
+
+@pytest.mark.parametrize("h", [0.0, 0.5])
+def test_the_gripper_is_binary_at_0_and_a_schmitt_trigger_with_a_dead_band(state_env, h):
+    """Issue 43: with ``gripper_hysteresis`` h, a closed gripper opens only at or below -h and an open one closes only
+    above +h; at 0 every command past 0 switches it (the paper's robot)."""
+    env = state_env("pick-banana", gripper_hysteresis=h)
+    env.reset(seed=0)
+    seen = []
+    for grip in (0.3, 0.9, -0.3, -0.7, 0.3, 0.0, 0.9):
+        env.step(np.array([0, 0, 0, 0, grip]))
+        seen.append(env.sim.gripper_commanded_closed)
+    want = {0.0: [True, True, False, False, True, False, True],
+            0.5: [False, True, True, False, False, False, True]}[h]
+    assert seen == want
+    with pytest.raises(ValueError, match="gripper_hysteresis must be in"):
+        EnvConfig(gripper_hysteresis=1.0)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "learning"))
 import stage_funnel  # noqa: E402
@@ -30,9 +31,11 @@ def test_the_tracker_keeps_every_reason_the_rule_gave():
     assert track.summons == {"dropped", "knocked away"}
 
 
-def test_the_expert_carries_the_banana_closed_and_never_drops_it():
-    got = stage_funnel.run("pick-banana", "expert", 2)
-    assert got["success"] == 2 and got["carry"]["carried steps"] > 10
+@pytest.mark.parametrize("hysteresis", [0.0, 0.5])
+def test_the_expert_carries_the_banana_closed_and_never_drops_it(hysteresis):
+    """Its commands are +-1: the gripper's dead band leaves the expert's episodes as they were."""
+    got = stage_funnel.run("pick-banana", "expert", 2, hysteresis)
+    assert got["success"] == 2 and got["carry"]["carried steps"] > 10 and got["gripper_hysteresis"] == hysteresis
     assert got["carry"]["open commands"] == got["carry"]["drops"] == got["carry"]["episodes with a drop"] == 0
 
 

@@ -1,7 +1,7 @@
 """Where policies fail: the stages each episode reaches (notebook §17, §20).
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
-        [--record FILE]
+        [--record FILE] [--gripper-hysteresis H]
 
 Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noise, no operator, as
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
@@ -140,16 +140,18 @@ class Tracker:
             self.near[k] = min(self.near.get(k, math.inf), v)
 
 
-def run(task: str, policy_dir: str, trials: int) -> dict:
+def run(task: str, policy_dir: str, trials: int, hysteresis: float = 0.0) -> dict:
     """Stage counts, closest approaches and successes of one policy (or the expert) over ``trials`` seeds, on one
-    torch thread as ``evaluate`` runs (a run's final evaluation and this one agree episode by episode)."""
+    torch thread as ``evaluate`` runs (a run's final evaluation and this one agree episode by episode);
+    ``hysteresis``: the robot's gripper dead band (``EnvConfig.gripper_hysteresis``)."""
     with one_thread():
-        return _run(task, policy_dir, trials)
+        return _run(task, policy_dir, trials, hysteresis)
 
 
-def _run(task: str, policy_dir: str, trials: int) -> dict:
+def _run(task: str, policy_dir: str, trials: int, hysteresis: float) -> dict:
     policy = None if policy_dir == "expert" else Policy.load(policy_dir, task=task)
-    env = make_env(task, env_config(policy))  # cameras only for a policy that reads them
+    # Cameras only for a policy that reads them.
+    env = make_env(task, env_config(policy).replace(gripper_hysteresis=hysteresis))
     expert = make_expert(env)
     counts, nears, wins, summons, carry = {}, [], 0, {}, {}
     for i in range(trials):
@@ -172,7 +174,7 @@ def _run(task: str, policy_dir: str, trials: int) -> dict:
         for k, v in {**track.carry, "episodes with a drop": track.carry["drops"] > 0}.items():
             carry[k] = carry.get(k, 0) + int(v)
     env.close()
-    return {"policy": policy_dir, "counts": counts, "near": nears, "success": wins, "trials": trials,
+    return {"policy": policy_dir, "gripper_hysteresis": hysteresis, "counts": counts, "near": nears, "success": wins, "trials": trials,
             "would_summon": summons, **({"carry": carry} if task in CARRIED else {})}
 
 
@@ -231,10 +233,12 @@ def main() -> None:
     ap.add_argument("task", choices=sorted(PROBES))
     ap.add_argument("policies", nargs="+", help="policy directories, or 'expert'")
     ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--gripper-hysteresis", type=float, default=0.0,
+                    help="the robot's gripper dead band (EnvConfig.gripper_hysteresis; 0: the paper's robot)")
     ap.add_argument("--png", default=None, help="where to draw the funnel")
     ap.add_argument("--record", default=None, help="also write each policy's counts (JSON, one per line) here")
     args = ap.parse_args()
-    rows = [run(args.task, p, args.trials) for p in args.policies]
+    rows = [run(args.task, p, args.trials, args.gripper_hysteresis) for p in args.policies]
     report(rows)
     if args.record:
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)

@@ -24,6 +24,10 @@ class EnvConfig:
     yaw_limit: float = 0.15
     #: Time limit in control steps; None uses the task's own.
     max_steps: int | None = None
+    #: The gripper command's dead band h in [0, 1): once closed the fingers open only on a command at or below -h,
+    #: once open they close only above +h, as a teleop's grasp button is held (issue 43: a one-step actor's chunk
+    #: commands open for a step mid-carry); 0: the binary command at 0, the paper's robot.
+    gripper_hysteresis: float = 0.0
 
     def __post_init__(self) -> None:
         if self.render and self.image_size <= 0:
@@ -34,6 +38,9 @@ class EnvConfig:
         for name in ("control_hz", "timestep", "pos_limit", "yaw_limit"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"EnvConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.gripper_hysteresis < 1.0:
+            raise ValueError(f"EnvConfig.gripper_hysteresis must be in [0, 1) (a dead band on the command's [-1, 1]), "
+                             f"got {self.gripper_hysteresis}")
         if self.max_steps is not None and self.max_steps <= 0:
             raise ValueError(f"EnvConfig.max_steps must be > 0 or None, got {self.max_steps}")
         ratio = 1.0 / (self.control_hz * self.timestep)

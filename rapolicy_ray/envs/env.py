@@ -143,9 +143,11 @@ class ManipulationEnv(gym.Env):
         goal = np.clip(goal, WORKSPACE[:, 0], WORKSPACE[:, 1])
         yaw0 = self._target_yaw
         yaw1 = float(np.clip(yaw0 + a[3] * cfg.yaw_limit, -math.pi, math.pi))
-        # Binary, as a Franka hand is commanded (grasp / open): a policy's chunk mean between
-        # the open and closed modes must not leave the fingers half open on an object.
-        sim.set_gripper_target(0.0 if a[4] > 0 else 2 * FINGER_RANGE)
+        # Binary, as a Franka hand is commanded (grasp / open): a policy's chunk mean between the open and closed
+        # modes must not leave the fingers half open on an object. With ``gripper_hysteresis`` h a Schmitt trigger:
+        # closed, the fingers open only on a command at or below -h; open, they close only above +h (0: at 0).
+        h = cfg.gripper_hysteresis
+        sim.set_gripper_target(0.0 if a[4] > (-h if sim.gripper_commanded_closed else h) else 2 * FINGER_RANGE)
         per_block = cfg.substeps // INTERP_BLOCKS
         for k in range(1, INTERP_BLOCKS + 1):
             f = k / INTERP_BLOCKS

@@ -150,6 +150,11 @@ class Sim:
     def set_gripper_target(self, opening: float) -> None:
         self.data.ctrl[:2] = np.clip(opening / 2, 0.0, FINGER_RANGE)
 
+    @property
+    def gripper_commanded_closed(self) -> bool:
+        """Whether the fingers' last target was the closed one (not whether they have closed yet)."""
+        return bool(self.data.ctrl[0] < FINGER_RANGE / 2)
+
     # -- contacts ----------------------------------------------------------
     def contact_pairs(self) -> np.ndarray:
         """(ncon, 2) geom ids of the active contacts."""
