@@ -64,3 +64,11 @@ def test_the_tracker_counts_an_open_command_while_carried_and_the_drop_after_it(
         track(np.array([0, 0, 0, 0, grip]))
     # Carried before steps 2-4 (held and lifted after step 1); the last one opens and drops it.
     assert track.carry == {"carried steps": 3, "open commands": 1, "near the threshold": 1, "drops": 1}
+    # Let go 6 cm from the basket's centre, inside its 9.5 cm walls: a placement, never carried there.
+    Sim.pos = lambda self, name: np.array([0.06 if name == "banana" else 0.0, 0.0, 0.2 if name == "banana" else 0.0])
+    over = stage_funnel.Tracker(env, lambda sim, task: {"stages": {}, "near": {}},
+                                carried=stage_funnel.CARRIED["pick-banana"])
+    for holding, grip in ((True, 1.0), (False, -1.0)):
+        env.sim.holding = holding
+        over(np.array([0, 0, 0, 0, grip]))
+    assert over.carry["carried steps"] == over.carry["drops"] == 0

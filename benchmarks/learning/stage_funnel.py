@@ -26,7 +26,7 @@ import numpy as np
 from rapolicy_ray.envs import make_env
 from rapolicy_ray.envs.chunking import closed_loop, play_episode
 from rapolicy_ray.envs.sim import wrap_angle
-from rapolicy_ray.envs.tasks.banana import RADIUS as BANANA_RADIUS
+from rapolicy_ray.envs.tasks.banana import BASKET_INNER, RADIUS as BANANA_RADIUS
 from rapolicy_ray.envs.tasks.plug import SEAT_ANGLE, SEAT_XY
 from rapolicy_ray.envs.tasks.stack import BLOCK
 from rapolicy_ray.experts import make_expert
@@ -94,16 +94,18 @@ PROBES = {"stack-blocks": stack_probe, "wipe-whiteboard": wipe_probe, "plug-char
           "pick-banana": banana_probe}
 
 
-def is_carried(sim, obj: str, goal: str, lifted: float, over: float) -> bool:
-    """``obj`` held, lifted ``lifted`` m and not yet within ``over`` m (xy) of ``goal``: letting go now drops it
-    (issue 43: the object let go while carried)."""
-    p = sim.pos(obj)
-    return bool(sim.grasped(obj) and p[2] > lifted and np.linalg.norm(p[:2] - sim.pos(goal)[:2]) >= over)
+def is_carried(sim, obj: str, goal: str, lifted: float, half: tuple[float, float]) -> bool:
+    """``obj`` held, lifted ``lifted`` m, its centre not yet over ``goal``'s footprint (within ``half`` m of its centre
+    in x and y): letting go now drops it outside (issue 43: the object let go while carried)."""
+    p, g = sim.pos(obj), sim.pos(goal)
+    over = abs(p[0] - g[0]) < half[0] and abs(p[1] - g[1]) < half[1]
+    return bool(sim.grasped(obj) and p[2] > lifted and not over)
 
 
-#: The tasks that carry an object to a place: (the object, where it goes, the lift and the xy distance of is_carried).
-CARRIED = {"pick-banana": ("banana", "basket", 0.03 + BANANA_RADIUS, 0.03),
-           "stack-blocks": ("yellow_block", "green_block", 1.5 * BLOCK, 0.02)}
+#: The tasks that carry an object to a place: (the object, where it goes, the lift and the footprint of is_carried:
+#: the basket's inside, the green block's 2 cm).
+CARRIED = {"pick-banana": ("banana", "basket", 0.03 + BANANA_RADIUS, BASKET_INNER),
+           "stack-blocks": ("yellow_block", "green_block", 1.5 * BLOCK, (0.02, 0.02))}
 #: A gripper command within this of the open/close threshold (0: action[4] > 0 closes) counts as near it.
 NEAR_THRESHOLD = 0.25
 
@@ -191,7 +193,7 @@ def report(rows: list[dict]) -> None:
         why += f"; in episodes that succeeded: {r['would_summon'].get('any, in a success', 0)}"
         print(f"- {r['policy']}: {r['would_summon'].get('any', 0)}/{r['trials']} ({why})")
     if "carry" in rows[0]:
-        print("While the object was carried (held, lifted, not yet at its place): per carried step, the gripper "
+        print("While the object was carried (held, lifted, not yet over its place): per carried step, the gripper "
               f"command open, within {NEAR_THRESHOLD} of the threshold, and the object dropped:")
     for r in rows if "carry" in rows[0] else []:
         c, n = r["carry"], max(r["carry"]["carried steps"], 1)
