@@ -34,10 +34,12 @@ def test_a_jobs_file_runs_its_cells_skips_them_on_a_rerun_and_its_records_render
     jobs = tmp_path / "debugexp.txt"
     jobs.write_text(JOBS)
     args = ["--jobs", str(jobs), "--run-root", str(tmp_path / "runs"), "--records", str(tmp_path / "records"),
-            "--preset", "debug", "--concurrent", "2"]
+            "--preset", "debug", "--concurrent", "1"]
     rc, out = sweep(*args)
     print(out)
     assert rc == 0 and "2 finished, 0 skipped, 0 failed" in out, out
+    # Each cell is recorded when it finishes, not when the sweep does (a sweep cut off keeps what it finished).
+    assert out.index("record ") < out.index("start a-s1"), out
     for name, seed in (("a-s0", 0), ("a-s1", 1)):
         summary = json.loads((tmp_path / "runs" / name / "run" / "summary.json").read_text())
         assert summary["groups"] == 4 and summary["seed"] == seed

@@ -145,12 +145,18 @@ def run_jobs(run: JobsRun, log=print) -> dict[str, list[str]]:
             out["finished" if proc.returncode == 0 and finished else "failed"].append(name)
             log(f"{'done' if proc.returncode == 0 else 'failed'} {name} in {(time.time() - t0) / 60:.1f} wall min"
                 f" (exit {proc.returncode}; {run.run_root / name / 'log.txt'})")
-    for job in jobs:
+            if finished:  # recorded at once: a sweep cut off later keeps every cell it finished
+                _record(run.run_root / name / "run", records / f"{name}.json", log)
+    for job in jobs:  # runs finished before this sweep (or by hand) and not recorded by it: their records refreshed
         run_dir = run.run_root / job.name / "run"
-        if (run_dir / "summary.json").exists():
-            _, got = write_record(run_dir, records / f"{job.name}.json")
-            log(f"record {records / job.name}.json: {got['final_success'][0]}/{got['final_success'][1]}")
+        if job.name not in out["finished"] and (run_dir / "summary.json").exists():
+            _record(run_dir, records / f"{job.name}.json", log)
     return out
+
+
+def _record(run_dir: Path, path: Path, log) -> None:
+    _, got = write_record(run_dir, path)
+    log(f"record {path}: {got['final_success'][0]}/{got['final_success'][1]}")
 
 
 def _start(cell: Path, argv: list[str]) -> subprocess.Popen:
