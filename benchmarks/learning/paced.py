@@ -125,6 +125,8 @@ EXPERIMENTS = {
     # Issue 42's third must-show: demo-actor on the state-rel start with the person-like operator.
     "critic-rel": Experiment("critic-rel", "critic_rel_jobs.txt", "runs/results/starts/state-rel",
                              ("da-plug-person-s0", "w1-plug-person-s0"), sft_preset="state-rel"),
+    # Issue 43: a rescue that completes (OperatorConfig.rescue_completes) on pick-banana, the catching operator.
+    "rescue": Experiment("rescue", "rescue_jobs.txt", "runs/results/starts/state", ("rc-areset3-banana-s0",)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

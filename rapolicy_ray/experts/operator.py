@@ -76,6 +76,11 @@ class OperatorConfig:
     #: Take over when the policy commands a held object open away from its placement (a person keeping the
     #: teleop's grasp button down), so the correction lands on the decision that drops it (notebook §9.2).
     catch_release: bool = False
+    #: A rescue that completes (issue 43): a take-over is not cut at ``takeover_steps`` but lasts to its sub-goal
+    #: (or the episode's end), and on a pick-and-place the sub-goal from the reach is the object held and lifted
+    #: (``PickPlaceExpert.LIFTED``), not the touch of the grasp: by default a rescue from the reach hands back at
+    #: the touch (``tests/test_rescue.py``), leaving the policy the lift, and one from the carry ends at 20 steps.
+    rescue_completes: bool = False
 
     #: HOST:PORT of an openpi-served policy whose actions the operator's take-overs execute, the scripted rule
     #: still deciding when (docs/INTEROP.md); None: the scripted expert's corrections.
@@ -144,6 +149,7 @@ class SimulatedOperator:
         self.expert = make_expert(env, noise=self.config.noise, seed=seed)
         self.expert.risk_height = self.config.risk_height
         self.expert.catch_release = self.config.catch_release
+        self.expert.lift_subgoal = self.config.rescue_completes
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -235,7 +241,7 @@ class SimulatedOperator:
         scale = self.config.speed * self.gain
         if scale != 1.0:
             action = np.concatenate([np.clip(action[:-1] * scale, -1, 1), action[-1:]]).astype(action.dtype)
-        self.active -= 1
+        self.active = self.active if self.config.rescue_completes else self.active - 1
         progress = self.expert.observed_progress()
         if self.config.handback_on_subgoal and math.floor(progress) > self.stage:
             self.active = 0

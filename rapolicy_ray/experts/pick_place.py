@@ -21,6 +21,8 @@ DROPPED, KNOCKED, RELEASING = "dropped", "knocked away", "letting go away from t
 NEAR_PLACEMENT = 0.03
 #: Hover height (m) above the placement for such an in-place correction.
 LOW_HOVER = 0.03
+#: With ``lift_subgoal``, a held object counts as carried once this far (m) above where it last rested.
+LIFTED = 0.03
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,7 @@ class PickPlaceExpert(Expert):
 
     def reset(self, seed: int | None = None) -> None:
         self._aim_steps = 0
+        self._rest_z = None  # the object's height where it last lay, not held (observed_progress)
         super().reset(seed)
 
     def misaim(self, xy, yaw: float, steps: int) -> None:
@@ -173,9 +176,18 @@ class PickPlaceExpert(Expert):
         return self.toward([tcp[0], tcp[1], CARRY_Z], None, OPEN)
 
     # -- what the operator watches (no phase memory: works while the policy acts) --
+    #: Carrying starts at the lift, not at the grasp (``OperatorConfig.rescue_completes``).
+    lift_subgoal = False
+
     def observed_progress(self) -> float:
-        """0..1 reaching the object, 3..4 carrying it to its placement, 7 placed."""
-        if self.sim.grasped(self.obj):
+        """0..1 reaching the object, 3..4 carrying it to its placement, 7 placed; with ``lift_subgoal`` a held
+        object not yet ``LIFTED`` above its last rest is still reached, 0.99."""
+        held, z = self.sim.grasped(self.obj), float(self.sim.pos(self.obj)[2])
+        if not held:
+            self._rest_z = z
+        if held and self.lift_subgoal and z < (z if self._rest_z is None else self._rest_z) + LIFTED:
+            return 0.99
+        if held:
             p, _ = self.place_pose()
             return 3.0 + 0.99 * (1.0 - min(1.0, float(np.linalg.norm(p - self.sim.tcp)) / 0.4))
         if self.placed():
