@@ -130,6 +130,31 @@ def _above_both(name: str, at_least: float = 0.0):
                       and _beyond(h, name, "hg-dagger") > 1)
 
 
+#: Issue 43's cells of the same setting with a rescue that completes (rescue_jobs.txt), and its predictions.
+RESCUE = {f"{n}, rescue completes": f"rescue/rc-{p}-banana-s*"
+          for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), (AUTONOMOUS, "areset3"))}
+
+
+def _grasped_not_lifted(h: dict) -> bool | None:
+    """Prediction 2 of rescue_jobs.txt: stage_funnel.py's grasped less lifted, mean over the six final policies; None
+    until each has its funnel record."""
+    got = [g["counts"] for n in (AUTONOMOUS, "hg-dagger")
+           for g in probe_records(RESCUE[f"{n}, rescue completes"].replace("-s*", "-s[0-2]"), "funnel")]
+    return None if len(got) < 6 else statistics.mean(c["grasped"] - c["lifted (3 cm)"] for c in got) <= 6.2
+
+
+RESCUE_PREDICTIONS = [
+    ("rescue_jobs.txt, session 33, 02:01", "rc-areset3's mean is above areset3-banana's seeds 0-2 by more than the "
+     "larger seed sd of the two.", (AUTONOMOUS, f"{AUTONOMOUS}, rescue completes"), "[0-2]",
+     lambda h: _beyond(h, f"{AUTONOMOUS}, rescue completes", AUTONOMOUS) > 1),
+    ("rescue_jobs.txt, session 33, 02:01", "on the six final policies of rc-areset3 and rc-hgdagger, stage_funnel.py's "
+     "grasped less lifted (3 cm), mean over the policies, is at most 6.2 of 50 (half the 12.4 of the ten "
+     "default-operator final policies of areset3-banana and hgdagger-banana, docs/notebook/issue-43-session-31.md).",
+     (f"{AUTONOMOUS}, rescue completes", "hg-dagger, rescue completes"), "[0-2]", _grasped_not_lifted),
+    ("rescue_jobs.txt, session 33, 02:01", "rc-rapolicy's mean (the paper's method) is above rapolicy-banana's seeds "
+     "0-2 by more than the larger seed sd.", ("rapolicy", "rapolicy, rescue completes"), "[0-2]",
+     lambda h: _beyond(h, "rapolicy, rescue completes", "rapolicy") > 1)]
+
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
 #: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, the
 #: seeds it was registered on (a glob), how from those seeds' records), the paced.py experiment that runs its cells).
@@ -166,7 +191,7 @@ SETTINGS = {
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
                        "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*",
                        "rapolicy": "critic/rapolicy-banana-s*", "actor-reset": "critic/areset2-banana-s*",
-                       AUTONOMOUS: "critic/areset3-banana-s*"},
+                       AUTONOMOUS: "critic/areset3-banana-s*", **RESCUE},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
@@ -188,7 +213,7 @@ SETTINGS = {
                        ("critic_jobs.txt, session 31, 23:38",
                         "over seeds 0-4 areset3's mean on pick-banana is above hg-dagger's by more than the larger seed "
                         "sd of the two cells. Wrong if within the spread or below.", (AUTONOMOUS, "hg-dagger"), "[0-4]",
-                        lambda h: _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
+                        lambda h: _beyond(h, AUTONOMOUS, "hg-dagger") > 1), *RESCUE_PREDICTIONS],
                       "critic")}
 
 
@@ -206,7 +231,8 @@ def setting(name: str) -> list[str]:
     for registered, words, needs, seeds, judge in predictions:
         on = {n: runs(cells[n].replace("-s*", f"-s{seeds}.json")) for n in needs}
         judged = all(len(on[n]) >= (5 if seeds == "[0-4]" else 3) for n in needs)
-        verdict = ("**Held**" if judge(on) else "**Failed**") if judged else "not judged yet: its cells lack seeds"
+        held = judge(on) if judged else None
+        verdict = {True: "**Held**", False: "**Failed**"}.get(held, "not judged yet: its cells lack seeds or probes")
         verdicts.append(f"| {registered} | \"{words}\" | {verdict} |")
     return lines + ["", "| registered (before its cells ran) | prediction, judged on the seeds it names | verdict |",
                     "| --- | --- | --- |", *verdicts]
