@@ -153,7 +153,15 @@ RESCUE_PREDICTIONS = [
      (f"{AUTONOMOUS}, rescue completes", "hg-dagger, rescue completes"), "[0-2]", _grasped_not_lifted),
     ("rescue_jobs.txt, session 33, 02:01", "rc-rapolicy's mean (the paper's method) is above rapolicy-banana's seeds "
      "0-2 by more than the larger seed sd.", ("rapolicy", "rapolicy, rescue completes"), "[0-2]",
-     lambda h: _beyond(h, "rapolicy, rescue completes", "rapolicy") > 1)]
+     lambda h: _beyond(h, "rapolicy, rescue completes", "rapolicy") > 1),
+    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-hgdagger's mean is above hgdagger-banana's (16, 17, 29, "
+     "21, 18) by more than the larger seed sd of the two. Wrong if within the spread or below.",
+     ("hg-dagger", "hg-dagger, rescue completes"), "[0-4]",
+     lambda h: _beyond(h, "hg-dagger, rescue completes", "hg-dagger") > 1),
+    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-areset3's mean is within the seed spread of "
+     "areset3-banana's (27, 24, 26, 24, 26). Wrong if above or below it by more than the larger seed sd.",
+     (AUTONOMOUS, f"{AUTONOMOUS}, rescue completes"), "[0-4]",
+     lambda h: abs(_beyond(h, f"{AUTONOMOUS}, rescue completes", AUTONOMOUS)) <= 1)]
 
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
 #: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, the
