@@ -241,11 +241,11 @@ def main() -> None:
     ap.add_argument("--record", default=None, help="also write each policy's counts (JSON, one per line) here")
     args = ap.parse_args()
     rows = [run(args.task, p, args.trials, args.gripper_hysteresis) for p in args.policies]
-    report(rows)
-    if args.record:
+    if args.record:  # before the report: a reader that closes the pipe (| head) must not cost the record
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)
         Path(args.record).write_text("".join(json.dumps({k: v for k, v in r.items() if k != "near"}) + "\n"
                                              for r in rows))
+    report(rows)
     if args.png:
         draw(args.task, rows, args.png)
 
