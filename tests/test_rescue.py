@@ -1,5 +1,5 @@
 """A rescue that completes (``OperatorConfig.rescue_completes``, issue 43): on pick-banana a take-over from the
-reach lasts until the banana is held and lifted, where the default one is cut at ``takeover_steps``."""
+reach lasts until the banana is held and lifted, where the default one hands it back at the touch of the grasp."""
 
 import numpy as np
 import pytest

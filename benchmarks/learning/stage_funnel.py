@@ -176,8 +176,8 @@ def _run(task: str, policy_dir: str, trials: int, hysteresis: float) -> dict:
         for k, v in {**track.carry, "episodes with a drop": track.carry["drops"] > 0}.items():
             carry[k] = carry.get(k, 0) + int(v)
     env.close()
-    return {"policy": policy_dir, "gripper_hysteresis": hysteresis, "counts": counts, "near": nears, "success": wins, "trials": trials,
-            "would_summon": summons, **({"carry": carry} if task in CARRIED else {})}
+    return {"policy": policy_dir, "gripper_hysteresis": hysteresis, "counts": counts, "near": nears, "success": wins,
+            "trials": trials, "would_summon": summons, **({"carry": carry} if task in CARRIED else {})}
 
 
 def report(rows: list[dict]) -> None:

@@ -241,7 +241,8 @@ class SimulatedOperator:
         scale = self.config.speed * self.gain
         if scale != 1.0:
             action = np.concatenate([np.clip(action[:-1] * scale, -1, 1), action[-1:]]).astype(action.dtype)
-        self.active = self.active if self.config.rescue_completes else self.active - 1
+        if not self.config.rescue_completes:  # a rescue that completes ends only at its sub-goal
+            self.active -= 1
         progress = self.expert.observed_progress()
         if self.config.handback_on_subgoal and math.floor(progress) > self.stage:
             self.active = 0

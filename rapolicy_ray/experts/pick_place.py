@@ -185,7 +185,8 @@ class PickPlaceExpert(Expert):
         held, z = self.sim.grasped(self.obj), float(self.sim.pos(self.obj)[2])
         if not held:
             self._rest_z = z
-        if held and self.lift_subgoal and z < (z if self._rest_z is None else self._rest_z) + LIFTED:
+        rest = z if self._rest_z is None else self._rest_z  # never seen at rest this episode: not lifted yet
+        if held and self.lift_subgoal and z < rest + LIFTED:
             return 0.99
         if held:
             p, _ = self.place_pose()
