@@ -127,6 +127,9 @@ EXPERIMENTS = {
                              ("da-plug-person-s0", "w1-plug-person-s0"), sft_preset="state-rel"),
     # Issue 43: a rescue that completes (OperatorConfig.rescue_completes) on pick-banana, the catching operator.
     "rescue": Experiment("rescue", "rescue_jobs.txt", "runs/results/starts/state", ("rc-areset3-banana-s0",)),
+    # Issue 43, session 34: the same rescues with the state-rel-wide preset's 512 x 3 actor (its SFT ceiling: 46 of 50).
+    "wide": Experiment("wide", "wide_jobs.txt", "runs/results/starts/state-rel-wide", ("wide-rc-rapolicy-banana-s0",),
+                       sft_preset="state-rel-wide"),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

@@ -103,7 +103,8 @@ class TrainConfig:
 
     #: Task name.
     task: str = "plug-charger"
-    #: Policy preset (rapolicy_ray.policy.config.PRESETS): debug, debug-state, state, state-rel or default.
+    #: Policy preset (rapolicy_ray.policy.config.PRESETS): debug, debug-state, state, state-rel, state-rel-wide or
+    #: default.
     policy_preset: str = "default"
     #: When to stop.
     budget: Budget = field(default_factory=Budget)
@@ -318,6 +319,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
 }
 # The state preset's learner on the goal-relative state features (policy preset "state-rel", notebook §16).
 TRAIN_PRESETS["state-rel"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="state-rel")
+TRAIN_PRESETS["state-rel-wide"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="state-rel-wide")
 # The state preset's learner on the cameras (policy preset "default": the shipped frozen encoder): the comparison
 # of vision against privileged state changes the features and nothing else (issue 13, notebook §20).
 TRAIN_PRESETS["vision"] = dataclasses.replace(TRAIN_PRESETS["state"], policy_preset="default")

@@ -25,8 +25,8 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tasks", default=None, help="comma-separated tasks, e.g. plug-charger,pick-banana")
     p.add_argument("--variants", default="rapolicy", help="comma-separated SPEC §5 variants (rapolicy_ray.config.variants)")
     p.add_argument("--seeds", default="0", help="comma-separated rollout seeds, e.g. 0,1,2")
-    p.add_argument("--preset", default=None, help="train preset: debug, state, state-rel, vision or default "
-                   "(default: default; with --jobs: each line's, else the train command's)")
+    p.add_argument("--preset", default=None, help="train preset: debug, state, state-rel, state-rel-wide, vision or "
+                   "default (default: default; with --jobs: each line's, else the train command's)")
     add_budget_arguments(p, " per cell")
     p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help="MLflow experiment holding every cell")
     p.add_argument("--sweep-id", default=None, help="tag of this sweep's cells (default: derived from --experiment)")

@@ -62,7 +62,7 @@ def run_dir_name(cfg) -> str:
 
 #: The train presets' and variants' names for ``--help``, without importing torch to list them (a test keeps them
 #: equal to TRAIN_PRESETS and VARIANTS).
-PRESET_NAMES = "debug, state, state-rel, vision, default"
+PRESET_NAMES = "debug, state, state-rel, state-rel-wide, vision, default"
 VARIANT_NAMES = ("rapolicy, flow-steps-2, flow-steps-3, predicted-action-target, flow-matching-actor, hg-dagger, "
                  "takeover-cost, takeover-cost-own, demo-actor, actor-reset, actor-average, fastest-autonomous, "
                  "sequential, sft, hil-serl, expo-ft, aloe")

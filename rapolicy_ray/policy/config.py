@@ -313,6 +313,11 @@ PRESETS: dict[str, Preset] = {
     # The state preset with the goal-relative geometry a wrist camera gives (policy/state_features.py), at 5 mm.
     "state-rel": dataclasses.replace(_STATE, policy=dataclasses.replace(
         _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005))),
+    # state-rel with the `default` preset's actor width and depth (512 x 3): from the expert's 100 pick-banana demos
+    # the 256 x 2 actor learns 30 of 50 and this one 46 (three SFT seeds each; notebook issue-43-session-34).
+    "state-rel-wide": dataclasses.replace(_STATE, policy=dataclasses.replace(
+        _STATE.policy, encoder=EncoderConfig(kind="state", relative_scale=0.005),
+        actor=ActorConfig(hidden=512, blocks=3, time_dim=16))),
     # The shipped encoder, its features ending with the frozen state read-out (keypoint terms): the 10-demo
     # plug-charger SFT from 1.7% to 15% on 20 trials, the socket's heading kept (notebook §21); fitted on 600 expert
     # episodes at ridge 1e-4 it reads charger to socket to 1.8 mm held out (2.9 at 150 and 1e-2; notebook §22.1).
