@@ -131,3 +131,18 @@ def test_the_state_rel_train_preset_is_the_state_learner_on_the_relative_feature
     assert rel.start_preset().policy.encoder.relative_scale == 0.005
     assert state.start_preset().policy.encoder.relative_scale is None
     assert rel.learner == state.learner and rel.budget == state.budget
+
+
+def test_the_wide_preset_is_state_rel_with_a_wider_deeper_actor_and_the_same_learner(tmp_path):
+    from rapolicy_ray.config.train_config import train_preset
+
+    wide, rel = train_preset("state-rel-wide"), train_preset("state-rel")
+    w, r = wide.start_preset().policy, rel.start_preset().policy
+    assert w.encoder == r.encoder and (w.actor.hidden, w.actor.blocks) == (512, 3) != (r.actor.hidden, r.actor.blocks)
+    assert wide.learner == rel.learner and wide.start_preset().sft == rel.start_preset().sft
+    policy = Policy.build("pick-banana", 10, w, state_dim=TASKS["pick-banana"].state_dim)
+    small = Policy.build("pick-banana", 10, r, state_dim=TASKS["pick-banana"].state_dim)
+    sizes = [sum(t.numel() for t in p.actor.parameters()) for p in (policy, small)]
+    assert sizes[0] > 4 * sizes[1]
+    loaded = Policy.load(policy.save(tmp_path / "p"))
+    assert loaded.config.actor.hidden == 512
