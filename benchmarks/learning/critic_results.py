@@ -101,6 +101,12 @@ def critic() -> list[str]:
     missing = [n for n in CRITIC if n not in done]
     if missing:
         lines += ["", f"Not run yet: {', '.join(missing)}."]
+    return lines
+
+
+def critic_predictions() -> list[str]:
+    """Each of critic_jobs.txt's predictions, in its words, judged on the seeds it was registered on (rendered into
+    the issue's notebook page: the history of how §3.1's answer was reached)."""
     rows = []
     for k, when, words, needs, seeds, held in sorted(CRITIC_PREDICTIONS, key=lambda p: p[0]):  # on its seeds
         s = critic_stats({n: CRITIC[n] for n in needs}, seeds)
@@ -110,11 +116,8 @@ def critic() -> list[str]:
             verdict = "not judged yet: its cells lack seeds or probes" if verdict_now is None else (
                 "**Held**" if verdict_now else "**Failed**")
             rows.append(f"| {k} | {when} | \"{words}\" | {verdict} |")
-    if rows:
-        lines += ["", "The predictions, each written in critic_jobs.txt before its cells ran, judged on the seeds it "
-                  "was registered on:", "", "| # | registered | prediction | verdict |", "| --- | --- | --- | --- |",
-                  *rows]
-    return lines
+    return ["The predictions, each written in critic_jobs.txt before its cells ran, judged on the seeds it was "
+            "registered on:", "", "| # | registered | prediction | verdict |", "| --- | --- | --- | --- |", *rows]
 
 
 def _beyond(have: dict, a: str, b: str) -> float:
@@ -129,39 +132,6 @@ def _above_both(name: str, at_least: float = 0.0):
     return lambda h: (cell(h[name])[0] >= at_least and _beyond(h, name, "every weight 1") > 1
                       and _beyond(h, name, "hg-dagger") > 1)
 
-
-#: Issue 43's cells of the same setting with a rescue that completes (rescue_jobs.txt), and its predictions.
-RESCUE = {f"{n}, rescue completes": f"rescue/rc-{p}-banana-s*"
-          for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), (AUTONOMOUS, "areset3"))}
-
-
-def _grasped_not_lifted(h: dict) -> bool | None:
-    """Prediction 2 of rescue_jobs.txt: stage_funnel.py's grasped less lifted, mean over the six final policies; None
-    until each has its funnel record."""
-    got = [g["counts"] for n in (AUTONOMOUS, "hg-dagger")
-           for g in probe_records(RESCUE[f"{n}, rescue completes"].replace("-s*", "-s[0-2]"), "funnel")]
-    return None if len(got) < 6 else statistics.mean(c["grasped"] - c["lifted (3 cm)"] for c in got) <= 6.2
-
-
-RESCUE_PREDICTIONS = [
-    ("rescue_jobs.txt, session 33, 02:01", "rc-areset3's mean is above areset3-banana's seeds 0-2 by more than the "
-     "larger seed sd of the two.", (AUTONOMOUS, f"{AUTONOMOUS}, rescue completes"), "[0-2]",
-     lambda h: _beyond(h, f"{AUTONOMOUS}, rescue completes", AUTONOMOUS) > 1),
-    ("rescue_jobs.txt, session 33, 02:01", "on the six final policies of rc-areset3 and rc-hgdagger, stage_funnel.py's "
-     "grasped less lifted (3 cm), mean over the policies, is at most 6.2 of 50 (half the 12.4 of the ten "
-     "default-operator final policies of areset3-banana and hgdagger-banana, docs/notebook/issue-43-session-31.md).",
-     (f"{AUTONOMOUS}, rescue completes", "hg-dagger, rescue completes"), "[0-2]", _grasped_not_lifted),
-    ("rescue_jobs.txt, session 33, 02:01", "rc-rapolicy's mean (the paper's method) is above rapolicy-banana's seeds "
-     "0-2 by more than the larger seed sd.", ("rapolicy", "rapolicy, rescue completes"), "[0-2]",
-     lambda h: _beyond(h, "rapolicy, rescue completes", "rapolicy") > 1),
-    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-hgdagger's mean is above hgdagger-banana's (16, 17, 29, "
-     "21, 18) by more than the larger seed sd of the two. Wrong if within the spread or below.",
-     ("hg-dagger", "hg-dagger, rescue completes"), "[0-4]",
-     lambda h: _beyond(h, "hg-dagger, rescue completes", "hg-dagger") > 1),
-    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-areset3's mean is within the seed spread of "
-     "areset3-banana's (27, 24, 26, 24, 26). Wrong if above or below it by more than the larger seed sd.",
-     (AUTONOMOUS, f"{AUTONOMOUS}, rescue completes"), "[0-4]",
-     lambda h: abs(_beyond(h, f"{AUTONOMOUS}, rescue completes", AUTONOMOUS)) <= 1)]
 
 #: Issue 42's must-shows past the first setting: (where, the cells on today's code, the same setting's earlier cells
 #: (older code) for reference, its predictions (the jobs file and when registered, the words, the cells judged, the
@@ -199,7 +169,7 @@ SETTINGS = {
                       {"demo-actor": "critic/da-banana-s*", "every weight 1": "critic/w1-banana-s*",
                        "hg-dagger": "critic/hgdagger-banana-s*", "actor demo share 0.75": "critic/da75-banana-s*",
                        "rapolicy": "critic/rapolicy-banana-s*", "actor-reset": "critic/areset2-banana-s*",
-                       AUTONOMOUS: "critic/areset3-banana-s*", **RESCUE},
+                       AUTONOMOUS: "critic/areset3-banana-s*"},
                       {"rapolicy (vision_jobs.txt, older code)": "vision/state-banana-s*"},
                       [("critic_jobs.txt, session 28, 15:13",
                         "demo-actor's mean final success is above both every weight 1's and hg-dagger's (the same "
@@ -221,29 +191,33 @@ SETTINGS = {
                        ("critic_jobs.txt, session 31, 23:38",
                         "over seeds 0-4 areset3's mean on pick-banana is above hg-dagger's by more than the larger seed "
                         "sd of the two cells. Wrong if within the spread or below.", (AUTONOMOUS, "hg-dagger"), "[0-4]",
-                        lambda h: _beyond(h, AUTONOMOUS, "hg-dagger") > 1), *RESCUE_PREDICTIONS],
+                        lambda h: _beyond(h, AUTONOMOUS, "hg-dagger") > 1)],
                       "critic")}
 
 
 def setting(name: str) -> list[str]:
-    """One of SETTINGS: its cells on today's code beside the earlier ones, what a take-over costs there, and each
-    registered prediction (demo-actor's and the method's against every weight 1 and hg-dagger) once its cells have
-    3 seeds."""
+    """One of SETTINGS: its cells on today's code beside the earlier ones, and each registered prediction (demo-actor's
+    and the method's against every weight 1 and hg-dagger) once its cells have 3 seeds."""
     where, cells, earlier, predictions, experiment = SETTINGS[name]
     have = {n: runs(p) for n, p in cells.items()}
     if not any(have.values()):
         return [f"Not run yet (python benchmarks/learning/paced.py --experiment {experiment})."]
     rows = [(f"{where}, {n}", p) for n, p in {**cells, **earlier}.items() if runs(p)]
-    lines = table(rows) + takeover_table({n: p for n, p in cells.items() if have[n]})  # the predictions compare
-    verdicts = []
+    return table(rows) + [""] + verdicts(predictions, cells)
+
+
+def verdicts(predictions: list[tuple], cells: dict[str, str]) -> list[str]:
+    """Each prediction (the jobs file and when registered, its words, the cells it judges, the seeds it was registered
+    on (a glob), how it is judged from those seeds' records) in a table with held, failed or not judged yet."""
+    out = []
     for registered, words, needs, seeds, judge in predictions:
         on = {n: runs(cells[n].replace("-s*", f"-s{seeds}.json")) for n in needs}
         judged = all(len(on[n]) >= (5 if seeds == "[0-4]" else 3) for n in needs)
         held = judge(on) if judged else None
         verdict = {True: "**Held**", False: "**Failed**"}.get(held, "not judged yet: its cells lack seeds or probes")
-        verdicts.append(f"| {registered} | \"{words}\" | {verdict} |")
-    return lines + ["", "| registered (before its cells ran) | prediction, judged on the seeds it names | verdict |",
-                    "| --- | --- | --- |", *verdicts]
+        out.append(f"| {registered} | \"{words}\" | {verdict} |")
+    return ["| registered (before its cells ran) | prediction, judged on the seeds it names | verdict |",
+            "| --- | --- | --- |", *out]
 
 
 def figures() -> None:

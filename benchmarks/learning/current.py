@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import sys
 
-from critic_results import critic, critic_banana, critic_rel, figures
+from actor_results import banana_actor, sft_ceiling_block, sft_predictions
+from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
 
@@ -146,7 +147,12 @@ def unrecorded() -> list[str]:
 
 BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "operators": operators,
           "vision": vision, "noise": noise, "unrecorded": unrecorded, "critic": critic, "critic-rel": critic_rel,
-          "critic-banana": critic_banana}
+          "critic-banana": critic_banana, "sft-ceiling": sft_ceiling_block, "banana-actor": banana_actor}
+#: Notebook pages of predictions' verdicts (how §3.1's and §1.1's answers were reached), rendered as RESULTS is.
+PREDICTIONS_42 = RESULTS.parent / "notebook" / "issue-42-predictions.md"
+#: Every page current.py renders, with its blocks.
+PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predictions},
+         RESULTS.parent / "notebook" / "issue-43-session-34.md": {"sft-predictions": sft_predictions}}
 
 
 def markers(name: str) -> tuple[str, str]:
@@ -154,26 +160,30 @@ def markers(name: str) -> tuple[str, str]:
             f"<!-- END {name} -->")
 
 
-def render(page: str) -> str:
+def render(page: str, blocks: dict = BLOCKS, where=RESULTS) -> str:
     """``page`` with every block replaced by what the records give (a block's markers must be in the page)."""
-    for name, make in BLOCKS.items():
+    for name, make in blocks.items():
         begin, end = markers(name)
         if begin not in page or end not in page:
-            raise ValueError(f"{RESULTS}: the markers of block {name!r} are missing")
+            raise ValueError(f"{where}: the markers of block {name!r} are missing")
         i, j = page.index(begin), page.index(end) + len(end)
         page = page[:i] + "\n".join([begin, "", *make(), "", end]) + page[j:]
     return page
 
 
 def main(argv: list[str]) -> int:
-    page = RESULTS.read_text()
-    fresh = render(page)
-    if "--check" in argv:
+    stale = []
+    for path, blocks in PAGES.items():
+        page = path.read_text()
+        fresh = render(page, blocks, path)
         if fresh != page:
-            print("docs/RESULTS.md is not what the records give: run python benchmarks/learning/current.py")
-            return 1
-        return 0
-    RESULTS.write_text(fresh)
+            stale.append(path.name)
+            if "--check" not in argv:
+                path.write_text(fresh)
+    if "--check" in argv:
+        if stale:
+            print(f"{', '.join(stale)}: not what the records give: run python benchmarks/learning/current.py")
+        return 1 if stale else 0
     figures()
     return 0
 

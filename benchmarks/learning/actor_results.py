@@ -1,0 +1,120 @@
+"""docs/RESULTS.md §1.1's blocks (issue 43, rendered by current.py): what the expert's demos teach an actor offline
+(sft_ceiling.py's records) and pick-banana's online cells with the rescue that completes and the wide actor, each
+registered prediction judged from the same records."""
+
+from __future__ import annotations
+
+import statistics
+
+import sft_ceiling
+from critic_predictions import AUTONOMOUS
+from critic_results import _beyond, verdicts
+from probe_results import probe_records
+from result_blocks import compare, runs, table
+
+#: pick-banana with the catching operator from the `state` 10-demo start (critic_jobs.txt): the rescues' baselines.
+BASE = {"hg-dagger": "critic/hgdagger-banana-s*", "rapolicy": "critic/rapolicy-banana-s*",
+        AUTONOMOUS: "critic/areset3-banana-s*"}
+#: The same setting with a rescue that completes (rescue_jobs.txt), and with the state-rel-wide preset (wide_jobs.txt).
+RESCUE = {f"{n}, rescue completes": f"rescue/rc-{p}-banana-s*"
+          for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), (AUTONOMOUS, "areset3"))}
+WIDE = {f"{n}, rescue completes, state-rel-wide": f"wide/wide-rc-{p}-banana-s*"
+        for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"))}
+CELLS = {**BASE, **RESCUE, **WIDE}
+
+
+def _grasped_not_lifted(h: dict) -> bool | None:
+    """Prediction 2 of rescue_jobs.txt: stage_funnel.py's grasped less lifted, mean over the six final policies; None
+    until each has its funnel record."""
+    got = [g["counts"] for n in (AUTONOMOUS, "hg-dagger")
+           for g in probe_records(RESCUE[f"{n}, rescue completes"].replace("-s*", "-s[0-2]"), "funnel")]
+    return None if len(got) < 6 else statistics.mean(c["grasped"] - c["lifted (3 cm)"] for c in got) <= 6.2
+
+
+def _above(a: str, b: str):
+    return lambda h: _beyond(h, a, b) > 1
+
+
+RC, W = ", rescue completes", ", rescue completes, state-rel-wide"
+PREDICTIONS = [
+    ("rescue_jobs.txt, session 33, 02:01", "rc-areset3's mean is above areset3-banana's seeds 0-2 by more than the "
+     "larger seed sd of the two.", (AUTONOMOUS, AUTONOMOUS + RC), "[0-2]", _above(AUTONOMOUS + RC, AUTONOMOUS)),
+    ("rescue_jobs.txt, session 33, 02:01", "on the six final policies of rc-areset3 and rc-hgdagger, stage_funnel.py's "
+     "grasped less lifted (3 cm), mean over the policies, is at most 6.2 of 50 (half the 12.4 of the ten "
+     "default-operator final policies of areset3-banana and hgdagger-banana, docs/notebook/issue-43-session-31.md).",
+     (AUTONOMOUS + RC, "hg-dagger" + RC), "[0-2]", _grasped_not_lifted),
+    ("rescue_jobs.txt, session 33, 02:01", "rc-rapolicy's mean (the paper's method) is above rapolicy-banana's seeds "
+     "0-2 by more than the larger seed sd.", ("rapolicy", "rapolicy" + RC), "[0-2]", _above("rapolicy" + RC, "rapolicy")),
+    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-hgdagger's mean is above hgdagger-banana's (16, 17, 29, "
+     "21, 18) by more than the larger seed sd of the two. Wrong if within the spread or below.",
+     ("hg-dagger", "hg-dagger" + RC), "[0-4]", _above("hg-dagger" + RC, "hg-dagger")),
+    ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-areset3's mean is within the seed spread of "
+     "areset3-banana's (27, 24, 26, 24, 26). Wrong if above or below it by more than the larger seed sd.",
+     (AUTONOMOUS, AUTONOMOUS + RC), "[0-4]", lambda h: abs(_beyond(h, AUTONOMOUS + RC, AUTONOMOUS)) <= 1),
+    ("wide_jobs.txt, session 34, 04:29", "wide-rc-rapolicy's mean (the paper's method) is above rc-rapolicy-banana's by "
+     "more than the larger seed sd of the two.", ("rapolicy" + RC, "rapolicy" + W), "[0-2]",
+     _above("rapolicy" + W, "rapolicy" + RC)),
+    ("wide_jobs.txt, session 34, 04:29", "wide-rc-hgdagger's mean is above rc-hgdagger-banana's by more than the larger "
+     "seed sd of the two.", ("hg-dagger" + RC, "hg-dagger" + W), "[0-2]", _above("hg-dagger" + W, "hg-dagger" + RC)),
+    ("wide_jobs.txt, session 34, 04:29", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
+     ("rapolicy" + W, "hg-dagger" + W), "[0-2]",
+     lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
+]
+
+
+def banana_actor() -> list[str]:
+    """pick-banana's rescues and wide actor beside the default operator's cells, and each prediction."""
+    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE}.items() if runs(p)]
+    pairs = [("pick-banana", a + W, WIDE[a + W], a + RC, RESCUE[a + RC]) for a in ("rapolicy", "hg-dagger")
+             if runs(WIDE[a + W])]
+    return table(rows) + ([""] + compare(pairs) if pairs else []) + [""] + verdicts(PREDICTIONS, CELLS)
+
+
+def _mean(cell: str) -> float:
+    return statistics.mean(r["successes"] for r in sft_ceiling.cells().get(cell, [{"successes": float("nan")}]))
+
+
+def _seeds(cell: str) -> list[int]:
+    return [r["successes"] for r in sft_ceiling.cells().get(cell, [])]
+
+
+#: The SFT predictions of the notebook (issue-43-session-34.md): (when registered, the words, the cells, the judge).
+SFT_PREDICTIONS = [
+    ("03:59", "C1: the same 100 demos with 6,000 steps end at least 10 of 50 above 1,500 steps.",
+     ("state-d100-st6000", "state-d100-st1500"), lambda m: m[0] - m[1] >= 10),
+    ("03:59", "C2: `state-rel` from the same 100 demos ends at least 10 of 50 above `state` at the same steps.",
+     ("state-rel-d100-st1500", "state-d100-st1500", "state-rel-d100-st6000", "state-d100-st6000"),
+     lambda m: m[0] - m[1] >= 10 and m[2] - m[3] >= 10),
+    ("03:59", "C3: no cell of C1-C2 reaches 43 of 50 (85%).",
+     ("state-d100-st1500", "state-d100-st6000", "state-rel-d100-st1500", "state-rel-d100-st6000"),
+     lambda m: max(m) < 43),
+    *[("04:06", f"{k} ({words}): at least 5 of 50 above `state-rel`, 100 demos, 6,000 steps.",
+       (cell, "state-rel-d100-st6000"), lambda m: m[0] - m[1] >= 5)
+      for k, words, cell in (("C4", "24,000 steps", "rel-st24000"), ("C5", "the actor's chunk of 5 steps", "rel-h5-st6000"),
+                             ("C6", "a 512 x 3 actor", "rel-big-st6000"), ("C7", "300 demos", "rel-d300-st6000"))],
+    ("04:06", "C8: no cell of C4-C7 reaches 43 of 50.", ("rel-st24000", "rel-h5-st6000", "rel-big-st6000",
+                                                         "rel-d300-st6000"), lambda m: max(m) < 43),
+    ("04:31", "S1: on stack-blocks and on wipe-whiteboard, from the expert's 100 demos and 6,000 SFT steps, `state-rel` "
+     "with the 512 x 3 actor ends at least 10 of 50 above `state-rel`'s 256 x 2.",
+     ("stack-blocks-wide", "stack-blocks-small", "wipe-whiteboard-wide", "wipe-whiteboard-small"),
+     lambda m: m[0] - m[1] >= 10 and m[2] - m[3] >= 10),
+]
+
+
+def sft_ceiling_block() -> list[str]:
+    """sft_ceiling.py's table (RESULTS §1.1)."""
+    return sft_ceiling.table()
+
+
+def sft_predictions() -> list[str]:
+    """Each SFT prediction, judged on the cells' means once every cell has its records (the notebook's page)."""
+    got = sft_ceiling.cells()
+    rows = []
+    for when, words, needs, judge in SFT_PREDICTIONS:
+        if all(n in got for n in needs):
+            held = judge([statistics.mean(r["successes"] for r in got[n]) for n in needs])
+            verdict = "**Held**" if held else "**Failed**"
+        else:
+            verdict = "not judged yet: its cells lack records"
+        rows.append(f"| session 34, {when} | {words} | {verdict} |")
+    return ["| registered | prediction | verdict |", "| --- | --- | --- |", *rows]
