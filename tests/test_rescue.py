@@ -38,3 +38,28 @@ def test_a_rescue_from_the_reach_hands_back_lifted_only_when_it_completes(state_
         assert rise >= LIFTED, (steps, rise)
     else:  # handed back at the touch of the grasp, the lift left to the policy
         assert rise < 0.01 and steps <= config.takeover_steps, (steps, rise)
+
+
+@pytest.mark.parametrize("completes", [False, True])
+def test_a_caught_release_is_carried_on_past_safety_only_when_the_rescue_completes(state_env, completes):
+    """The person-like operator hands back once the danger is past (``handback_when_safe``): for a caught release,
+    at once, the banana still held. A rescue that completes overrides that and carries on to its sub-goal."""
+    from .test_experts_operator import _banana_lifted
+
+    env = state_env("pick-banana")
+    _banana_lifted(env, seed=3)
+    op = SimulatedOperator(env, OperatorConfig(catch_release=True, handback_when_safe=True,
+                                               rescue_completes=completes), seed=3)
+    op.begin_decision()
+    steps = 0
+    for _ in range(200):
+        action, by_operator = op.act(IDLE)  # the policy would open the hand mid-air: caught again at each hand-back
+        if (steps and not by_operator) or op.takeovers > 1:
+            break
+        steps += by_operator
+        env.step(action)
+    assert op.reasons[0] == "letting go away from the placement"
+    if completes:  # carried on to the basket and let go there: no second catch, the banana placed
+        assert op.takeovers == 1 and not env.sim.grasped("banana") and steps > 20, (steps, op.reasons)
+    else:  # handed back held once carried again, before the 20 steps of a take-over, and caught again
+        assert op.takeovers == 2 and steps < op.config.takeover_steps // 2, (steps, op.reasons)

@@ -80,6 +80,7 @@ class OperatorConfig:
     #: (or the episode's end), and on a pick-and-place the sub-goal from the reach is the object held and lifted
     #: (``PickPlaceExpert.LIFTED``), not the touch of the grasp: by default a rescue from the reach hands back at
     #: the touch (``tests/test_rescue.py``), leaving the policy the lift, and one from the carry ends at 20 steps.
+    #: It overrides ``handback_when_safe``: the person-like operator with it carries a rescue to the sub-goal too.
     rescue_completes: bool = False
 
     #: HOST:PORT of an openpi-served policy whose actions the operator's take-overs execute, the scripted rule
@@ -246,7 +247,8 @@ class SimulatedOperator:
         progress = self.expert.observed_progress()
         if self.config.handback_on_subgoal and math.floor(progress) > self.stage:
             self.active = 0
-        if self.config.handback_when_safe and self.expert.settled(self.why):  # never for "no progress"
+        # Never for "no progress"; a rescue that completes is not handed back before its sub-goal either.
+        if self.config.handback_when_safe and not self.config.rescue_completes and self.expert.settled(self.why):
             self.active = 0
         if not self.active:
             self.best, self.stale = progress, 0
