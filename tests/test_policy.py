@@ -10,7 +10,7 @@ from rapolicy_ray.data.demos import read_demos
 from rapolicy_ray.data.record import record_demos
 from rapolicy_ray.envs import PROPRIO_DIM, TASKS, EnvConfig, make_env
 from rapolicy_ray.method.flow_matching import flow_matching_loss
-from rapolicy_ray.policy.config import preset
+from rapolicy_ray.policy.config import SFTConfig, preset
 from rapolicy_ray.policy.encoder import VisionLanguageEncoder
 from rapolicy_ray.workflows.evaluate import evaluate
 from rapolicy_ray.policy.language import PromptBank, token_embeddings
@@ -162,6 +162,13 @@ def test_sft_on_debug_config_beats_the_untrained_actor(tmp_path):
     policy = Policy.build("pick-banana", 10, p.policy, state_dim=TASKS["pick-banana"].state_dim)
     data = demo_dataset(read_demos(tmp_path / "demos"), policy)
     assert data.actions.shape == (len(data), 10, 5)
+    sparse = demo_dataset(read_demos(tmp_path / "demos"), policy, stride=10)  # one per executed chunk, as replay
+    lengths = np.bincount(read_demos(tmp_path / "demos").column("episode_id").to_numpy())
+    assert len(sparse) == sum(-(-n // 10) for n in lengths if n)
+    np.testing.assert_array_equal(sparse.actions[0], data.actions[0])
+    np.testing.assert_array_equal(sparse.actions[1], data.actions[10])
+    with pytest.raises(ValueError, match="chunk_stride must be a positive"):
+        SFTConfig(chunk_stride=0)
     before = one_step_error(policy, data)
     losses = train_sft(policy, data, p.sft, progress=False)
     after = one_step_error(policy, data)

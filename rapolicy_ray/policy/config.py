@@ -145,6 +145,13 @@ class SFTConfig:
     weight_decay: float = 1e-4
     #: Seed of batch sampling, the flow noise and the initialisation.
     seed: int = 0
+    #: A chunk at every this many demo steps (1: every step; H: one per executed chunk, as the online replay keeps
+    #: its rows; issue 43 measures what the difference costs an actor).
+    chunk_stride: int = 1
+
+    def __post_init__(self) -> None:
+        if self.chunk_stride < 1:
+            raise ValueError(f"SFTConfig.chunk_stride must be a positive number of steps, got {self.chunk_stride}")
 
 
 @dataclass(frozen=True)

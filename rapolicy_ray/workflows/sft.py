@@ -56,13 +56,17 @@ def encode_demo_frames(table: pa.Table, policy: Policy) -> np.ndarray:
     return np.asarray(features, np.float32)
 
 
-def demo_dataset(table: pa.Table, policy: Policy) -> ChunkDataset:
-    """Encode every demo frame once with the frozen encoder and cut the chunks."""
+def demo_dataset(table: pa.Table, policy: Policy, stride: int = 1) -> ChunkDataset:
+    """Encode every demo frame once with the frozen encoder and cut the chunks, one at every ``stride``-th step of
+    each episode (``SFTConfig.chunk_stride``)."""
     features = encode_demo_frames(table, policy)
     actions = column_numpy(table, "action").astype(np.float32)
     episode = column_numpy(table, "episode_id")
-    return ChunkDataset(features.astype(np.float32), column_numpy(table, "proprio").astype(np.float32),
-                        chunks_of(actions, episode, policy.chunk_len))
+    keep = np.zeros(len(episode), bool)
+    for ep in np.unique(episode):
+        keep[np.flatnonzero(episode == ep)[::stride]] = True
+    return ChunkDataset(features.astype(np.float32)[keep], column_numpy(table, "proprio").astype(np.float32)[keep],
+                        chunks_of(actions, episode, policy.chunk_len)[keep])
 
 
 def train_sft(policy: Policy, data: ChunkDataset, cfg: SFTConfig, progress: bool = True) -> list[float]:

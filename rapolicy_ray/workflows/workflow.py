@@ -113,7 +113,7 @@ def run_sft(task: str, preset: Preset, run_dir, *, demos: int | None = None, enc
                               seed=preset.sft.seed)
         if isinstance(policy.encoder, ReadoutEncoder):
             ensure_state_readout(policy.encoder, task, preset.policy, log=log)
-        data = demo_dataset(read_demos(demo_path), policy)
+        data = demo_dataset(read_demos(demo_path), policy, preset.sft.chunk_stride)
         before = one_step_error(policy, data)
         losses = train_sft(policy, data, preset.sft, progress)
         after = one_step_error(policy, data)
