@@ -130,6 +130,10 @@ EXPERIMENTS = {
     # Issue 43, session 34: the same rescues with the state-rel-wide preset's 512 x 3 actor (its SFT ceiling: 46 of 50).
     "wide": Experiment("wide", "wide_jobs.txt", "runs/results/starts/state-rel-wide", ("wide-rc-rapolicy-banana-s0",),
                        sft_preset="state-rel-wide"),
+    # Issue 43, session 34: the same rescues with the actor's chunk of 5 steps (its SFT ceiling: 47 of 50).
+    "h5": Experiment("h5", "h5_jobs.txt", "runs/results/starts/state-rel-h5", ("h5-rc-rapolicy-banana-s0",),
+                     sft_preset="state-rel",
+                     sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
