@@ -20,7 +20,10 @@ RESCUE = {f"{n}, rescue completes": f"rescue/rc-{p}-banana-s*"
           for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), (AUTONOMOUS, "areset3"))}
 WIDE = {f"{n}, rescue completes, state-rel-wide": f"wide/wide-rc-{p}-banana-s*"
         for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"))}
-CELLS = {**BASE, **RESCUE, **WIDE}
+#: ... and with the actor's chunk of 5 steps on the state-rel features (h5_jobs.txt).
+H5 = {f"{n}, rescue completes, state-rel, chunk of 5": f"h5/h5-rc-{p}-banana-s*"
+      for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"))}
+CELLS = {**BASE, **RESCUE, **WIDE, **H5}
 
 
 def _grasped_not_lifted(h: dict) -> bool | None:
@@ -35,7 +38,7 @@ def _above(a: str, b: str):
     return lambda h: _beyond(h, a, b) > 1
 
 
-RC, W = ", rescue completes", ", rescue completes, state-rel-wide"
+RC, W, C5 = ", rescue completes", ", rescue completes, state-rel-wide", ", rescue completes, state-rel, chunk of 5"
 PREDICTIONS = [
     ("rescue_jobs.txt, session 33, 02:01", "rc-areset3's mean is above areset3-banana's seeds 0-2 by more than the "
      "larger seed sd of the two.", (AUTONOMOUS, AUTONOMOUS + RC), "[0-2]", _above(AUTONOMOUS + RC, AUTONOMOUS)),
@@ -59,15 +62,28 @@ PREDICTIONS = [
     ("wide_jobs.txt, session 34, 04:29", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
      ("rapolicy" + W, "hg-dagger" + W), "[0-2]",
      lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
+    ("h5_jobs.txt, session 34, 05:14", "h5-rc-rapolicy's mean (the paper's method at H = 5) is above "
+     "rc-rapolicy-banana's by more than the larger seed sd of the two.", ("rapolicy" + RC, "rapolicy" + C5), "[0-2]",
+     _above("rapolicy" + C5, "rapolicy" + RC)),
+    ("h5_jobs.txt, session 34, 05:14", "h5-rc-hgdagger's mean is above rc-hgdagger-banana's by more than the larger "
+     "seed sd of the two.", ("hg-dagger" + RC, "hg-dagger" + C5), "[0-2]", _above("hg-dagger" + C5, "hg-dagger" + RC)),
+    ("h5_jobs.txt, session 34, 05:14", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
+     ("rapolicy" + C5, "hg-dagger" + C5), "[0-2]",
+     lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
 ]
 
 
 def banana_actor() -> list[str]:
-    """pick-banana's rescues and wide actor beside the default operator's cells, and each prediction."""
-    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE}.items() if runs(p)]
-    pairs = [("pick-banana", a + W, WIDE[a + W], a + RC, RESCUE[a + RC]) for a in ("rapolicy", "hg-dagger")
-             if runs(WIDE[a + W])]
-    return table(rows) + ([""] + compare(pairs) if pairs else []) + [""] + verdicts(PREDICTIONS, CELLS)
+    """pick-banana's rescues, wide actor and chunk of 5, each against the rescue from the `state` start (RESULTS)."""
+    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE, **H5}.items() if runs(p)]
+    pairs = [("pick-banana", a + x, CELLS[a + x], a + RC, RESCUE[a + RC]) for x in (W, C5)
+             for a in ("rapolicy", "hg-dagger") if runs(CELLS[a + x])]
+    return table(rows) + ([""] + compare(pairs) if pairs else [])
+
+
+def banana_predictions() -> list[str]:
+    """Each registered prediction of those cells, judged on the seeds it names (the issue's notebook page)."""
+    return verdicts(PREDICTIONS, CELLS)
 
 
 def _mean(cell: str) -> float:
@@ -98,6 +114,13 @@ SFT_PREDICTIONS = [
      "with the 512 x 3 actor ends at least 10 of 50 above `state-rel`'s 256 x 2.",
      ("stack-blocks-wide", "stack-blocks-small", "wipe-whiteboard-wide", "wipe-whiteboard-small"),
      lambda m: m[0] - m[1] >= 10 and m[2] - m[3] >= 10),
+    ("05:05", "D1: the wide actor's SFT from the same 100 demos with a chunk at every 10th step (the replay's density), "
+     "6,000 steps, ends at least 10 of 50 below the same SFT at every step.", ("rel-big-st6000", "wide-stride10"),
+     lambda m: m[0] - m[1] >= 10),
+    ("05:08", "S2: stack-blocks, the actor's chunk of 5 steps ends at least 10 of 50 above the chunk of 10.",
+     ("stack-blocks-h5", "stack-blocks-small"), lambda m: m[0] - m[1] >= 10),
+    ("05:08", "S3: stack-blocks, 300 demos end at least 10 above 100 demos.", ("stack-blocks-d300", "stack-blocks-small"),
+     lambda m: m[0] - m[1] >= 10),
 ]
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sys
 
-from actor_results import banana_actor, sft_ceiling_block, sft_predictions
+from actor_results import banana_actor, banana_predictions, sft_ceiling_block, sft_predictions
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
@@ -152,7 +152,8 @@ BLOCKS = {"table-one": table_one, "table-two": table_two, "weights": weights, "o
 PREDICTIONS_42 = RESULTS.parent / "notebook" / "issue-42-predictions.md"
 #: Every page current.py renders, with its blocks.
 PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predictions},
-         RESULTS.parent / "notebook" / "issue-43-session-34.md": {"sft-predictions": sft_predictions}}
+         RESULTS.parent / "notebook" / "issue-43-session-34.md": {"sft-predictions": sft_predictions,
+                                                                 "banana-predictions": banana_predictions}}
 
 
 def markers(name: str) -> tuple[str, str]:
