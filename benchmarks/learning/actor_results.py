@@ -70,6 +70,9 @@ PREDICTIONS = [
     ("h5_jobs.txt, session 34, 05:14", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
      ("rapolicy" + C5, "hg-dagger" + C5), "[0-2]",
      lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
+    ("h5_jobs.txt, session 34, 05:44", "over seeds 0-4, h5-rc-rapolicy's mean is within the seed spread of "
+     "h5-rc-hgdagger's. Wrong if either is above the other by more than the larger seed sd of the two.",
+     ("rapolicy" + C5, "hg-dagger" + C5), "[0-4]", lambda h: abs(_beyond(h, "rapolicy" + C5, "hg-dagger" + C5)) <= 1),
 ]
 
 
@@ -78,6 +81,7 @@ def banana_actor() -> list[str]:
     rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE, **H5}.items() if runs(p)]
     pairs = [("pick-banana", a + x, CELLS[a + x], a + RC, RESCUE[a + RC]) for x in (W, C5)
              for a in ("rapolicy", "hg-dagger") if runs(CELLS[a + x])]
+    pairs += [("pick-banana", "rapolicy" + C5, H5["rapolicy" + C5], "hg-dagger" + C5, H5["hg-dagger" + C5])]
     return table(rows) + ([""] + compare(pairs) if pairs else [])
 
 
