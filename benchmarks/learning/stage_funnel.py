@@ -2,6 +2,7 @@
 
     python benchmarks/learning/stage_funnel.py TASK POLICY_DIR|expert [POLICY_DIR ...] [--trials 50] [--png PATH]
         [--record FILE] [--gripper-hysteresis H]
+    python benchmarks/learning/stage_funnel.py TASK RECORD [RECORD ...] --redraw --png PATH   # the PNG from records
 
 Over the evaluation seeds (z ~ N(0, I) from the trial's seed, no exploration noise, no operator, as
 `rapolicy eval`), every control step is checked against the task's stages; an episode counts for a stage
@@ -210,21 +211,29 @@ def report(rows: list[dict]) -> None:
         print(f"- {r['policy']}: " + "; ".join(parts))
 
 
+def label(policy: str) -> str:
+    """A policy's name in the legend: its run's cell (RUN/run/final_policy), or the start's directory."""
+    parts = Path(policy).parts
+    if parts[-2:] == ("run", "final_policy"):
+        return parts[-3]
+    return "SFT start: " + "/".join(parts[-3:-1]) if len(parts) >= 3 else policy
+
+
 def draw(task: str, rows: list[dict], path: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     stages = list(rows[0]["counts"]) + ["success"]
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = plt.subplots(figsize=(10, 3.6))
     width = 0.8 / len(rows)
     for j, r in enumerate(rows):
         vals = [r["counts"][s] for s in stages[:-1]] + [r["success"]]
-        ax.bar(np.arange(len(stages)) + j * width, np.array(vals) / r["trials"], width, label=r["policy"])
+        ax.bar(np.arange(len(stages)) + j * width, np.array(vals) / r["trials"], width, label=label(r["policy"]))
     ax.set_xticks(np.arange(len(stages)) + 0.4 - width / 2, stages, fontsize=8)
     ax.set_ylabel("share of episodes reaching the stage")
     ax.set_title(f"{task}: the stages each episode reaches ({rows[0]['trials']} evaluation seeds)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
@@ -239,7 +248,12 @@ def main() -> None:
                     help="the robot's gripper dead band (EnvConfig.gripper_hysteresis; 0: the paper's robot)")
     ap.add_argument("--png", default=None, help="where to draw the funnel")
     ap.add_argument("--record", default=None, help="also write each policy's counts (JSON, one per line) here")
+    ap.add_argument("--redraw", action="store_true", help="POLICIES are records written by --record: draw them")
     args = ap.parse_args()
+    if args.redraw:
+        draw(args.task, [json.loads(line) for f in args.policies for line in Path(f).read_text().splitlines()],
+             args.png)
+        return
     rows = [run(args.task, p, args.trials, args.gripper_hysteresis) for p in args.policies]
     if args.record:  # before the report: a reader that closes the pipe (| head) must not cost the record
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)
