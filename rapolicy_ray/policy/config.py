@@ -293,8 +293,8 @@ class Preset:
     pretrain: PretrainConfig
 
 
-# The privileged state as features with a real-sized actor: what the policy learns when
-# perception is perfect (the upper bound the vision encoder is measured against).
+# The privileged state as features with a 256 x 2 actor: what the policy learns when perception is perfect (the
+# upper bound the vision encoder is measured against); `state-rel-wide` below has the `default` preset's 512 x 3.
 _STATE = Preset(
     PolicyConfig(EncoderConfig(kind="state"), ActorConfig(hidden=256, blocks=2, time_dim=16)),
     SFTConfig(steps=1500, batch_size=128, lr=1e-3),
