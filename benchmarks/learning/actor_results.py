@@ -1,6 +1,6 @@
 """docs/RESULTS.md §1.1's blocks (issue 43, rendered by current.py): what the expert's demos teach an actor offline
-(sft_ceiling.py's records) and pick-banana's online cells with the rescue that completes and the wide actor, each
-registered prediction judged from the same records."""
+(sft_ceiling.py's records) and pick-banana's online cells with the rescue that completes, the wide actor and the
+chunk of 5, each registered prediction judged from the same records."""
 
 from __future__ import annotations
 
@@ -39,6 +39,25 @@ def _above(a: str, b: str):
 
 
 RC, W, C5 = ", rescue completes", ", rescue completes, state-rel-wide", ", rescue completes, state-rel, chunk of 5"
+
+
+def _reaches_aim(h: dict) -> bool:
+    return max(statistics.mean(r["final_success"][0] for r in got) for got in h.values()) >= 43
+
+
+def _stronger_actor(registered: str, prefix: str, suffix: str, at: str) -> list[tuple]:
+    """wide_jobs.txt's and h5_jobs.txt's three predictions, the same words for each change of the actor: the method
+    and hg-dagger each above its rescue cell from the `state` start, and one of them at the issue's aim."""
+    return [(registered, f"{prefix}-rc-rapolicy's mean (the paper's method{at}) is above rc-rapolicy-banana's by "
+             "more than the larger seed sd of the two.", ("rapolicy" + RC, "rapolicy" + suffix), "[0-2]",
+             _above("rapolicy" + suffix, "rapolicy" + RC)),
+            (registered, f"{prefix}-rc-hgdagger's mean is above rc-hgdagger-banana's by more than the larger seed sd "
+             "of the two.", ("hg-dagger" + RC, "hg-dagger" + suffix), "[0-2]",
+             _above("hg-dagger" + suffix, "hg-dagger" + RC)),
+            (registered, "one of the two means reaches 43 of 50 (85%, the issue's aim).",
+             ("rapolicy" + suffix, "hg-dagger" + suffix), "[0-2]", _reaches_aim)]
+
+
 PREDICTIONS = [
     ("rescue_jobs.txt, session 33, 02:01", "rc-areset3's mean is above areset3-banana's seeds 0-2 by more than the "
      "larger seed sd of the two.", (AUTONOMOUS, AUTONOMOUS + RC), "[0-2]", _above(AUTONOMOUS + RC, AUTONOMOUS)),
@@ -54,22 +73,8 @@ PREDICTIONS = [
     ("rescue_jobs.txt, session 33, 02:34", "over seeds 0-4 rc-areset3's mean is within the seed spread of "
      "areset3-banana's (27, 24, 26, 24, 26). Wrong if above or below it by more than the larger seed sd.",
      (AUTONOMOUS, AUTONOMOUS + RC), "[0-4]", lambda h: abs(_beyond(h, AUTONOMOUS + RC, AUTONOMOUS)) <= 1),
-    ("wide_jobs.txt, session 34, 04:29", "wide-rc-rapolicy's mean (the paper's method) is above rc-rapolicy-banana's by "
-     "more than the larger seed sd of the two.", ("rapolicy" + RC, "rapolicy" + W), "[0-2]",
-     _above("rapolicy" + W, "rapolicy" + RC)),
-    ("wide_jobs.txt, session 34, 04:29", "wide-rc-hgdagger's mean is above rc-hgdagger-banana's by more than the larger "
-     "seed sd of the two.", ("hg-dagger" + RC, "hg-dagger" + W), "[0-2]", _above("hg-dagger" + W, "hg-dagger" + RC)),
-    ("wide_jobs.txt, session 34, 04:29", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
-     ("rapolicy" + W, "hg-dagger" + W), "[0-2]",
-     lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
-    ("h5_jobs.txt, session 34, 05:14", "h5-rc-rapolicy's mean (the paper's method at H = 5) is above "
-     "rc-rapolicy-banana's by more than the larger seed sd of the two.", ("rapolicy" + RC, "rapolicy" + C5), "[0-2]",
-     _above("rapolicy" + C5, "rapolicy" + RC)),
-    ("h5_jobs.txt, session 34, 05:14", "h5-rc-hgdagger's mean is above rc-hgdagger-banana's by more than the larger "
-     "seed sd of the two.", ("hg-dagger" + RC, "hg-dagger" + C5), "[0-2]", _above("hg-dagger" + C5, "hg-dagger" + RC)),
-    ("h5_jobs.txt, session 34, 05:14", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
-     ("rapolicy" + C5, "hg-dagger" + C5), "[0-2]",
-     lambda h: max(statistics.mean(r["final_success"][0] for r in h[n]) for n in h) >= 43),
+    *_stronger_actor("wide_jobs.txt, session 34, 04:29", "wide", W, ""),
+    *_stronger_actor("h5_jobs.txt, session 34, 05:14", "h5", C5, " at H = 5"),
     ("h5_jobs.txt, session 34, 05:44", "over seeds 0-4, h5-rc-rapolicy's mean is within the seed spread of "
      "h5-rc-hgdagger's. Wrong if either is above the other by more than the larger seed sd of the two.",
      ("rapolicy" + C5, "hg-dagger" + C5), "[0-4]", lambda h: abs(_beyond(h, "rapolicy" + C5, "hg-dagger" + C5)) <= 1),
@@ -88,14 +93,6 @@ def banana_actor() -> list[str]:
 def banana_predictions() -> list[str]:
     """Each registered prediction of those cells, judged on the seeds it names (the issue's notebook page)."""
     return verdicts(PREDICTIONS, CELLS)
-
-
-def _mean(cell: str) -> float:
-    return statistics.mean(r["successes"] for r in sft_ceiling.cells().get(cell, [{"successes": float("nan")}]))
-
-
-def _seeds(cell: str) -> list[int]:
-    return [r["successes"] for r in sft_ceiling.cells().get(cell, [])]
 
 
 #: The SFT predictions of the notebook (issue-43-session-34.md): (when registered, the words, the cells, the judge).
