@@ -9,7 +9,8 @@ from rapolicy_ray.envs import PROPRIO_DIM
 from rapolicy_ray.policy.config import preset
 from rapolicy_ray.policy.policy import Policy
 from rapolicy_ray.replay.buffer import ReplayBuffer
-from rapolicy_ray.workflows.offline import OFFLINE_VERSION, demo_episodes
+from rapolicy_ray.replay.schema import OFFLINE_VERSION
+from rapolicy_ray.workflows.offline import demo_episodes
 from rapolicy_ray.replay.schema import Dims
 
 

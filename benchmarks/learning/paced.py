@@ -138,6 +138,10 @@ EXPERIMENTS = {
     "h5-person": Experiment("h5-person", "h5_person_jobs.txt", "runs/results/starts/state-rel-h5",
                             ("h5-person-rapolicy-banana-s0",), sft_preset="state-rel",
                             sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    # Issue 43, session 35: h5's cells with a demo row at every step the operator acted (rollout.operator_stride=1).
+    "orows": Experiment("orows", "orows_jobs.txt", "runs/results/starts/state-rel-h5", ("orows-rc-rapolicy-banana-s0",),
+                        sft_preset="state-rel",
+                        sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

@@ -15,6 +15,8 @@
   store, rapolicy_ray.core.storage) each sealed shard is written through to the
   store before its episode files go, and ``recover`` first fetches the shards
   the local folder lacks (a fresh node): a lost disk costs only unsealed episodes.
+* Rows cut at the operator's steps (``OPERATOR_ROWS_VERSION``, rollout.operator_rows) are in the demo buffer
+  only, stored as an episode right after the one they were cut from.
 * Optional ``capacity`` (rows): the oldest episodes are evicted first (FIFO).
 
 Transitions live in contiguous numpy columns, so a batch is one fancy index
@@ -33,8 +35,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, Dims, Episode, arrow_schema, episode_columns,
-                     to_record_batch)
+from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, OFFLINE_VERSION, OPERATOR_ROWS_VERSION, Dims, Episode, arrow_schema,
+                     episode_columns, to_record_batch)
 from .takeovers import takeover_marks
 
 log = logging.getLogger(__name__)
@@ -110,11 +112,13 @@ class ReplayBuffer:
         self._order: list[int] = []                       # episode ids, oldest first
         self._intervention_rows: list[np.ndarray] = []
         self._offline_rows: list[np.ndarray] = []         # offline demos: always in the demo buffer
+        self._demo_only: list[np.ndarray] = []            # operator rows: in the demo buffer, never online
         self._fastest: list[tuple[int, int]] = []         # max-heap of (-length, -episode_id)
         self._next_id = 0
         self._unsealed: list[int] = []
         self._shards = 0
         self._frozen_online = (0, 0)
+        self._frozen_online_rows: np.ndarray | None = None  # the frozen range less demo-only rows (None: all of it)
         self._frozen_demo = np.zeros(0, np.int64)
         self._frozen_episodes = 0
         #: What ``recover`` found: the files it could not read (moved aside) and the episodes it read.
@@ -128,7 +132,8 @@ class ReplayBuffer:
 
     # -- writing --------------------------------------------------------------
     def add_episode(self, ep: Episode) -> int:
-        """Append a finished episode; it is durable on disk when this returns. Returns its id."""
+        """Append a finished episode, and then its ``operator_rows`` as an episode of their own; both are durable on
+        disk when this returns. Returns the episode's id."""
         if len(ep) == 0:
             raise ValueError("an episode needs at least one transition")
         ep.episode_id = self._next_id
@@ -140,6 +145,8 @@ class ReplayBuffer:
         if self.dir is not None and sum(self._episodes[e][1] for e in self._unsealed) >= self.shard_rows:
             self._seal()
         self._evict()
+        if ep.operator_rows is not None:
+            self.add_episode(ep.operator_rows)
         return ep.episode_id
 
     def _index(self, cols: dict[str, np.ndarray]) -> None:
@@ -152,9 +159,13 @@ class ReplayBuffer:
         hits = np.flatnonzero(cols["intervened"].any(axis=1))
         if len(hits):
             self._intervention_rows.append(start + hits)
-        if int(cols["policy_version"][0]) < 0:
-            # An offline demonstration (replay.offline): all of it in the demo buffer, not in the fastest-20 race.
+        version = int(cols["policy_version"][0])
+        if version in (OFFLINE_VERSION, OPERATOR_ROWS_VERSION):
+            # An offline demonstration (replay.offline) or an episode's operator rows: all of it in the demo buffer,
+            # not in the fastest-20 race; operator rows never in the online buffer.
             self._offline_rows.append(np.arange(start, start + n))
+            if version == OPERATOR_ROWS_VERSION:
+                self._demo_only.append(np.arange(start, start + n))
         elif bool(cols["success"][0]) and not (self.fastest_autonomous and len(hits)):
             self._consider_fastest(eid, int(cols["length"][0]))
 
@@ -203,6 +214,7 @@ class ReplayBuffer:
         base = self.store.base
         self._intervention_rows = [r[r >= base] for r in self._intervention_rows if (r >= base).any()]
         self._offline_rows = [r[r >= base] for r in self._offline_rows if (r >= base).any()]
+        self._demo_only = [r[r >= base] for r in self._demo_only if (r >= base).any()]
         self._fastest = [x for x in self._fastest if -x[1] in self._episodes]
         heapq.heapify(self._fastest)
 
@@ -222,16 +234,20 @@ class ReplayBuffer:
         fastest set by this buffer's rule or by ``fastest_autonomous``'s."""
         rule = self.fastest_autonomous if fastest_autonomous is None else fastest_autonomous
         sub = ReplayBuffer(self.dims, top_k=self.top_k, fastest_autonomous=rule)
+        kept = True  # offline demos come before every rollout episode; operator rows right after their episode's
         for e in self._order:
             s, n = self._episodes[e]
             cols = self.store.take(np.arange(s, s + n))
-            if int(cols["policy_version"].max()) < version:
+            newest = int(cols["policy_version"].max())
+            kept = (kept or newest == OFFLINE_VERSION) if newest < 0 else newest < version
+            if kept:
                 sub._index(cols)
         return sub
 
     @property
     def online_size(self) -> int:
-        return self.store.n
+        """Rows in the online buffer (every row held but the operator rows)."""
+        return self.store.n - sum(len(r) for r in self._demo_only)
 
     @property
     def episodes(self) -> int:
@@ -256,9 +272,11 @@ class ReplayBuffer:
     def begin_group(self) -> GroupInfo:
         """Freeze the sampling set: what has arrived so far, and nothing that arrives later."""
         self._frozen_online = (self.store.base, self.store.end)
+        self._frozen_online_rows = None if not self._demo_only else np.setdiff1d(
+            np.arange(self.store.base, self.store.end), np.concatenate(self._demo_only), assume_unique=True)
         self._frozen_demo = self.demo_rows()
         self._frozen_episodes = len(self._order)
-        return GroupInfo(self.store.n, len(self._frozen_demo), self._frozen_episodes)
+        return GroupInfo(self.online_size, len(self._frozen_demo), self._frozen_episodes)
 
     def sample(self, n_batches: int, batch_size: int,
                demo_shares: Sequence[float] | None = None) -> dict[str, np.ndarray]:
@@ -275,7 +293,12 @@ class ReplayBuffer:
             raise ValueError(f"demo_shares must be {n_batches} values in [0, 1], got {demo_shares!r}")
         demo = self._frozen_demo[self._frozen_demo >= self.store.base]
         n_demo = (shares * batch_size).astype(int) if len(demo) else np.zeros(n_batches, int)
-        online = self.rng.integers(lo, hi, n_batches * batch_size - n_demo.sum())
+        n_online = n_batches * batch_size - n_demo.sum()
+        if self._frozen_online_rows is None:
+            online = self.rng.integers(lo, hi, n_online)
+        else:
+            held = self._frozen_online_rows[self._frozen_online_rows >= lo]
+            online = held[self.rng.integers(0, len(held), n_online)]
         demo_rows = demo[self.rng.integers(0, len(demo), n_demo.sum())] if n_demo.sum() else online[:0]
         # Batch b: its online rows, then its demo rows (every batch holds exactly its share).
         parts, o, d = [], 0, 0

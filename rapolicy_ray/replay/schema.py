@@ -16,6 +16,12 @@ import numpy as np
 import pyarrow as pa
 
 SCHEMA_VERSION = 1
+#: policy_version of transitions that no policy chose, offline demonstrations: the replay keeps them in both
+#: buffers, outside the fastest-successes race.
+OFFLINE_VERSION = -1
+#: policy_version of the rows cut at a rollout episode's operator steps (rollout/operator_rows.py): the replay keeps
+#: them in its demo buffer only, outside the fastest-successes race, with the episode they were cut from.
+OPERATOR_ROWS_VERSION = -2
 
 
 @dataclass
@@ -46,6 +52,9 @@ class Episode:
     success: bool = False
     length: int = 0
     seed: int = -1
+    #: Rows cut at the operator's steps of this episode (rollout.operator_rows; not a stored column): the replay
+    #: stores them as an episode of their own right after this one.
+    operator_rows: "Episode | None" = None
 
     def __len__(self) -> int:
         return len(self.chunk_return)
@@ -143,4 +152,6 @@ def dims_of(schema: pa.Schema) -> Dims:
     return Dims(int(m["feature_dim"]), int(m["proprio_dim"]), int(m["chunk_len"]), int(m["action_dim"]))
 
 
-assert {f.name for f in fields(Episode)} == set(ARRAY_FIELDS + EPISODE_FIELDS)
+#: Episode fields that are not stored columns.
+UNSTORED = ("operator_rows",)
+assert {f.name for f in fields(Episode)} == set(ARRAY_FIELDS + EPISODE_FIELDS + UNSTORED)

@@ -19,6 +19,7 @@ import numpy as np
 from ..envs.chunking import execute_chunk
 from ..method.losses import Behaviour
 from ..replay.schema import Episode
+from .operator_rows import StepLog, operator_rows
 
 #: Returns (version, actor state dict of numpy arrays) when a version newer than the argument exists.
 WeightSource = Callable[[int], "tuple[int, dict] | None"]
@@ -49,10 +50,16 @@ class RolloutConfig:
     robot_id: int = 0
     #: Task index recorded with every transition where the env names no prompt (the env's prompt wins: five-task's).
     task_id: int = 0
+    #: Also keep a demo row at every this many control steps the operator acted (rollout/operator_rows.py; None:
+    #: one row per decision, SPEC §2). Beyond the paper (docs/DEPARTURES.md).
+    operator_stride: int | None = None
 
     def __post_init__(self) -> None:
         if self.sigma < 0 or self.realtime_factor < 0:
             raise ValueError("RolloutConfig.sigma and realtime_factor must be >= 0")
+        if self.operator_stride is not None and self.operator_stride < 1:
+            raise ValueError(f"RolloutConfig.operator_stride must be a positive number of control steps or None, "
+                             f"got {self.operator_stride}")
         self.behaviour  # sigma, gamma_step and flow_steps checked once, where the learner reads them
 
     @property
@@ -140,8 +147,9 @@ class RolloutWorker:
                                "next_features", "next_proprio", "intervened", "policy_version", "step")}
         if self.recorder is not None:
             self.recorder.begin(seed, obs, info)
+        log = StepLog([obs]) if cfg.operator_stride else None
         try:
-            r, steps = self._decisions(seed, obs, rec)
+            r, steps = self._decisions(seed, obs, rec, self._on_step(log))
         except BudgetSpent:
             if self.recorder is not None:
                 self.recorder.drop()  # as in replay: an episode the budget cut short is not kept
@@ -149,8 +157,14 @@ class RolloutWorker:
         if self.recorder is not None:
             self.recorder.end(bool(r.info["success"]))
         arrays = {k: np.asarray(v) for k, v in rec.items()}
-        ep = Episode(**arrays, task_id=int(r.info.get("prompt", cfg.task_id)), robot_id=cfg.robot_id,
-                     success=bool(r.info["success"]), length=steps, seed=seed)
+        scalars = dict(task_id=int(r.info.get("prompt", cfg.task_id)), robot_id=cfg.robot_id,
+                       success=bool(r.info["success"]), length=steps, seed=seed)
+        extra = None if log is None else operator_rows(log, self.policy.encode, self.policy.chunk_len,
+                                                       cfg.gamma_step, cfg.operator_stride, self.rng)
+        if extra is not None:
+            for k, v in scalars.items():
+                setattr(extra, k, v)
+        ep = Episode(**arrays, **scalars, operator_rows=extra)
         stats = EpisodeStats(seed, bool(r.info["success"]), bool(arrays["intervened"].any()), steps,
                              len(arrays["step"]), steps * period, time.perf_counter() - t0,
                              sorted(set(int(v) for v in arrays["policy_version"])),
@@ -160,7 +174,16 @@ class RolloutWorker:
             self.sink(ep)
         return ep, stats
 
-    def _decisions(self, seed: int, obs: dict, rec: dict):
+    def _on_step(self, log: StepLog | None):
+        """``execute_chunk``'s per-step callback: the recorder's and the operator rows' log (None: neither, and
+        the sim skips the observations inside a chunk)."""
+        calls = [c for c in (None if self.recorder is None else self.recorder.step,
+                             None if log is None else log.step) if c is not None]
+        if len(calls) < 2:
+            return calls[0] if calls else None
+        return lambda *a: [c(*a) for c in calls]
+
+    def _decisions(self, seed: int, obs: dict, rec: dict, on_step):
         """The episode's decisions from its first observation, each appended to ``rec``: (last chunk, steps)."""
         cfg = self.config
         period = self.env.config.control_period
@@ -170,8 +193,7 @@ class RolloutWorker:
             self.maybe_update_weights()
             z, chunk = self.propose(feats, obs["proprio"])
             step_start = time.perf_counter()
-            r = execute_chunk(self.env, chunk, self.operator, cfg.gamma_step,
-                              on_step=None if self.recorder is None else self.recorder.step)
+            r = execute_chunk(self.env, chunk, self.operator, cfg.gamma_step, on_step=on_step)
             next_feats = self.policy.encode([r.obs])[0]
             for key, val in (("features", feats), ("proprio", obs["proprio"]), ("actions", r.actions),
                              ("latents", z), ("chunk_return", r.chunk_return), ("done", r.terminated),

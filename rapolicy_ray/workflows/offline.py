@@ -24,12 +24,8 @@ import pyarrow as pa
 
 from ..data.demos import column_numpy, read_demos
 from ..policy.policy import Policy
-from ..replay.schema import Episode
+from ..replay.schema import OFFLINE_VERSION, Episode
 from .sft import encode_demo_frames
-
-#: policy_version of transitions that no policy produced (offline demonstrations).
-OFFLINE_VERSION = -1
-
 
 def demo_episodes(table: pa.Table, policy: Policy, gamma_step: float = 0.99, seed: int = 0,
                   stride: int | None = None) -> list[Episode]:
