@@ -26,6 +26,7 @@ from ..replay.schema import Dims
 from . import services
 from .remote import ray_actors, start_periodic_eval
 from .run_files import damage_report, read_progress, write_json, write_progress
+from .where import on_driver_node, record
 
 #: Seconds between the driver's looks at the robot clock for a due periodic evaluation.
 PERIODIC_POLL_S = 0.5
@@ -76,11 +77,12 @@ class OnlineRun:
 
         store_cls, replay_cls, coord_cls, rollout_cls = ray_actors()
         cfg = self.cfg
-        names = services.ServiceNames.for_new_run()
-        self.store = store_cls.options(name=names.store).remote()
+        self.names = names = services.ServiceNames.for_new_run()
+        here = on_driver_node()  # the replay's shards on the driver's disk (where.py)
+        self.store = store_cls.options(name=names.store, **here).remote()
         # A crashed replay actor comes back from its shards; calls in flight are retried on the new one.
         self.replay = replay_cls.options(
-            name=names.replay, max_restarts=cfg.replay_max_restarts,
+            name=names.replay, max_restarts=cfg.replay_max_restarts, **here,
             max_task_retries=-1 if cfg.replay_max_restarts else 0,
         ).remote(self.builder, dims, str(self.run_dir / "replay"), self.resume, self.root.mirror("replay"))
         first = {}
@@ -108,7 +110,7 @@ class OnlineRun:
         rows = ray.get(self.replay.online_size.remote())  # offline demos, or a resumed run's replay
         limit = cfg.budget.robot_minutes * 60 if cfg.budget.robot_minutes is not None else None
         clock = RobotClock(cfg.robot_seconds_per_group, cfg.learner.batch_size, limit, self.before["robot_s"], rows)
-        self.coordinator = coord_cls.options(name=names.coordinator).remote(first, clock)
+        self.coordinator = coord_cls.options(name=names.coordinator, **here).remote(first, clock)
         # A crashed rollout actor is restarted by Ray, and its pending run() call retried there.
         opts = {**cfg.rollout_placement.actor_options(), "max_restarts": cfg.rollout_max_restarts,
                 "max_task_retries": -1 if cfg.rollout_max_restarts else 0}
@@ -265,13 +267,22 @@ class OnlineRun:
             return True
         if "learner/started" in m:
             start = {"rank": int(m["learner/started"]), "pid": m["learner/pid"], "device": m["learner/device"],
-                     "restored_from": m["learner/restored_from"]}
+                     "restored_from": m["learner/restored_from"], "node": m.get("learner/node")}
             self.learner_starts.append(start)
+            self._record_placement()
             if start["rank"] == 0:
                 where = "fresh" if start["restored_from"] is None else f"restored at group {start['restored_from']}"
                 self.log(f"learner started on {start['device']} ({where}, {self.cfg.learner_workers} workers)")
             return True
         return False
+
+    def _record_placement(self) -> None:
+        """Where the run's processes are (RUN_DIR/placement.json), again at each learner worker's (re)start: the
+        learner's nodes are each rank's latest."""
+        latest = {s["rank"]: s["node"] for s in self.learner_starts}
+        actors = {"replay": self.replay, "weights": self.store, "coordinator": self.coordinator,
+                  **{f"rollout-{r}": a for r, a in enumerate(self.rollouts)}}
+        record(self.run_dir, actors, [latest[r] for r in sorted(latest)], self.log)
 
     def _log_window(self, now: float, totals: dict, win: Window, learner: list[dict]) -> None:
         t = self.tracker

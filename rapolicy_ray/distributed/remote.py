@@ -19,17 +19,31 @@ CoordinatorActor = None
 RolloutActor = None
 
 
+class Located:
+    """What every actor of a run answers besides its service's calls: the node Ray runs it on (where.py)."""
+
+    def node_id(self) -> str:
+        import ray
+
+        return ray.get_runtime_context().get_node_id()
+
+
+def _actor(cls, **options):
+    """``cls`` as a Ray actor class that also answers ``node_id`` (its name kept: Ray's state API shows it)."""
+    import ray
+
+    return ray.remote(**options)(type(cls.__name__, (cls, Located), {"__module__": cls.__module__}))
+
+
 def ray_actors():
     """The Ray wrappers of the plain services (made on first use, after ``ray`` is imported)."""
     global WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
-    import ray
-
     if WeightStoreActor is None:
-        WeightStoreActor = ray.remote(num_cpus=0)(services.WeightStore)
-        ReplayActor = ray.remote(num_cpus=0)(services.ReplayService)
-        CoordinatorActor = ray.remote(num_cpus=0)(services.Coordinator)
+        WeightStoreActor = _actor(services.WeightStore, num_cpus=0)
+        ReplayActor = _actor(services.ReplayService, num_cpus=0)
+        CoordinatorActor = _actor(services.Coordinator, num_cpus=0)
         # Two threads: one runs the episode loop, the other answers stop/version calls.
-        RolloutActor = ray.remote(num_cpus=0, max_concurrency=2)(RolloutService)
+        RolloutActor = _actor(RolloutService, num_cpus=0, max_concurrency=2)
     return WeightStoreActor, ReplayActor, CoordinatorActor, RolloutActor
 
 

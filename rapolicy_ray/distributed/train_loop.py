@@ -123,6 +123,7 @@ def _start_learner(config: dict, rank: int) -> Learner:
     # The pid lets an operator (or a fault test) find this worker; restored_from shows a group restart.
     config["coordinator"].push_learner.remote({"learner/started": rank, "learner/pid": os.getpid(),
                                                "learner/device": str(device), "time": time.time(),
+                                               "learner/node": ray.get_runtime_context().get_node_id(),
                                                "learner/restored_from": learner.groups if restored else None})
     return learner
 

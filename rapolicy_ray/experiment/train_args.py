@@ -42,6 +42,12 @@ def train_config_from_args(args, base=None):
 
         p = cfg.rollout_placement
         changes["rollout_placement"] = Placement(p.num_cpus, p.num_gpus, parse_resources(args.rollout_resources))
+    if getattr(args, "learner_resources", None):
+        from ..config.placement import Placement, parse_resources
+
+        p = cfg.learner_placement
+        changes["learner_placement"] = Placement(p.num_cpus, p.num_gpus,
+                                                 parse_resources(args.learner_resources, "--learner-resources"))
     return cfg.replace(**changes)
 
 
@@ -108,6 +114,8 @@ def add_train_arguments(t) -> None:
     t.add_argument("--use-gpu", action="store_true", help="one GPU per learner worker (NCCL); CPU and gloo otherwise")
     t.add_argument("--rollout-resources", default=None, metavar="RESOURCES",
                    help="custom Ray resources per rollout actor: sim=1 or '{\"sim\": 1}' (the CPU nodes advertise sim)")
+    t.add_argument("--learner-resources", default=None, metavar="RESOURCES",
+                   help="custom Ray resources per learner worker: learner=1 (the nodes that should train advertise it)")
     t.add_argument("--resume", default=None, metavar="RUN_DIR",
                    help="go on with this stopped run (its config; flags may only extend the budget)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")

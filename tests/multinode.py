@@ -1,0 +1,86 @@
+"""A real multi-node Ray cluster for the tests: Ray's own ``ray.cluster_utils.Cluster`` (a head and two more
+raylets on this machine, each with its own object store and resources) in a process of its own, driven by lines on
+its stdin (``remove NODE``, ``add NODE``, ``quit``), so a test can lose a node while a run goes on.
+
+The nodes: ``head`` (where the driver joins), ``robot`` (advertises ``sim``: what ``--rollout-resources sim=1``
+asks for) and ``learner`` (advertises ``learner``: ``--learner-resources learner=1``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+
+#: Each node's resources (logical CPUs are what placements count; this machine has 2 real cores).
+NODES = {"head": {"num_cpus": 2}, "robot": {"num_cpus": 1, "resources": {"sim": 1}},
+         "learner": {"num_cpus": 2, "resources": {"learner": 1}}}
+#: Object store bytes per node (Ray's minimum is 75 MB; the debug actor's weights are kilobytes).
+STORE_BYTES = 100 * 2**20
+
+
+def _serve() -> None:
+    import ray
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={**NODES["head"], "object_store_memory": STORE_BYTES})
+    nodes = {"head": cluster.head_node}
+    for name in ("robot", "learner"):
+        nodes[name] = cluster.add_node(**NODES[name], object_store_memory=STORE_BYTES)
+    cluster.wait_for_nodes()
+    print(json.dumps({"address": cluster.address, "nodes": {k: n.node_id for k, n in nodes.items()}}), flush=True)
+    for line in sys.stdin:
+        cmd, *arg = line.split()
+        if cmd == "quit":
+            break
+        if cmd == "remove":
+            cluster.remove_node(nodes.pop(arg[0]))
+            print(json.dumps({"removed": arg[0]}), flush=True)
+        elif cmd == "add":
+            nodes[arg[0]] = cluster.add_node(**NODES[arg[0]], object_store_memory=STORE_BYTES)
+            cluster.wait_for_nodes()
+            print(json.dumps({"added": arg[0], "node": nodes[arg[0]].node_id}), flush=True)
+    ray.shutdown()
+    cluster.shutdown()
+
+
+@dataclass
+class MultiNodeCluster:
+    process: subprocess.Popen
+    address: str
+    #: Node name -> Ray node id, as the cluster made them.
+    nodes: dict[str, str]
+
+    def command(self, line: str) -> dict:
+        self.process.stdin.write(line + "\n")
+        self.process.stdin.flush()
+        return json.loads(self.process.stdout.readline())
+
+    def env(self) -> dict[str, str]:
+        """The environment of a driver that joins this cluster (``init_ray`` reads RAY_ADDRESS)."""
+        return {**os.environ, "RAY_ADDRESS": self.address}
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.stdin.write("quit\n")
+            self.process.stdin.flush()
+            try:
+                self.process.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+
+
+def start_cluster() -> MultiNodeCluster:
+    """The three-node cluster, up and every node registered."""
+    proc = subprocess.Popen([sys.executable, "-m", "tests.multinode"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    line = proc.stdout.readline()
+    if not line:
+        raise RuntimeError(f"the test cluster did not start (exit {proc.wait()})")
+    up = json.loads(line)
+    return MultiNodeCluster(proc, up["address"], up["nodes"])
+
+
+if __name__ == "__main__":
+    _serve()
