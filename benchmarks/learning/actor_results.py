@@ -23,7 +23,14 @@ WIDE = {f"{n}, rescue completes, state-rel-wide": f"wide/wide-rc-{p}-banana-s*"
 #: ... and with the actor's chunk of 5 steps on the state-rel features (h5_jobs.txt).
 H5 = {f"{n}, rescue completes, state-rel, chunk of 5": f"h5/h5-rc-{p}-banana-s*"
       for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"))}
-CELLS = {**BASE, **RESCUE, **WIDE, **H5}
+#: Session 35: h5's cells with a demo row at every step the operator acted (orows_jobs.txt), and the chunk of 5 with
+#: the person-like operator, every weight 1 beside (h5_person_jobs.txt); Table I's H = 10 person cells for contrast.
+OROWS = {f"{n}, rescue completes, state-rel, chunk of 5, operator rows": f"orows/orows-rc-{p}-banana-s*"
+         for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"))}
+PERSON = {f"{n}, person-like, rescue completes, state-rel, chunk of 5": f"h5-person/h5-person-{p}-banana-s*"
+          for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), ("every weight 1", "w1"))}
+TABLE1 = {"rapolicy, person-like (Table I, chunk of 10)": "table1/banana-rapolicy-person-s*"}
+CELLS = {**BASE, **RESCUE, **WIDE, **H5, **OROWS, **PERSON, **TABLE1}
 
 
 def _grasped_not_lifted(h: dict) -> bool | None:
@@ -39,6 +46,7 @@ def _above(a: str, b: str):
 
 
 RC, W, C5 = ", rescue completes", ", rescue completes, state-rel-wide", ", rescue completes, state-rel, chunk of 5"
+OR, PL = C5 + ", operator rows", ", person-like" + C5
 
 
 def _reaches_aim(h: dict) -> bool:
@@ -81,18 +89,61 @@ PREDICTIONS = [
 ]
 
 
+SESSION_35 = [
+    ("orows_jobs.txt, session 35, 07:21", "orows-rc-rapolicy's mean is above h5-rc-rapolicy's (seeds 0-2) by more "
+     "than the larger seed sd of the two.", ("rapolicy" + C5, "rapolicy" + OR), "[0-2]",
+     _above("rapolicy" + OR, "rapolicy" + C5)),
+    ("orows_jobs.txt, session 35, 07:21", "orows-rc-hgdagger's mean is above h5-rc-hgdagger's (seeds 0-2) by more "
+     "than the larger seed sd of the two.", ("hg-dagger" + C5, "hg-dagger" + OR), "[0-2]",
+     _above("hg-dagger" + OR, "hg-dagger" + C5)),
+    ("orows_jobs.txt, session 35, 07:21", "one of the two means reaches 43 of 50 (85%, the issue's aim).",
+     ("rapolicy" + OR, "hg-dagger" + OR), "[0-2]", _reaches_aim),
+    ("h5_person_jobs.txt, session 35, 07:15", "h5-person-rapolicy's mean is above table1's banana-rapolicy-person "
+     "mean (4.7) by more than the larger seed sd of the two.", ("rapolicy, person-like (Table I, chunk of 10)",
+                                                                "rapolicy" + PL), "[0-2]",
+     _above("rapolicy" + PL, "rapolicy, person-like (Table I, chunk of 10)")),
+    ("h5_person_jobs.txt, session 35, 07:15", "h5-person-rapolicy's mean is at least 20 of 50 (the person-like "
+     "operator costs the method less than half of what the perfect one's cells reached). Wrong below 20.",
+     ("rapolicy" + PL,), "[0-2]", lambda h: statistics.mean(r["final_success"][0] for r in h["rapolicy" + PL]) >= 20),
+    ("h5_person_jobs.txt, session 35, 07:15", "h5-person-w1's mean is within the seed spread of h5-person-rapolicy's "
+     "(the critic's weights earn nothing here, as on plug-charger; issue 42). Wrong if they differ by more than the "
+     "larger seed sd of the two.", ("every weight 1" + PL, "rapolicy" + PL), "[0-2]",
+     lambda h: abs(_beyond(h, "every weight 1" + PL, "rapolicy" + PL)) <= 1),
+    ("h5_person_jobs.txt, session 35, 07:15", "h5-person-hgdagger's mean is within the seed spread of "
+     "h5-person-rapolicy's. Wrong otherwise.", ("hg-dagger" + PL, "rapolicy" + PL), "[0-2]",
+     lambda h: abs(_beyond(h, "hg-dagger" + PL, "rapolicy" + PL)) <= 1),
+]
+
+
 def banana_actor() -> list[str]:
-    """pick-banana's rescues, wide actor and chunk of 5, each against the rescue from the `state` start (RESULTS)."""
-    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE, **H5}.items() if runs(p)]
-    pairs = [("pick-banana", a + x, CELLS[a + x], a + RC, RESCUE[a + RC]) for x in (W, C5)
-             for a in ("rapolicy", "hg-dagger") if runs(CELLS[a + x])]
+    """pick-banana's rescues, the chunk of 5, its operator rows and its person-like cells, each against its baseline
+    (RESULTS; the wide actor's cells: the session-34 notebook page)."""
+    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **H5, **OROWS}.items() if runs(p)]
+    rows += [(f"pick-banana, {n}", p) for n, p in PERSON.items() if runs(p)]
+    pairs = [("pick-banana", a + C5, CELLS[a + C5], a + RC, RESCUE[a + RC]) for a in ("rapolicy", "hg-dagger")]
     pairs += [("pick-banana", "rapolicy" + C5, H5["rapolicy" + C5], "hg-dagger" + C5, H5["hg-dagger" + C5])]
-    return table(rows) + ([""] + compare(pairs) if pairs else [])
+    pairs += [("pick-banana, seeds 0-2", a + OR, CELLS[a + OR], a + C5, CELLS[a + C5].replace("-s*", "-s[0-2].json"))
+              for a in ("rapolicy", "hg-dagger") if len(runs(CELLS[a + OR])) >= 3]
+    pairs += [("pick-banana, person-like", a + PL, CELLS[a + PL], "rapolicy" + PL, CELLS["rapolicy" + PL])
+              for a in ("every weight 1", "hg-dagger") if len(runs(CELLS[a + PL])) >= 3]
+    return table(rows) + [""] + compare(pairs)
+
+
+def wide_actor() -> list[str]:
+    """The state-rel-wide actor's cells against the rescue from the `state` start (the session-34 notebook page)."""
+    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **WIDE}.items() if runs(p)]
+    pairs = [("pick-banana", a + W, CELLS[a + W], a + RC, RESCUE[a + RC]) for a in ("rapolicy", "hg-dagger")]
+    return table(rows) + [""] + compare(pairs)
 
 
 def banana_predictions() -> list[str]:
     """Each registered prediction of those cells, judged on the seeds it names (the issue's notebook page)."""
     return verdicts(PREDICTIONS, CELLS)
+
+
+def session_35_predictions() -> list[str]:
+    """Session 35's registered predictions (orows_jobs.txt, h5_person_jobs.txt), on the session's notebook page."""
+    return verdicts(SESSION_35, CELLS)
 
 
 #: The SFT predictions of the notebook (issue-43-session-34.md): (when registered, the words, the cells, the judge).

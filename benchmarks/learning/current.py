@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import sys
 
-from actor_results import banana_actor, banana_predictions, sft_ceiling_block, sft_predictions
+from actor_results import (banana_actor, banana_predictions, session_35_predictions, sft_ceiling_block,
+                           sft_predictions, wide_actor)
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
@@ -153,7 +154,9 @@ PREDICTIONS_42 = RESULTS.parent / "notebook" / "issue-42-predictions.md"
 #: Every page current.py renders, with its blocks.
 PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predictions},
          RESULTS.parent / "notebook" / "issue-43-session-34.md": {"sft-predictions": sft_predictions,
-                                                                 "banana-predictions": banana_predictions}}
+                                                                 "banana-predictions": banana_predictions,
+                                                                 "wide-actor": wide_actor},
+         RESULTS.parent / "notebook" / "issue-43-session-35.md": {"session35-predictions": session_35_predictions}}
 
 
 def markers(name: str) -> tuple[str, str]:
