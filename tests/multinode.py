@@ -16,8 +16,9 @@ from dataclasses import dataclass
 #: Each node's resources (logical CPUs are what placements count; this machine has 2 real cores).
 NODES = {"head": {"num_cpus": 2}, "robot": {"num_cpus": 1, "resources": {"sim": 1}},
          "learner": {"num_cpus": 2, "resources": {"learner": 1}}}
-#: Object store bytes per node (Ray's minimum is 75 MB; the debug actor's weights are kilobytes).
-STORE_BYTES = 100 * 2**20
+#: Object store bytes per node (Ray's minimum is 75 MB; the debug actor's weights are kilobytes;
+#: benchmarks/weights.py asks for more through the environment).
+STORE_BYTES = int(os.environ.get("RAPOLICY_TEST_STORE_BYTES", 100 * 2**20))
 
 
 def _serve() -> None:
@@ -59,7 +60,7 @@ class MultiNodeCluster:
 
     def env(self) -> dict[str, str]:
         """The environment of a driver that joins this cluster (``init_ray`` reads RAY_ADDRESS)."""
-        return {**os.environ, "RAY_ADDRESS": self.address}
+        return {**with_repo_on_path(), "RAY_ADDRESS": self.address}
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -71,10 +72,20 @@ class MultiNodeCluster:
                 self.process.kill()
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def with_repo_on_path() -> dict[str, str]:
+    """This environment with the repository root on PYTHONPATH: every node's workers import the tests' user parts
+    (``--env tests.user_parts:...``) as a job's workers import its working dir."""
+    path = os.pathsep.join(p for p in (ROOT, os.environ.get("PYTHONPATH")) if p)
+    return {**os.environ, "PYTHONPATH": path}
+
+
 def start_cluster() -> MultiNodeCluster:
     """The three-node cluster, up and every node registered."""
     proc = subprocess.Popen([sys.executable, "-m", "tests.multinode"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+                            text=True, cwd=ROOT, env=with_repo_on_path())
     line = proc.stdout.readline()
     if not line:
         raise RuntimeError(f"the test cluster did not start (exit {proc.wait()})")

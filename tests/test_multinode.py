@@ -9,11 +9,13 @@ import sys
 
 import pytest
 
-from tests.multinode import start_cluster
+from tests.multinode import start_cluster, with_repo_on_path
 
 pytestmark = pytest.mark.slow
+
+# 40-step episodes (tests.user_parts.make_short_robot): episodes end after the learner's first publications.
 TRAIN = [sys.executable, "-m", "rapolicy_ray.cli", "train", "--task", "plug-charger", "--preset", "debug",
-         "--groups", "10", "--seed", "3", "--quiet"]
+         "--groups", "10", "--seed", "3", "--quiet", "--env", "tests.user_parts:make_short_robot"]
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +43,7 @@ def finish(started):
 def test_a_run_places_robot_learner_and_replay_on_the_nodes_asked_and_matches_one_node(cluster, tmp_path):
     # Both at once (the one-node run on a local Ray of its own): the suite waits for the slower only.
     three = train(tmp_path / "three", cluster.env(), ["--rollout-resources", "sim=1", "--learner-resources", "learner=1"])
-    one_node = train(tmp_path / "one")
+    one_node = train(tmp_path / "one", with_repo_on_path())
     summary, where, log = finish(three)
     nodes = cluster.nodes
     assert where["roles"]["rollout-0"] == [nodes["robot"]]

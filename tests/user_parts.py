@@ -53,6 +53,12 @@ def make_robot(task: str, config) -> UserRobot:
     return UserRobot(task, config)
 
 
+def make_short_robot(task: str, config):
+    """The simulation with 40-step (4-robot-second) episodes: a short run finishes episodes after the learner's first
+    publications (tests/test_multinode.py)."""
+    return make_env(task, config.replace(max_steps=40))
+
+
 class EveryFourthDecision:
     """A teleop rule: takes the first step of every fourth decision and holds the arm still (gripper kept)."""
 

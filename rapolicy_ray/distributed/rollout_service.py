@@ -16,6 +16,7 @@ import numpy as np
 from ..core.clock import DONE, WAIT
 from ..rollout.worker import BudgetSpent
 from .services import ServiceNames
+from .weights import WeightPoller
 
 log = logging.getLogger(__name__)
 
@@ -42,37 +43,18 @@ class RolloutService:
         self.replay, self.store, self.coordinator = services.handles()
         self.robot_id = rollout_config.robot_id
         self.seed = seed + 1000 * self.robot_id
-        self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self._weights,
+        self.weights = WeightPoller(self.store)
+        self.worker = RolloutWorker(self.env, self.policy, self.operator, rollout_config, weights=self.weights,
                                     seed=self.seed, pace=self._pace,
                                     recorder=builder.recorder(self.env, run_dir, self.robot_id))
-        self._latencies: list[float] = []
-        self._idle = 0.0
+        self._idle = 0.0  # waiting on the replay (the weights' own: self.weights.idle_s)
         self._pace_wait = 0.0
         self.budget_spent = False
-        self._pending = None
         self._stop = threading.Event()
         self.episodes = 0
         self.dropped = 0
         # After a crash Ray runs this constructor again: the ledger counts the restart and the lost episode.
         self.restarted = ray.get(self.coordinator.register_rollout.remote(self.robot_id))
-
-    def _weights(self, current: int):
-        """Asynchronous poll: the question asked at one decision is answered by the next,
-        so the robot never waits on a round trip to the store (one decision of latency)."""
-        import ray
-
-        t0 = time.perf_counter()
-        out = None
-        if self._pending is not None and ray.wait([self._pending], timeout=0)[0]:
-            got, self._pending = ray.get(self._pending), None
-            if got is not None and got[0] > current:
-                version, refs, published_at = got
-                out = version, ray.get(refs[0])  # same-node object store: a zero-copy view
-                self._latencies.append(time.time() - published_at)
-        if self._pending is None:
-            self._pending = self.store.latest.remote(out[0] if out else current)
-        self._idle += time.perf_counter() - t0
-        return out
 
     def _pace(self, seconds: float) -> bool:
         """The robot clock after a decision: wait while a group ahead of the learner; True once the budget is spent.
@@ -104,7 +86,7 @@ class RolloutService:
             k = ray.get(self.coordinator.claim_episode.remote(self.robot_id))
             if k is None:
                 break
-            self._idle, self._latencies, self._pace_wait = 0.0, [], 0.0
+            self._idle, self._pace_wait, self.weights.idle_s, self.weights.latencies = 0.0, 0.0, 0.0, []
             self.episodes += 1
             try:
                 ep, stats = self.worker.run_episode(self.seed + k)
@@ -123,8 +105,9 @@ class RolloutService:
             pending = self.replay.add_episode.remote(ep)
             self._idle += time.perf_counter() - t0
             report = asdict(stats)
-            latency = float(np.mean(self._latencies)) if self._latencies else None
-            report.update(idle_s=self._idle, pace_wait_s=self._pace_wait, sync_latency_s=latency,
+            lat = self.weights.latencies
+            report.update(idle_s=self._idle + self.weights.idle_s, pace_wait_s=self._pace_wait,
+                          sync_latency_s=float(np.mean(lat)) if lat else None,
                           robot_id=self.robot_id, time=time.time(), autonomous=stats.autonomous_success, episode=k)
             self.coordinator.push_rollout.remote(report)
         if pending is not None:

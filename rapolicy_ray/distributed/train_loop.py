@@ -26,6 +26,7 @@ import torch
 
 from ..learner.learner import Learner
 from ..learner.reset import RESET_BATCH, chunk_sizes, retrain_actor
+from .weights import Publisher
 
 CHECKPOINT_FILE = "learner.pt"
 
@@ -148,7 +149,8 @@ def train_loop_per_worker(config: dict) -> None:
     lcfg = config["builder"].cfg.learner
     learner = _start_learner(config, rank)
     device = learner.device
-    replay, store, coordinator = config["replay"], config["store"], config["coordinator"]
+    replay, coordinator = config["replay"], config["coordinator"]
+    publisher = Publisher(config["store"])
     max_groups = config.get("max_groups")
     per_worker = lcfg.batch_size // world
     n_batches = lcfg.critic_updates + lcfg.actor_updates
@@ -185,7 +187,7 @@ def train_loop_per_worker(config: dict) -> None:
                 coordinator.stop.remote()
             break
         if rank == 0 and metrics["learner/actor_updated"]:
-            ray.get(store.publish.remote(learner.groups, learner.actor_numpy_state()))
+            publisher.publish(learner.groups, learner.actor_numpy_state())
         if slowdown:
             time.sleep(slowdown)  # a slower machine, on purpose (the pacing test and benchmark)
         t4 = time.perf_counter()
@@ -199,6 +201,7 @@ def train_loop_per_worker(config: dict) -> None:
             coordinator.push_learner.remote(metrics)
         if learner.groups % every == 0:
             _report(learner, {"groups": learner.groups}, rank, with_checkpoint=True, run_id=config.get("mlflow_run_id"))
+    publisher.flush()  # the last version is the store's before the driver reads it
     # A last checkpoint of the final weights, unless the last group was already saved (or was bad).
     _report(learner, {"groups": learner.groups}, rank,
             with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0,

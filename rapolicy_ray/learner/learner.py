@@ -278,10 +278,11 @@ class Learner:
         return out
 
     def actor_numpy_state(self) -> dict[str, np.ndarray]:
-        """The published actor's weights (the average's, where kept) by value, for the weight store (numpy, not
-        torch: RESEARCH.md)."""
+        """The published actor's weights (the average's, where kept) as numpy (not torch: RESEARCH.md): on the CPU
+        views of the live parameters, which the caller must copy before the next update (Ray's ``.remote()``
+        serialises its arguments as it is called); on a GPU, host copies."""
         published = self.average.model if self.average is not None else self.actor
-        return {k: v.detach().cpu().numpy().copy() for k, v in published.state_dict().items()}
+        return {k: v.detach().cpu().numpy() for k, v in published.state_dict().items()}
 
     # -- checkpoints ----------------------------------------------------------------
     def state_dict(self) -> dict:

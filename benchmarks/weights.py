@@ -1,0 +1,184 @@
+"""Weights of a VLA's size through the object store (issue 44): publish cost, publish-to-use latency, the object
+store's memory and the robot's idle time, one node and across nodes, the session-34 path against the Publisher.
+
+    python benchmarks/weights.py [--sizes 10,100,300] [--publications 6] [--store-gb 3]
+
+One run, every cell side by side (these machines are noisy: read ratios). A
+three-node ``ray.cluster_utils.Cluster`` (tests/multinode.py's: head, robot,
+learner; ``--store-gb`` of object store each). For each actor size (millions
+of parameters, in 4M-parameter arrays as a network's layers are), dtype
+(fp32; bf16 as 2-byte words) and topology (every process on the head; the
+learner on the learner node, the robot on the robot node, the store on the
+head), a learner actor publishes a new version every 2 s (one update group
+on the paced clock, SPEC §8) through the project's ``WeightStore`` actor, by
+one of two paths:
+
+* ``blocking``: session 34's, ``ray.get(store.publish.remote(v, copy of the state))``;
+* ``publisher``: ``distributed/weights.py``'s ``Publisher`` (no copy, one publication in flight).
+
+A robot actor on its node asks the store at every 50 ms decision through the
+project's ``WeightPoller`` (as every rollout does) and loads each new
+version. Columns: the learner's seconds blocked per publication (mean), its
+share of the 2 s group, publish-to-use latency at the robot (median, max),
+the robot's time spent on weights over its time, the object store's memory
+in use at the end over the version's bytes, and the time of one actor
+update at that size on this machine's CPU (batch 112, a 3-layer MLP of that
+many parameters: what a group's 5 actor updates cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import numpy as np  # noqa: E402
+
+GROUP_S = 2.0        # robot seconds per update group on the paced clock
+DECISION_S = 0.05    # a decision of the robot between two questions to the store
+LAYER = 4_000_000    # parameters per array
+
+
+def state_of(millions: int, dtype: str, seed: int) -> dict[str, np.ndarray]:
+    n, rng = millions * 1_000_000, np.random.default_rng(seed)
+    sizes = [LAYER] * (n // LAYER) + ([n % LAYER] if n % LAYER else [])
+    word = np.float32 if dtype == "fp32" else np.uint16  # bf16 travels as 2-byte words
+    return {f"layer{i}": rng.standard_normal(s, dtype=np.float32).astype(word) for i, s in enumerate(sizes)}
+
+
+class BenchLearner:
+    """Publishes ``millions`` parameters every ``GROUP_S`` through one of the two paths."""
+
+    def __init__(self, store, millions: int, dtype: str, path: str):
+        from rapolicy_ray.distributed.weights import Publisher
+
+        self.store, self.path, self.publisher = store, path, Publisher(store)
+        self.state = state_of(millions, dtype, 0)
+
+    def run(self, publications: int) -> list[float]:
+        import ray
+
+        blocked = []
+        for v in range(1, publications + 1):
+            t0 = time.perf_counter()
+            self.state["layer0"][:1] += 1  # a new version: the update changed the weights in place
+            if self.path == "blocking":
+                ray.get(self.store.publish.remote(v, {k: a.copy() for k, a in self.state.items()}))
+                blocked.append(time.perf_counter() - t0)
+            else:
+                blocked.append(self.publisher.publish(v, self.state))
+            time.sleep(max(0.0, GROUP_S - (time.perf_counter() - t0)))
+        self.publisher.flush()
+        return blocked
+
+
+class BenchRobot:
+    """Asks the store at every decision, as a rollout does, until it holds ``last``."""
+
+    def __init__(self, store):
+        from rapolicy_ray.distributed.weights import WeightPoller
+
+        self.poller = WeightPoller(store)
+
+    def run(self, last: int, timeout_s: float) -> dict:
+        t0, version, held = time.perf_counter(), 0, None
+        while version < last and time.perf_counter() - t0 < timeout_s:
+            got = self.poller(version)
+            if got is not None:
+                version, held = got  # the loaded state stays in use until the next one
+            time.sleep(DECISION_S)
+        wall = time.perf_counter() - t0
+        return {"latencies": self.poller.latencies, "idle": self.poller.idle_s / wall, "version": version}
+
+
+def plasma_mib() -> float:
+    """Object store memory in use over the cluster, MiB (what `ray memory --stats-only` prints; no public call)."""
+    from ray._private.internal_api import memory_summary
+
+    m = re.search(r"Plasma memory usage (\d+) MiB", memory_summary(stats_only=True))
+    return float(m.group(1)) if m else float("nan")
+
+
+def update_s(millions: int) -> float:
+    """One actor update (forward, backward, Adam) of a 3-layer MLP of about ``millions`` parameters, batch 112."""
+    import torch
+
+    h = int((millions * 1_000_000 / 3) ** 0.5)
+    net = torch.nn.Sequential(*[torch.nn.Linear(h, h) for _ in range(3)])
+    opt = torch.optim.Adam(net.parameters(), 1e-4)
+    x = torch.randn(112, h)
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        opt.zero_grad()
+        net(x).square().mean().backward()
+        opt.step()
+        times.append(time.perf_counter() - t0)
+    return min(times[1:])
+
+
+def cell(cluster_nodes, millions, dtype, across, path, publications, remote) -> dict:
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy as Affinity
+
+    store_cls, learner_cls, robot_cls = remote
+    on = {k: {"scheduling_strategy": Affinity(v, soft=False)} for k, v in cluster_nodes.items()}
+    store = store_cls.options(**on["head"]).remote()
+    robot = robot_cls.options(**on["robot" if across else "head"]).remote(store)
+    learner = learner_cls.options(**on["learner" if across else "head"]).remote(store, millions, dtype, path)
+    before = plasma_mib()
+    seen = robot.run.remote(publications, publications * GROUP_S + 120)
+    blocked = ray.get(learner.run.remote(publications))
+    got = ray.get(seen)
+    held = plasma_mib() - before
+    for a in (learner, robot, store):
+        ray.kill(a)
+    time.sleep(1.0)  # the killed actors' objects freed before the next cell reads the store's memory
+    mib = millions * (4 if dtype == "fp32" else 2)
+    return {"blocked": float(np.mean(blocked)), "lat": got["latencies"], "idle": got["idle"], "held": held / mib,
+            "got": got["version"]}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--sizes", default="10,100,300", help="actor sizes, millions of parameters")
+    p.add_argument("--publications", type=int, default=6)
+    p.add_argument("--store-gb", type=float, default=3.0, help="object store per node")
+    args = p.parse_args()
+    os.environ["RAPOLICY_TEST_STORE_BYTES"] = str(int(args.store_gb * 2**30))
+    import ray
+
+    from rapolicy_ray.distributed import services
+    from tests.multinode import start_cluster
+
+    cluster = start_cluster()
+    try:
+        ray.init(address=cluster.address, log_to_driver=False)
+        remote = (ray.remote(num_cpus=0)(services.WeightStore), ray.remote(num_cpus=0)(BenchLearner),
+                  ray.remote(num_cpus=0, max_concurrency=2)(BenchRobot))
+        print(f"{os.cpu_count()} cores; a version every {GROUP_S:g} s; {args.publications} versions per cell\n")
+        print("| size | dtype | where | path | learner blocked per version | of a 2 s group | publish-to-use "
+              "(median / max) | robot time on weights | store memory at the end (versions) | one actor update |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for millions in (int(s) for s in args.sizes.split(",")):
+            upd = update_s(millions)
+            for dtype in ("fp32", "bf16"):
+                for across in (False, True):
+                    for path in ("blocking", "publisher"):
+                        c = cell(cluster.nodes, millions, dtype, across, path, args.publications, remote)
+                        lat = c["lat"] or [float("nan")]
+                        print(f"| {millions}M | {dtype} | {'across nodes' if across else 'one node'} | {path} | "
+                              f"{c['blocked'] * 1000:.0f} ms | {c['blocked'] / GROUP_S:.1%} | "
+                              f"{np.median(lat) * 1000:.0f} / {np.max(lat) * 1000:.0f} ms | {c['idle']:.2%} | "
+                              f"{c['held']:.1f} | {upd:.2f} s |", flush=True)
+    finally:
+        ray.shutdown()
+        cluster.stop()
+
+
+if __name__ == "__main__":
+    main()
