@@ -16,11 +16,12 @@ one of two paths:
 * ``blocking``: session 34's, ``ray.get(store.publish.remote(v, copy of the state))``;
 * ``publisher``: ``distributed/weights.py``'s ``Publisher`` (no copy, one publication in flight).
 
-A robot actor on its node asks the store at every 50 ms decision through the
+A robot actor on its node asks the store at every 0.5 s decision through the
 project's ``WeightPoller`` (as every rollout does) and loads each new
 version. Columns: the learner's seconds blocked per publication (mean), its
 share of the 2 s group, publish-to-use latency at the robot (median, max),
-the robot's time spent on weights over its time, the object store's memory
+the robot's time spent on weights over its time (and its longest single
+call: a decision that waited on a transfer shows there), the object store's memory
 in use at the end over the version's bytes, and the time of one actor
 update at that size on this machine's CPU (batch 112, a 3-layer MLP of that
 many parameters: what a group's 5 actor updates cost).
@@ -39,7 +40,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import numpy as np  # noqa: E402
 
 GROUP_S = 2.0        # robot seconds per update group on the paced clock
-DECISION_S = 0.05    # a decision of the robot between two questions to the store
+DECISION_S = 0.5     # a decision of the robot between two questions to the store (a chunk of 5 steps at 10 Hz)
 LAYER = 4_000_000    # parameters per array
 
 
@@ -85,14 +86,17 @@ class BenchRobot:
         self.poller = WeightPoller(store)
 
     def run(self, last: int, timeout_s: float) -> dict:
-        t0, version, held = time.perf_counter(), 0, None
+        t0, version, held, longest = time.perf_counter(), 0, None, 0.0
         while version < last and time.perf_counter() - t0 < timeout_s:
+            t = time.perf_counter()
             got = self.poller(version)
+            longest = max(longest, time.perf_counter() - t)
             if got is not None:
                 version, held = got  # the loaded state stays in use until the next one
             time.sleep(DECISION_S)
         wall = time.perf_counter() - t0
-        return {"latencies": self.poller.latencies, "idle": self.poller.idle_s / wall, "version": version}
+        return {"latencies": self.poller.latencies, "idle": self.poller.idle_s / wall, "version": version,
+                "longest": longest}
 
 
 def plasma_mib() -> float:
@@ -140,7 +144,7 @@ def cell(cluster_nodes, millions, dtype, across, path, publications, remote) -> 
     time.sleep(1.0)  # the killed actors' objects freed before the next cell reads the store's memory
     mib = millions * (4 if dtype == "fp32" else 2)
     return {"blocked": float(np.mean(blocked)), "lat": got["latencies"], "idle": got["idle"], "held": held / mib,
-            "got": got["version"]}
+            "got": got["version"], "longest": got["longest"]}
 
 
 def main() -> None:
@@ -162,7 +166,7 @@ def main() -> None:
                   ray.remote(num_cpus=0, max_concurrency=2)(BenchRobot))
         print(f"{os.cpu_count()} cores; a version every {GROUP_S:g} s; {args.publications} versions per cell\n")
         print("| size | dtype | where | path | learner blocked per version | of a 2 s group | publish-to-use "
-              "(median / max) | robot time on weights | store memory at the end (versions) | one actor update |")
+              "(median / max) | robot time on weights (longest call) | store memory at the end (versions) | one actor update |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for millions in (int(s) for s in args.sizes.split(",")):
             upd = update_s(millions)
@@ -173,7 +177,8 @@ def main() -> None:
                         lat = c["lat"] or [float("nan")]
                         print(f"| {millions}M | {dtype} | {'across nodes' if across else 'one node'} | {path} | "
                               f"{c['blocked'] * 1000:.0f} ms | {c['blocked'] / GROUP_S:.1%} | "
-                              f"{np.median(lat) * 1000:.0f} / {np.max(lat) * 1000:.0f} ms | {c['idle']:.2%} | "
+                              f"{np.median(lat) * 1000:.0f} / {np.max(lat) * 1000:.0f} ms | {c['idle']:.2%} "
+                              f"({c['longest'] * 1000:.0f} ms) | "
                               f"{c['held']:.1f} | {upd:.2f} s |", flush=True)
     finally:
         ray.shutdown()

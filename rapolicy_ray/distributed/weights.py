@@ -14,8 +14,9 @@ serialisation of its own state (benchmarks/weights.py measures both).
 
 The rollout asks the store asynchronously: the question asked at one decision
 is answered by the next, so a robot never waits on a round trip (one decision
-of latency), and a version it fetches from another node's store is copied into
-its own node's once.
+of latency); a newer version's copy from the store's node to the robot's goes
+on between decisions too (``ray.wait(fetch_local=True)``), and the robot takes
+it at the first decision after it has arrived.
 """
 
 from __future__ import annotations
@@ -55,24 +56,31 @@ class WeightPoller:
 
     def __init__(self, store):
         self.store = store
-        self._pending = None
+        self._pending = None   # the question to the store in flight
+        self._incoming = None  # (version, ref, published_at) of a newer version still on its way to this node
         #: Seconds from each fetched version's publication to its arrival here, and the seconds spent asking.
         self.latencies: list[float] = []
         self.idle_s = 0.0
 
     def __call__(self, current: int):
-        """(version, state) when the answer to the last question names a version newer than ``current``; asks again."""
+        """(version, state) once a version newer than ``current`` is in this node's object store; never waits for
+        the store's answer or for the copy between nodes (both go on between decisions)."""
         import ray
 
         t0 = time.perf_counter()
         out = None
         if self._pending is not None and ray.wait([self._pending], timeout=0)[0]:
             got, self._pending = ray.get(self._pending), None
-            if got is not None and got[0] > current:
-                version, refs, published_at = got
-                out = version, ray.get(refs[0])  # on this node's object store: a zero-copy view once copied here
+            if got is not None and got[0] > current and (self._incoming is None or got[0] > self._incoming[0]):
+                self._incoming = (got[0], got[1][0], got[2])
+        if self._incoming is not None:
+            version, ref, published_at = self._incoming
+            # fetch_local starts (or goes on with) the copy to this node; ready once it is here.
+            if ray.wait([ref], timeout=0, fetch_local=True)[0]:
+                out, self._incoming = (version, ray.get(ref)), None  # a zero-copy view of this node's copy
                 self.latencies.append(time.time() - published_at)
         if self._pending is None:
-            self._pending = self.store.latest.remote(out[0] if out else current)
+            newest = max(current, out[0] if out else 0, self._incoming[0] if self._incoming else 0)
+            self._pending = self.store.latest.remote(newest)
         self.idle_s += time.perf_counter() - t0
         return out
