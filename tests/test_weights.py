@@ -1,0 +1,50 @@
+"""The weight path's two ends on a real local Ray: the learner's Publisher and the rollout's WeightPoller, around the
+project's WeightStore actor."""
+
+import time
+
+import numpy as np
+
+from rapolicy_ray.distributed.remote import ray_actors
+from rapolicy_ray.distributed.weights import Publisher, WeightPoller
+
+
+def store(ray):
+    return ray_actors()[0].remote()
+
+
+def test_a_publication_is_the_state_as_it_was_when_published(ray_local):
+    s = store(ray_local)
+    pub, state = Publisher(s), {"w": np.zeros(300_000, np.float32), "b": np.zeros(3, np.float32)}
+    pub.publish(1, state)
+    state["w"][:] = 7.0  # the next update changes the live parameters in place: no copy was taken before
+    state["b"][:] = 7.0
+    pub.flush()
+    version, refs, _ = ray_local.get(s.latest.remote(0))
+    got = ray_local.get(refs[0])
+    assert version == 1 and not got["w"].any() and not got["b"].any()
+
+
+def test_the_store_holds_the_newest_once_flushed_and_one_publication_is_in_flight(ray_local):
+    s = store(ray_local)
+    pub = Publisher(s)
+    for v in (1, 2, 3):
+        pub.publish(v, {"w": np.full(10, v, np.float32)})
+        assert pub._pending is not None  # the learner did not wait for this one
+    pub.flush()
+    assert pub._pending is None and ray_local.get(s.current_version.remote()) == 3
+
+
+def test_the_poller_never_waits_and_hands_over_each_newer_version_once(ray_local):
+    s = store(ray_local)
+    poll = WeightPoller(s)
+    assert poll(0) is None  # the question is asked now, answered at a later decision
+    ray_local.get(s.publish.remote(4, {"w": np.full(1_000_000, 4, np.float32)}))
+    got, deadline = None, time.time() + 30
+    while got is None and time.time() < deadline:
+        got = poll(0)
+        time.sleep(0.01)
+    assert got is not None and got[0] == 4 and (got[1]["w"] == 4).all() and len(poll.latencies) == 1
+    for _ in range(20):  # nothing newer than what the robot holds: nothing handed over again
+        assert poll(4) is None
+        time.sleep(0.01)
