@@ -166,7 +166,8 @@ def main() -> None:
                   ray.remote(num_cpus=0, max_concurrency=2)(BenchRobot))
         print(f"{os.cpu_count()} cores; a version every {GROUP_S:g} s; {args.publications} versions per cell\n")
         print("| size | dtype | where | path | learner blocked per version | of a 2 s group | publish-to-use "
-              "(median / max) | robot time on weights (longest call) | store memory at the end (versions) | one actor update |")
+              "(median / max) | robot time on weights (longest call) | store memory at the end (versions) | "
+              "one actor update |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for millions in (int(s) for s in args.sizes.split(",")):
             upd = update_s(millions)

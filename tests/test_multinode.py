@@ -42,7 +42,8 @@ def finish(started):
 
 def test_a_run_places_robot_learner_and_replay_on_the_nodes_asked_and_matches_one_node(cluster, tmp_path):
     # Both at once (the one-node run on a local Ray of its own): the suite waits for the slower only.
-    three = train(tmp_path / "three", cluster.env(), ["--rollout-resources", "sim=1", "--learner-resources", "learner=1"])
+    three = train(tmp_path / "three", cluster.env(),
+                  ["--rollout-resources", "sim=1", "--learner-resources", "learner=1"])
     one_node = train(tmp_path / "one", with_repo_on_path())
     summary, where, log = finish(three)
     nodes = cluster.nodes

@@ -102,6 +102,8 @@ def test_the_replay_keeps_them_in_the_demo_buffer_only_as_their_own_episode_and_
     b = buf.sample(20, 8)
     online, from_demo = b["policy_version"][~b["is_demo"]], b["policy_version"][b["is_demo"]]
     assert (online >= 0).all() and (from_demo == OPERATOR_ROWS_VERSION).any()  # online: the decisions' rows only
+    cut = b["policy_version"] == OPERATOR_ROWS_VERSION  # no decision, so no take-over cost (replay.takeovers)
+    assert not any(b[k][cut].any() for k in ("summons", "summons_soon", "summons_own"))
     again = ReplayBuffer.recover(tmp_path / "replay", dims)
     np.testing.assert_array_equal(again.demo_rows(), demo)
     assert again.online_size == n

@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from .schema import (ARRAY_FIELDS, DTYPES, EPISODE_FIELDS, OFFLINE_VERSION, OPERATOR_ROWS_VERSION, Dims, Episode, arrow_schema,
-                     episode_columns, to_record_batch)
+from .columns import ColumnStore
+from .schema import (OFFLINE_VERSION, OPERATOR_ROWS_VERSION, Dims, Episode, arrow_schema, episode_columns,
+                     to_record_batch)
 from .takeovers import takeover_marks
 
 log = logging.getLogger(__name__)
-ALL_FIELDS = ARRAY_FIELDS + EPISODE_FIELDS
 
 
 @dataclass(frozen=True)
@@ -50,48 +50,6 @@ class GroupInfo:
     online_size: int
     demo_size: int
     episodes: int
-
-
-class ColumnStore:
-    """Growable contiguous numpy columns with a FIFO-evictable prefix."""
-
-    def __init__(self, dims: Dims):
-        self.dims = dims
-        self.cols = {n: np.empty((1024, *dims.shape(n)), DTYPES[n]) for n in ALL_FIELDS}
-        self.base = 0   # global row id of cols[...][0]
-        self.n = 0      # rows held
-
-    @property
-    def end(self) -> int:
-        """Global id one past the last row."""
-        return self.base + self.n
-
-    def append(self, new: dict[str, np.ndarray]) -> int:
-        k = len(new["chunk_return"])
-        if self.n + k > len(self.cols["chunk_return"]):
-            size = max(2 * len(self.cols["chunk_return"]), self.n + k)
-            for name, a in self.cols.items():
-                grown = np.empty((size, *a.shape[1:]), a.dtype)
-                grown[: self.n] = a[: self.n]
-                self.cols[name] = grown
-        for name in ALL_FIELDS:
-            self.cols[name][self.n:self.n + k] = new[name]
-        start = self.end
-        self.n += k
-        return start
-
-    def evict_to(self, new_base: int) -> None:
-        drop = new_base - self.base
-        if drop <= 0:
-            return
-        for name, a in self.cols.items():
-            a[: self.n - drop] = a[drop:self.n]
-        self.n -= drop
-        self.base = new_base
-
-    def take(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        local = rows - self.base
-        return {name: a[local] for name, a in self.cols.items()}
 
 
 class ReplayBuffer:
@@ -310,7 +268,9 @@ class ReplayBuffer:
         out = self.store.take(rows)
         out["is_demo"] = source
         cols = self.store.cols  # rows of an episode are contiguous: the take-over marks read the next rows
-        out.update(takeover_marks(cols["intervened"], cols["episode_id"], rows - self.store.base, self.store.n))
+        marks = takeover_marks(cols["intervened"], cols["episode_id"], rows - self.store.base, self.store.n)
+        decided = out["policy_version"] != OPERATOR_ROWS_VERSION  # an operator row is no decision: it summons no one
+        out.update({k: v & decided for k, v in marks.items()})
         return {k: v.reshape(n_batches, batch_size, *v.shape[1:]) for k, v in out.items()}
 
     # -- recovery ---------------------------------------------------------------

@@ -80,5 +80,6 @@ def operator_rows(log: StepLog, encode: Callable[[list[dict]], np.ndarray], chun
     return Episode(features=feats[:r], proprio=proprio[:r], actions=chunks,
                    latents=rng.standard_normal(chunks.shape).astype(np.float32),
                    chunk_return=returns.astype(np.float32), done=log.terminated & (starts + h >= n),
-                   next_features=feats[r:], next_proprio=proprio[r:], intervened=mask[np.minimum(window, n - 1)] & inside,
+                   next_features=feats[r:], next_proprio=proprio[r:],
+                   intervened=mask[np.minimum(window, n - 1)] & inside,
                    policy_version=np.full(r, OPERATOR_ROWS_VERSION, np.int64), step=starts.astype(np.int32))
