@@ -48,3 +48,35 @@ def test_the_poller_never_waits_and_hands_over_each_newer_version_once(ray_local
     for _ in range(20):  # nothing newer than what the robot holds: nothing handed over again
         assert poll(4) is None
         time.sleep(0.01)
+
+
+class Learning:
+    """A learner's process: publishes through its own Publisher (the copy it puts is its own)."""
+
+    def __init__(self, store):
+        self.publisher = Publisher(store)
+
+    def publish(self, version, flush):
+        self.publisher.publish(version, {"w": np.full(500_000, version, np.float32)})
+        if flush:
+            self.publisher.flush()
+
+
+def test_a_flushed_version_outlives_its_learner_and_a_lost_one_is_skipped(ray_local):
+    s, actor = store(ray_local), ray_local.remote(num_cpus=0)(Learning)
+    first = actor.remote(s)
+    ray_local.get(first.publish.remote(1, True))
+    ray_local.kill(first)
+    _, refs, _ = ray_local.get(s.latest.remote(0))
+    assert (ray_local.get(refs[0])["w"] == 1).all()  # the store's own copy: the learner is gone
+    second = actor.remote(s)
+    ray_local.get(second.publish.remote(2, False))  # named by reference only, then its owner dies
+    ray_local.kill(second)
+    time.sleep(1.0)
+    poll = WeightPoller(s)
+    for _ in range(100):
+        assert poll(1) is None  # never the lost version, never an exception in the robot's loop
+        if poll.lost:
+            break
+        time.sleep(0.05)
+    assert [v for v, _ in poll.lost] == [2]

@@ -75,8 +75,7 @@ class PeriodicEvaluation:
             ready, _ = ray.wait([self.pending[0]], timeout=0)
             if not ready:
                 return
-            self._record(ray.get(ready[0]), *self.pending[1:])
-            self.pending = None
+            self._collect(ready[0])
         if robot_s < self.next_s:
             return
         got = ray.get(self.store.latest.remote(0))
@@ -94,9 +93,20 @@ class PeriodicEvaluation:
         if self.pending is not None:
             ready, _ = ray.wait([self.pending[0]], timeout=timeout_s)
             if ready:
-                self._record(ray.get(ready[0]), *self.pending[1:])
+                self._collect(ready[0])
             self.pending = None
         return self.results
+
+    def _collect(self, ref) -> None:
+        """The finished evaluation's result, or one line when its weights were lost with a learner that died
+        before it ran (weights.py: the store names the learner's own copy)."""
+        import ray
+
+        try:
+            self._record(ray.get(ref), *self.pending[1:])
+        except ray.exceptions.RayError as e:
+            self.log(f"periodic evaluation skipped: its weights were lost ({type(e).__name__})")
+        self.pending = None
 
     def _record(self, r: dict, robot_s: float, online_s: float) -> None:
         r = record(r, robot_s, online_s, robot_s if self.paced else None, self.log)

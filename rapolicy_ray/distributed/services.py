@@ -28,9 +28,16 @@ class WeightStore:
         self.published_at = 0.0
 
     def publish(self, version: int, state: dict[str, np.ndarray]) -> int:
+        """By value: the store puts (and owns) the copy, which outlives the learner's workers (a run's last version,
+        a restored learner's first)."""
         import ray
 
-        self.refs = [ray.put(state)]
+        return self.publish_ref(version, [ray.put(state)])
+
+    def publish_ref(self, version: int, refs: list) -> int:
+        """By reference: ``refs`` ([the ref], unresolved) points at a copy the learner put and owns; the store only
+        hands it on (one copy per version: weights.Publisher)."""
+        self.refs = list(refs)
         self.version, self.published_at = int(version), time.time()
         return self.version
 

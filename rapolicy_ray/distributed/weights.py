@@ -1,22 +1,27 @@
 """The two ends of the weight path: the learner's ``Publisher`` and the rollout's ``WeightPoller``, around the
-``WeightStore`` actor (services.py) that owns each published version in the object store.
+``WeightStore`` actor (services.py) that names the newest version.
 
-Publishing is one ``store.publish.remote(version, state)``: Ray serialises the
-state into the learner node's object store as the call is made (so the
-learner may go on updating its parameters the moment it returns), and the
-store ``ray.put``s it again, owned by the store, because an object owned by a
-train worker dies with its worker group (and ``ray.put(_owner=...)`` is gone
-since Ray 2.56). The learner does not wait for the store's copy: it waits,
-at its next publication, only for the one before it, so at most one version
-is in flight and the store holds one (two in memory at most, the one being
-published and the one in use), and a group is blocked only by the
-serialisation of its own state (benchmarks/weights.py measures both).
+One copy per version: the learner ``ray.put``s its state into its own node's
+object store and hands the store the reference (``publish_ref``); readers
+(the robots, the periodic evaluation) pull it from the learner's node. An
+object owned by a train worker dies with its worker group (and
+``ray.put(_owner=...)`` is gone since Ray 2.56), so the run's last version is
+published again by value when the learner's loop ends (``flush``): the store
+then owns it and the driver reads it after the workers have exited. A
+restored learner's first version goes by value too (train_loop.py). The
+learner waits, at each publication, only for the store to have taken the one
+before it (a reference: no copy), so a group is blocked by its own ``ray.put``
+alone, and at most two versions are held (the newest and the one a robot may
+still be loading). benchmarks/weights.py measures it against session 34's
+path (the state by value, copied by the store again, waited for).
 
 The rollout asks the store asynchronously: the question asked at one decision
 is answered by the next, so a robot never waits on a round trip (one decision
-of latency); a newer version's copy from the store's node to the robot's goes
-on between decisions too (``ray.wait(fetch_local=True)``), and the robot takes
-it at the first decision after it has arrived.
+of latency); a newer version's copy to the robot's node goes on between
+decisions too (``ray.wait(fetch_local=True)``), and the robot takes it at the
+first decision after it has arrived. A version whose copy is lost (its
+learner died before a restart published again) is skipped: the robot keeps
+acting with the weights it has.
 """
 
 from __future__ import annotations
@@ -25,30 +30,36 @@ import time
 
 
 class Publisher:
-    """The learner's publications to a WeightStore actor, one in flight at a time."""
+    """The learner's publications to a WeightStore actor: one ``ray.put`` each, the store handed the reference."""
 
     def __init__(self, store):
         self.store = store
         self._pending = None
+        self._last = None  # (version, ref) of the newest publication
 
     def publish(self, version: int, state: dict) -> float:
-        """Send ``state`` as ``version``; returns the seconds the caller was blocked (the previous publication's end
-        and this one's serialisation)."""
+        """Put ``state`` as ``version`` and name it in the store; returns the seconds the caller was blocked."""
         import ray
 
         t0 = time.perf_counter()
         if self._pending is not None:
-            ray.get(self._pending)  # its failure surfaces here, one group late
-        self._pending = self.store.publish.remote(int(version), state)
+            ray.get(self._pending)  # the store has taken the reference before (its failure surfaces here)
+        ref = ray.put(state)  # the one copy, owned by this worker; the caller may change ``state`` from here on
+        self._last = (int(version), ref)
+        self._pending = self.store.publish_ref.remote(int(version), [ref])
         return time.perf_counter() - t0
 
     def flush(self) -> None:
-        """Wait until the last publication is the store's (a run's end: the driver reads the final weights next)."""
+        """The newest version again, by value, so that the store owns it when this worker exits (a run's end: the
+        driver reads the final weights after the worker group is gone)."""
         import ray
 
         if self._pending is not None:
-            pending, self._pending = self._pending, None
-            ray.get(pending)
+            ray.get(self._pending)
+            self._pending = None
+        if self._last is not None:
+            version, ref = self._last
+            ray.get(self.store.publish.remote(version, ray.get(ref)))
 
 
 class WeightPoller:
@@ -61,6 +72,9 @@ class WeightPoller:
         #: Seconds from each fetched version's publication to its arrival here, and the seconds spent asking.
         self.latencies: list[float] = []
         self.idle_s = 0.0
+        #: (version, published_at) of each publication whose copy was lost before it arrived (skipped; a restarted
+        #: learner's publications are others, even under the same version number).
+        self.lost: set[tuple[int, float]] = set()
 
     def __call__(self, current: int):
         """(version, state) once a version newer than ``current`` is in this node's object store; never waits for
@@ -71,14 +85,19 @@ class WeightPoller:
         out = None
         if self._pending is not None and ray.wait([self._pending], timeout=0)[0]:
             got, self._pending = ray.get(self._pending), None
-            if got is not None and got[0] > current and (self._incoming is None or got[0] > self._incoming[0]):
+            if got is not None and got[0] > current and (got[0], got[2]) not in self.lost \
+                    and (self._incoming is None or got[0] > self._incoming[0]):
                 self._incoming = (got[0], got[1][0], got[2])
         if self._incoming is not None:
             version, ref, published_at = self._incoming
             # fetch_local starts (or goes on with) the copy to this node; ready once it is here.
             if ray.wait([ref], timeout=0, fetch_local=True)[0]:
-                out, self._incoming = (version, ray.get(ref)), None  # a zero-copy view of this node's copy
-                self.latencies.append(time.time() - published_at)
+                self._incoming = None
+                try:
+                    out = version, ray.get(ref)  # a zero-copy view of this node's copy
+                    self.latencies.append(time.time() - published_at)
+                except ray.exceptions.RayError:  # lost with its learner: keep the weights in use
+                    self.lost.add((version, published_at))
         if self._pending is None:
             newest = max(current, out[0] if out else 0, self._incoming[0] if self._incoming else 0)
             self._pending = self.store.latest.remote(newest)
