@@ -21,8 +21,9 @@ project's ``WeightPoller`` (as every rollout does) and loads each new
 version. Columns: the learner's seconds blocked per publication (mean), its
 share of the 2 s group, publish-to-use latency at the robot (median, max),
 the robot's time spent on weights over its time (and its longest single
-call: a decision that waited on a transfer shows there), the object store's memory
-in use at the end over the version's bytes, and the time of one actor
+call: a decision that waited on a transfer shows there), the most object store
+memory in use while the versions come (every node's, over one version's
+bytes; the last version's copy by value at the end not counted), and the time of one actor
 update at that size on this machine's CPU (batch 112, a 3-layer MLP of that
 many parameters: what a group's 5 actor updates cost).
 """
@@ -73,8 +74,10 @@ class BenchLearner:
             else:
                 blocked.append(self.publisher.publish(v, self.state))
             time.sleep(max(0.0, GROUP_S - (time.perf_counter() - t0)))
-        self.publisher.flush()
         return blocked
+
+    def flush(self) -> None:
+        self.publisher.flush()
 
 
 class BenchRobot:
@@ -136,9 +139,12 @@ def cell(cluster_nodes, millions, dtype, across, path, publications, remote) -> 
     learner = learner_cls.options(**on["learner" if across else "head"]).remote(store, millions, dtype, path)
     before = plasma_mib()
     seen = robot.run.remote(publications, publications * GROUP_S + 120)
-    blocked = ray.get(learner.run.remote(publications))
+    running, held = learner.run.remote(publications), 0.0
+    while not ray.wait([running], timeout=0.25)[0]:  # the most the stores hold while versions come and go
+        held = max(held, plasma_mib() - before)
+    blocked = ray.get(running)
     got = ray.get(seen)
-    held = plasma_mib() - before
+    ray.get(learner.flush.remote())
     for a in (learner, robot, store):
         ray.kill(a)
     time.sleep(1.0)  # the killed actors' objects freed before the next cell reads the store's memory
@@ -166,7 +172,7 @@ def main() -> None:
                   ray.remote(num_cpus=0, max_concurrency=2)(BenchRobot))
         print(f"{os.cpu_count()} cores; a version every {GROUP_S:g} s; {args.publications} versions per cell\n")
         print("| size | dtype | where | path | learner blocked per version | of a 2 s group | publish-to-use "
-              "(median / max) | robot time on weights (longest call) | store memory at the end (versions) | "
+              "(median / max) | robot time on weights (longest call) | object stores at most (versions) | "
               "one actor update |")
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for millions in (int(s) for s in args.sizes.split(",")):

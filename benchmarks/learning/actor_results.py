@@ -118,7 +118,8 @@ SESSION_35 = [
 def banana_actor() -> list[str]:
     """pick-banana's rescues, the chunk of 5, its operator rows and its person-like cells, each against its baseline
     (RESULTS; the wide actor's cells: the session-34 notebook page)."""
-    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**RESCUE, **H5, **OROWS}.items() if runs(p)]
+    rescue = {n: p for n, p in RESCUE.items() if not n.startswith(AUTONOMOUS)}  # its row: the session-34 page
+    rows = [(f"pick-banana, catching operator, {n}", p) for n, p in {**rescue, **H5, **OROWS}.items() if runs(p)]
     rows += [(f"pick-banana, {n}", p) for n, p in PERSON.items() if runs(p)]
     pairs = [("pick-banana", a + C5, CELLS[a + C5], a + RC, RESCUE[a + RC]) for a in ("rapolicy", "hg-dagger")]
     pairs += [("pick-banana", "rapolicy" + C5, H5["rapolicy" + C5], "hg-dagger" + C5, H5["hg-dagger" + C5])]
