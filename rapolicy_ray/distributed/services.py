@@ -1,7 +1,9 @@
 """The long-lived pieces of an online run as plain classes; ``launch`` wraps them as Ray actors.
 
-* ``WeightStore``: owns the published actor weights (by value: the learner's
-  own ``ray.put`` refs die with its worker group, RESEARCH.md).
+* ``WeightStore``: names the newest published actor weights: the learner's own
+  put by reference while the learner runs, a copy it owns by value for what
+  must outlive the worker group (a ref put by a train worker dies with it,
+  RESEARCH.md; weights.py).
 * ``ReplayService``: the ReplayBuffer behind a small call surface.
 * ``Coordinator``: stop flag, the metric queues the driver drains and logs,
   and the ledger of episodes claimed, dropped and of rollout restarts.

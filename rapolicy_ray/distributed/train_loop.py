@@ -2,8 +2,10 @@
 
 Per group: rank 0 freezes the replay's sampling set (``begin_group``), every
 rank samples its share of the batch (112 split across workers), runs 20 critic
-+ 5 actor updates with averaged gradients, and rank 0 publishes the actor by
-value to the WeightStore and pushes metrics to the Coordinator. Every
++ 5 actor updates with averaged gradients, and rank 0 publishes the actor
+(``weights.Publisher``: one put, the WeightStore handed the reference; the
+last version by value when the loop ends) and pushes metrics to the
+Coordinator. Every
 ``checkpoint_every`` groups all ranks call ``ray.train.report`` (a barrier);
 rank 0 attaches the checkpoint (models, optimisers, group counter).
 
