@@ -49,6 +49,12 @@ class Experiment:
         return ROOT / "docs" / "images" / "results" / self.name
 
 
+def on_h5_start(name: str, jobs: str, figure: str) -> Experiment:
+    """An experiment on pick-banana's `state-rel` 10-demo start with the actor's chunk of 5 (h5_jobs.txt's)."""
+    return Experiment(name, jobs, "runs/results/starts/state-rel-h5", (figure,), sft_preset="state-rel",
+                      sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),))
+
+
 EXPERIMENTS = {
     "paced": Experiment("paced", "paced_jobs.txt", "runs/results/starts/state",
                         ("plug-rapolicy-s0", "plug-w1-s0", "plug-hgdagger-s0", "plug-rapolicy-sigma02-s0",
@@ -107,17 +113,11 @@ EXPERIMENTS = {
     "wide": Experiment("wide", "wide_jobs.txt", "runs/results/starts/state-rel-wide", ("wide-rc-rapolicy-banana-s0",),
                        sft_preset="state-rel-wide"),
     # Issue 43, session 34: the same rescues with the actor's chunk of 5 steps (its SFT ceiling: 47 of 50).
-    "h5": Experiment("h5", "h5_jobs.txt", "runs/results/starts/state-rel-h5", ("h5-rc-rapolicy-banana-s0",),
-                     sft_preset="state-rel",
-                     sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    "h5": on_h5_start("h5", "h5_jobs.txt", "h5-rc-rapolicy-banana-s0"),
     # Issue 43, session 35: the chunk of 5 with the person-like operator (Table I's setting), every weight 1 beside.
-    "h5-person": Experiment("h5-person", "h5_person_jobs.txt", "runs/results/starts/state-rel-h5",
-                            ("h5-person-rapolicy-banana-s0",), sft_preset="state-rel",
-                            sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    "h5-person": on_h5_start("h5-person", "h5_person_jobs.txt", "h5-person-rapolicy-banana-s0"),
     # Issue 43, session 35: h5's cells with a demo row at every step the operator acted (rollout.operator_stride=1).
-    "orows": Experiment("orows", "orows_jobs.txt", "runs/results/starts/state-rel-h5", ("orows-rc-rapolicy-banana-s0",),
-                        sft_preset="state-rel",
-                        sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    "orows": on_h5_start("orows", "orows_jobs.txt", "orows-rc-rapolicy-banana-s0"),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
