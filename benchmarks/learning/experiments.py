@@ -118,6 +118,10 @@ EXPERIMENTS = {
     "h5-person": on_h5_start("h5-person", "h5_person_jobs.txt", "h5-person-rapolicy-banana-s0"),
     # Issue 43, session 35: h5's cells with a demo row at every step the operator acted (rollout.operator_stride=1).
     "orows": on_h5_start("orows", "orows_jobs.txt", "orows-rc-rapolicy-banana-s0"),
+    # Issue 43, session 36: pick-banana's chunk-of-5 recipe on stack-blocks (30 demos), the person-like operator.
+    "stack-h5": Experiment("stack-h5", "stack_h5_jobs.txt", "runs/results/starts/state-rel-h5", ("stack-h5-rapolicy-s0",),
+                           sft_preset="state-rel", sft_args=(("stack-blocks", (
+                               "--demos", "30", "--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
