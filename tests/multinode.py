@@ -2,8 +2,9 @@
 raylets on this machine, each with its own object store and resources) in a process of its own, driven by lines on
 its stdin (``remove NODE``, ``add NODE``, ``quit``), so a test can lose a node while a run goes on.
 
-The nodes: ``head`` (where the driver joins), ``robot`` (advertises ``sim``: what ``--rollout-resources sim=1``
-asks for) and ``learner`` (advertises ``learner``: ``--learner-resources learner=1``)."""
+The nodes: ``head`` (where the driver joins), and of ``robot`` (advertises ``sim``: what ``--rollout-resources
+sim=1`` asks for), ``learner`` (advertises ``learner``: ``--learner-resources learner=1``) and ``replay``
+(``--replay-resources replay=1``) those a test names."""
 
 from __future__ import annotations
 
@@ -15,19 +16,20 @@ from dataclasses import dataclass
 
 #: Each node's resources (logical CPUs are what placements count; this machine has 2 real cores).
 NODES = {"head": {"num_cpus": 2}, "robot": {"num_cpus": 1, "resources": {"sim": 1}},
-         "learner": {"num_cpus": 2, "resources": {"learner": 1}}}
+         "learner": {"num_cpus": 2, "resources": {"learner": 1}},
+         "replay": {"num_cpus": 1, "resources": {"replay": 1}}}
 #: Object store bytes per node (Ray's minimum is 75 MB; the debug actor's weights are kilobytes;
 #: benchmarks/weights.py asks for more through the environment).
 STORE_BYTES = int(os.environ.get("RAPOLICY_TEST_STORE_BYTES", 100 * 2**20))
 
 
-def _serve() -> None:
+def _serve(names: list[str]) -> None:
     import ray
     from ray.cluster_utils import Cluster
 
     cluster = Cluster(initialize_head=True, head_node_args={**NODES["head"], "object_store_memory": STORE_BYTES})
     nodes = {"head": cluster.head_node}
-    for name in ("robot", "learner"):
+    for name in names:
         nodes[name] = cluster.add_node(**NODES[name], object_store_memory=STORE_BYTES)
     cluster.wait_for_nodes()
     print(json.dumps({"address": cluster.address, "nodes": {k: n.node_id for k, n in nodes.items()}}), flush=True)
@@ -82,9 +84,9 @@ def with_repo_on_path() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": path}
 
 
-def start_cluster() -> MultiNodeCluster:
-    """The three-node cluster, up and every node registered."""
-    proc = subprocess.Popen([sys.executable, "-m", "tests.multinode"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+def start_cluster(names=("robot", "learner")) -> MultiNodeCluster:
+    """The head and the nodes ``names`` (of NODES), up and every node registered."""
+    proc = subprocess.Popen([sys.executable, "-m", "tests.multinode", *names], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             text=True, cwd=ROOT, env=with_repo_on_path())
     line = proc.stdout.readline()
     if not line:
@@ -94,4 +96,4 @@ def start_cluster() -> MultiNodeCluster:
 
 
 if __name__ == "__main__":
-    _serve()
+    _serve(sys.argv[1:])

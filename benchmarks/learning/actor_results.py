@@ -30,7 +30,12 @@ OROWS = {f"{n}, rescue completes, state-rel, chunk of 5, operator rows": f"orows
 PERSON = {f"{n}, person-like, rescue completes, state-rel, chunk of 5": f"h5-person/h5-person-{p}-banana-s*"
           for n, p in (("hg-dagger", "hgdagger"), ("rapolicy", "rapolicy"), ("every weight 1", "w1"))}
 TABLE1 = {"rapolicy, person-like (Table I, chunk of 10)": "table1/banana-rapolicy-person-s*"}
-CELLS = {**BASE, **RESCUE, **WIDE, **H5, **OROWS, **PERSON, **TABLE1}
+#: Session 36: stack-blocks with the same recipe (stack_h5_jobs.txt) beside Table I's stack cells (chunk of 10).
+STACK = {"stack-blocks, rapolicy, person-like (Table I, chunk of 10)": "table1/stack-rapolicy-person-s*",
+         "stack-blocks, hg-dagger, person-like (Table I, chunk of 10)": "table1/stack-hgdagger-person-s*",
+         **{f"stack-blocks, {n}, person-like, rescue completes, state-rel, chunk of 5": f"stack-h5/stack-h5-{p}-s*"
+            for n, p in (("rapolicy", "rapolicy"), ("hg-dagger", "hgdagger"))}}
+CELLS = {**BASE, **RESCUE, **WIDE, **H5, **OROWS, **PERSON, **TABLE1, **STACK}
 
 
 def _grasped_not_lifted(h: dict) -> bool | None:
@@ -113,6 +118,39 @@ SESSION_35 = [
      "h5-person-rapolicy's. Wrong otherwise.", ("hg-dagger" + PL, "rapolicy" + PL), "[0-2]",
      lambda h: abs(_beyond(h, "hg-dagger" + PL, "rapolicy" + PL)) <= 1),
 ]
+
+
+SK, SK5 = "stack-blocks, {}, person-like (Table I, chunk of 10)", "stack-blocks, {}" + PL
+SESSION_36 = [
+    ("h5_person_jobs.txt, session 36, 10:29", "over seeds 0-4, h5-person-rapolicy's mean is above h5-person-w1's by "
+     "more than the larger seed sd of the two (session 35's finding holds at five seeds). Wrong otherwise.",
+     ("rapolicy" + PL, "every weight 1" + PL), "[0-4]", _above("rapolicy" + PL, "every weight 1" + PL)),
+    ("h5_person_jobs.txt, session 36, 10:29", "over seeds 0-4, h5-person-hgdagger's mean is within the larger seed "
+     "sd of h5-person-rapolicy's. Wrong if they differ by more.", ("hg-dagger" + PL, "rapolicy" + PL), "[0-4]",
+     lambda h: abs(_beyond(h, "hg-dagger" + PL, "rapolicy" + PL)) <= 1),
+    ("stack_h5_jobs.txt, session 36, 10:30", "stack-h5-rapolicy's mean is above table1's stack-rapolicy-person mean "
+     "(0.7) by more than the larger seed sd of the two. Wrong otherwise.",
+     (SK.format("rapolicy"), SK5.format("rapolicy")), "[0-2]", _above(SK5.format("rapolicy"), SK.format("rapolicy"))),
+    ("stack_h5_jobs.txt, session 36, 10:30", "stack-h5-rapolicy's mean is at least 5 of 50. Wrong below 5.",
+     (SK5.format("rapolicy"),), "[0-2]",
+     lambda h: statistics.mean(r["final_success"][0] for r in h[SK5.format("rapolicy")]) >= 5),
+    ("stack_h5_jobs.txt, session 36, 10:30", "stack-h5-hgdagger's mean is within the larger seed sd of "
+     "stack-h5-rapolicy's. Wrong otherwise.", (SK5.format("hg-dagger"), SK5.format("rapolicy")), "[0-2]",
+     lambda h: abs(_beyond(h, SK5.format("hg-dagger"), SK5.format("rapolicy"))) <= 1),
+]
+
+
+def session_36_predictions() -> list[str]:
+    """Session 36's registered predictions (h5_person_jobs.txt's seeds 3-4, stack_h5_jobs.txt), its notebook page."""
+    return verdicts(SESSION_36, CELLS)
+
+
+def stack_actor() -> list[str]:
+    """stack-blocks with pick-banana's recipe against Table I's stack cells (the session-36 notebook page)."""
+    rows = [(n, p) for n, p in STACK.items() if runs(p)]
+    pairs = [("stack-blocks", SK5.format(a), STACK[SK5.format(a)], SK.format(a), STACK[SK.format(a)])
+             for a in ("rapolicy", "hg-dagger") if len(runs(STACK[SK5.format(a)])) >= 3]
+    return table(rows) + [""] + compare(pairs)
 
 
 def banana_actor() -> list[str]:

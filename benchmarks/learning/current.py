@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import sys
 
-from actor_results import (banana_actor, banana_predictions, session_35_predictions, sft_ceiling_block,
-                           sft_predictions, wide_actor)
+from actor_results import (banana_actor, banana_predictions, session_35_predictions, session_36_predictions,
+                           sft_ceiling_block, sft_predictions, stack_actor, wide_actor)
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
@@ -156,7 +156,9 @@ PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predicti
          RESULTS.parent / "notebook" / "issue-43-session-34.md": {"sft-predictions": sft_predictions,
                                                                  "banana-predictions": banana_predictions,
                                                                  "wide-actor": wide_actor},
-         RESULTS.parent / "notebook" / "issue-43-session-35.md": {"session35-predictions": session_35_predictions}}
+         RESULTS.parent / "notebook" / "issue-43-session-35.md": {"session35-predictions": session_35_predictions},
+         RESULTS.parent / "notebook" / "issue-43-session-36.md": {"session36-predictions": session_36_predictions,
+                                                                 "stack-actor": stack_actor}}
 
 
 def markers(name: str) -> tuple[str, str]:

@@ -118,6 +118,12 @@ class TrainConfig:
     rollout_placement: Placement = field(default_factory=Placement)
     #: Ray resources of each learner worker (ScalingConfig.resources_per_worker; use_gpu adds 1 GPU).
     learner_placement: Placement = field(default_factory=lambda: Placement(num_cpus=1))
+    #: Ray resources of the replay actor (None: the driver's node, where its shards are on disk). Named ones need a
+    #: run root on an object store: the replay then outlives its node, coming back on another from the store's shards.
+    replay_placement: Placement | None = None
+    #: Seconds a robot's actor may go unanswered (its node gone, no other offers its resources) before the run ends
+    #: as a budget would, its records kept for a resume (None: wait for ever).
+    robot_lost_after_s: float | None = 600.0
     #: Times Ray restarts a crashed rollout actor (its unfinished episode is dropped and counted).
     rollout_max_restarts: int = 3
     #: Times Ray restarts a crashed ReplayActor (it rebuilds its buffers from the shards on disk).
@@ -192,7 +198,8 @@ class TrainConfig:
             raise ValueError("rollout_max_restarts and learner_max_failures must be >= 0, got "
                              f"{self.rollout_max_restarts} and {self.learner_max_failures}")
         positive = [(n, getattr(self, n)) for n in ("shard_rows", "checkpoint_every", "eval_trials", "log_every_s")]
-        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group", "offline_chunk_stride")
+        positive += [(n, v) for n in ("replay_capacity", "sft_demos", "robot_seconds_per_group", "offline_chunk_stride",
+                                  "robot_lost_after_s")
                      if (v := getattr(self, n)) is not None]
 
         bad = [f"{n}={v}" for n, v in positive if not v > 0]

@@ -31,12 +31,13 @@ RESOURCE_WAIT_S = float(os.environ.get("RAPOLICY_RESOURCE_WAIT_S", "120"))
 
 
 def needed_resources(cfg) -> dict[str, float]:
-    """What the run's learner workers and rollout actors ask Ray for, together (the other actors ask for none)."""
+    """What the run's learner workers, rollout actors and a placed replay ask Ray for, together (the other actors
+    ask for none)."""
     need: dict[str, float] = {}
     per_worker = {**cfg.learner_placement.per_worker(), **({"GPU": 1.0} if cfg.use_gpu else {})}
-    rollout = cfg.rollout_placement
-    per_rollout = {"CPU": rollout.num_cpus, "GPU": rollout.num_gpus, **rollout.resources}
-    for per, n in ((per_worker, cfg.learner_workers), (per_rollout, cfg.rollout_actors)):
+    per_rollout = cfg.rollout_placement.per_worker()
+    per_replay = cfg.replay_placement.per_worker() if cfg.replay_placement is not None else {}
+    for per, n in ((per_worker, cfg.learner_workers), (per_rollout, cfg.rollout_actors), (per_replay, 1)):
         for k, v in per.items():
             if v:
                 need[k] = need.get(k, 0.0) + v * n

@@ -25,6 +25,7 @@ from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
 from .remote import ray_actors, start_periodic_eval
+from .robot_watch import RobotLost, RobotWatch
 from .run_files import damage_report, read_progress, write_json, write_progress
 from .where import on_driver_node, record
 
@@ -80,11 +81,14 @@ class OnlineRun:
         self.names = names = services.ServiceNames.for_new_run()
         here = on_driver_node()  # the replay's shards on the driver's disk (where.py)
         self.store = store_cls.options(name=names.store, **here).remote()
-        # A crashed replay actor comes back from its shards; calls in flight are retried on the new one.
+        # A crashed replay actor comes back from its shards (on a store's root: on any node that offers its
+        # placement's resources); calls in flight are retried on the new one.
+        placed = cfg.replay_placement.actor_options() if cfg.replay_placement is not None else here
         self.replay = replay_cls.options(
-            name=names.replay, max_restarts=cfg.replay_max_restarts, **here,
+            name=names.replay, max_restarts=cfg.replay_max_restarts, **placed,
             max_task_retries=-1 if cfg.replay_max_restarts else 0,
-        ).remote(self.builder, dims, str(self.run_dir / "replay"), self.resume, self.root.mirror("replay"))
+        ).remote(self.builder, dims, str(self.run_dir / "replay"), self.resume, self.root.mirror("replay"),
+                 names.coordinator)
         first = {}
         if self.resume:
             progress = read_progress(self.run_dir)
@@ -120,32 +124,11 @@ class OnlineRun:
             self.rollouts.append(rollout_cls.options(**opts).remote(
                 self.builder, cfg.task, str(self.policy_dir), rcfg, names, cfg.seed, str(self.run_dir)))
         self.rollout_runs = [a.run.remote() for a in self.rollouts]
+        self.watch = RobotWatch(self.rollouts, cfg.rollout_placement.resources, cfg.robot_lost_after_s,
+                                f"go on with `rapolicy train --resume {self.root.uri}`", self.log)
         self.run_log.episodes = self.before["episodes"]
         self.periodic = start_periodic_eval(self.builder, self.policy_dir, self.store, self.run_log, self.log,
                                             self.before["robot_s"])
-
-    def trainer(self):
-        from ray.train import FailureConfig, RunConfig, ScalingConfig
-        from ray.train.torch import TorchTrainer
-
-        from .train_loop import train_loop_per_worker
-
-        cfg = self.cfg
-        loop_config = {"policy_dir": str(self.policy_dir), "builder": self.builder,
-                       "replay": self.replay, "store": self.store, "coordinator": self.coordinator,
-                       "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
-                       "slowdown_s": cfg.learner_slowdown_s,
-                       "mlflow_run_id": self.tracker.run_id if self.tracker else None}
-        # The same name and storage path on every job of a run: fit() then restores the last checkpoint
-        # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig). On a store's
-        # root the checkpoints are written there by Ray Train itself: a fresh node restores them.
-        storage_path, storage_fs = self.root.train_storage()
-        return TorchTrainer(
-            train_loop_per_worker, train_loop_config=loop_config,
-            scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
-                                         resources_per_worker=cfg.learner_placement.per_worker()),
-            run_config=RunConfig(name="learner", storage_path=storage_path, storage_filesystem=storage_fs,
-                                 failure_config=FailureConfig(max_failures=cfg.learner_max_failures)))
 
     def run(self) -> dict:
         import ray
@@ -154,8 +137,10 @@ class OnlineRun:
         fit_result: dict = {}
 
         def fit():
+            from .train_loop import torch_trainer
+
             try:
-                fit_result["result"] = self.trainer().fit()
+                fit_result["result"] = torch_trainer(self).fit()
             except Exception as e:  # surfaced below, after everything is stopped
                 fit_result["error"] = e
 
@@ -165,9 +150,12 @@ class OnlineRun:
         totals = {"episodes": 0, "robot_s": self.before["robot_s"], "groups": self.before["groups"], "version": 0}
         budget = self.cfg.budget
         next_log = time.time() + self.cfg.log_every_s
+        lost = None  # a robot that did not come back (robot_watch.py): the run ends as a budget does, then says so
         while thread.is_alive():
             # The periodic evaluation follows the robot clock (every decision), not the finished episodes.
             thread.join(timeout=min(PERIODIC_POLL_S, self.cfg.log_every_s))
+            if lost is None:
+                lost = self._watch_robots()
             if self.periodic is not None:
                 robot_s = ray.get(self.coordinator.clock_snapshot.remote())["robot_s"]
                 self.periodic.poll(robot_s, time.time() - t_start)
@@ -181,6 +169,8 @@ class OnlineRun:
             if over:
                 ray.get(self.coordinator.stop.remote())
         ray.get(self.coordinator.stop.remote())
+        for r in self.watch.lost():  # its loop's call would wait for a restart that no node can take
+            ray.kill(self.rollouts[r], no_restart=True)
         self._join_rollout()
         self._drain(t_start, totals)
         if self.root.remote:  # every recorded episode on the store, not only the sealed shards
@@ -194,6 +184,8 @@ class OnlineRun:
         # The clocks as the run ends (a resume reads them to know what budget is spent).
         write_progress(self.run_dir, totals["online_s"], totals["robot_s"], totals["groups"],
                        self.recorded_base + totals["episodes"])
+        if lost is not None:
+            raise lost
         totals["pace"] = {**clock, "robot_seconds_per_group": self.cfg.robot_seconds_per_group}
         # Learning overlaps the robot: the simulated wall is robot time (core/clock.py; issue 16).
         totals["sim_wall_s"] = simulated_wall_s("concurrent", totals["robot_s"], clock["groups"],
@@ -202,6 +194,18 @@ class OnlineRun:
             totals["periodic_eval"] = self.periodic.finish()
         totals.update(self._totals_extra())
         return totals
+
+    def _watch_robots(self) -> RobotLost | None:
+        """The robot watch's reports; a robot given up on stops the run (the error, raised once it has ended)."""
+        import ray
+
+        try:
+            self.watch.poll()
+        except RobotLost as e:
+            self.log(str(e))
+            ray.get(self.coordinator.stop.remote())
+            return e
+        return None
 
     def _join_rollout(self) -> None:
         """Wait for every rollout loop; one whose actor is gone for good is logged, not fatal."""

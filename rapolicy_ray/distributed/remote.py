@@ -12,6 +12,7 @@ from . import services
 from .cluster import init_ray
 from .periodic_eval import Evaluator, PeriodicEvaluation
 from .rollout_service import RolloutService
+from .where import on_driver_node
 
 WeightStoreActor = None
 ReplayActor = None
@@ -55,8 +56,9 @@ def start_periodic_eval(builder: Builder, policy_dir, store, run_log, log, robot
     pe = cfg.periodic_eval
     if pe.every_robot_minutes is None or cfg.mode != "concurrent":
         return None
-    actor = ray.remote(num_cpus=0)(Evaluator).remote(builder, str(policy_dir), cfg.task, pe.trials,
-                                                     cfg.rollout.flow_steps)
+    # Beside the services on the driver's node: placed anywhere, it would die with a robot's or learner's node.
+    actor = ray.remote(num_cpus=0, **on_driver_node())(Evaluator).remote(builder, str(policy_dir), cfg.task,
+                                                                         pe.trials, cfg.rollout.flow_steps)
     return PeriodicEvaluation(pe, actor, store, run_log, log, robot_s0, paced=cfg.robot_seconds_per_group is not None)
 
 

@@ -64,16 +64,26 @@ def restarted_actor() -> bool:
 
 
 class ReplayService:
-    def __init__(self, builder, dims: Dims, directory, recover: bool = False, mirror=None):
+    def __init__(self, builder, dims: Dims, directory, recover: bool = False, mirror=None,
+                 coordinator: str | None = None):
         """The run's replay, as ``builder`` (config.Builder) makes every run's: rebuilt from its shards when
         ``recover`` or when Ray has restarted this actor after a crash (what it held is on disk). ``mirror``: the
-        run root's replay folder on an object store (sealed shards written through, fetched back)."""
+        run root's replay folder on an object store (sealed shards written through, fetched back: a restart on
+        another node). ``coordinator``: the Coordinator's name, told of a restart (the driver's log says it)."""
         restarted = restarted_actor()
         self.buffer = builder.replay(dims, directory, recover=recover or restarted, mirror=mirror)
         if restarted:
             # A learner's sample in flight when the old actor died is retried here, after the begin_group that
             # froze its set went with the old one: the recovered episodes are that set.
             self.buffer.begin_group()
+            if coordinator is not None:
+                import ray
+
+                where = ray.get_runtime_context().get_node_id()[:8]
+                ray.get_actor(coordinator).report.remote(
+                    f"replay restarted on node {where}: {self.buffer.episodes} episodes rebuilt from its shards"
+                    + (" (the sealed ones fetched from the run root's store where this node lacked them)"
+                       if mirror is not None else ""))
 
     def add_episode(self, ep: Episode) -> int:
         return self.buffer.add_episode(ep)
@@ -207,6 +217,10 @@ class Coordinator:
         out = (self.learner, self.rollout)
         self.learner, self.rollout = [], []
         return out
+
+    def report(self, text: str) -> None:
+        """A line for the driver's log from another service (a restarted replay)."""
+        self.events.append(text)
 
     def drain_events(self) -> tuple[list[str], dict[str, int]]:
         """Messages for the driver's log since the last call, and the counters so far."""

@@ -208,3 +208,26 @@ def train_loop_per_worker(config: dict) -> None:
     _report(learner, {"groups": learner.groups}, rank,
             with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0,
             run_id=config.get("mlflow_run_id"))
+
+
+def torch_trainer(online):
+    """The learner's TorchTrainer for ``online`` (launch.OnlineRun: its config, services, tracker and run root)."""
+    from ray.train import FailureConfig, RunConfig, ScalingConfig
+    from ray.train.torch import TorchTrainer
+
+    cfg = online.cfg
+    loop_config = {"policy_dir": str(online.policy_dir), "builder": online.builder,
+                   "replay": online.replay, "store": online.store, "coordinator": online.coordinator,
+                   "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
+                   "slowdown_s": cfg.learner_slowdown_s,
+                   "mlflow_run_id": online.tracker.run_id if online.tracker else None}
+    # The same name and storage path on every job of a run: fit() then restores the last checkpoint
+    # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig). On a store's
+    # root the checkpoints are written there by Ray Train itself: a fresh node restores them.
+    storage_path, storage_fs = online.root.train_storage()
+    return TorchTrainer(
+        train_loop_per_worker, train_loop_config=loop_config,
+        scaling_config=ScalingConfig(num_workers=cfg.learner_workers, use_gpu=cfg.use_gpu,
+                                     resources_per_worker=cfg.learner_placement.per_worker()),
+        run_config=RunConfig(name="learner", storage_path=storage_path, storage_filesystem=storage_fs,
+                             failure_config=FailureConfig(max_failures=cfg.learner_max_failures)))

@@ -102,7 +102,7 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
                                                           record.mlflow_run_id)
     task = resolve_task(cfg.task)
     build = Builder(cfg)
-    check_before_work(cfg, task, build, sft_checkpoint, log)
+    check_before_work(cfg, task, build, sft_checkpoint, root, log)
     make_directory(run, "--run-dir")
     # SFT made here (encoder, demos, SFT, its evaluation) or given (its evaluation), then online and final.
     stages = Stages(log, total=(0 if record else SFT_STAGES if sft_checkpoint is None else 1) + 2)
@@ -133,9 +133,15 @@ def train(cfg: TrainConfig, run_dir, *, sft_checkpoint=None, encoder_dir=None, m
         raise
 
 
-def check_before_work(cfg: TrainConfig, task: str, build: Builder, sft_checkpoint, log=print) -> None:
+def check_before_work(cfg: TrainConfig, task: str, build: Builder, sft_checkpoint, root: RunRoot,
+                      log=print) -> None:
     """What can refuse the run, checked before a file is written or a demo recorded: the cluster's address, a
-    user's robot factory, the SFT start, and whether the cluster can place the learner workers and robots."""
+    user's robot factory, the SFT start, a replay placed away from a local run root, and whether the cluster can
+    place the learner workers and robots."""
+    if cfg.replay_placement is not None and not root.remote:
+        raise ValueError(f"--replay-resources places the replay on another node, but the run root {root.uri} is this "
+                         "machine's disk, which that node may not see; give an object store's root "
+                         "(--run-dir s3://bucket/run) or leave the replay on the driver's node")
     if cfg.mode == "concurrent":
         from ..distributed.ray_address import probe_environment
 

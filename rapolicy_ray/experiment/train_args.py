@@ -37,17 +37,12 @@ def train_config_from_args(args, base=None):
         changes["seed"] = args.seed
     if getattr(args, "use_gpu", False):
         changes["use_gpu"] = True
-    if getattr(args, "rollout_resources", None):
-        from ..config.placement import Placement, parse_resources
+    for role in ("rollout", "learner", "replay"):  # --ROLE-resources: the named resources of that placement
+        if text := getattr(args, f"{role}_resources", None):
+            from ..config.placement import Placement, parse_resources
 
-        p = cfg.rollout_placement
-        changes["rollout_placement"] = Placement(p.num_cpus, p.num_gpus, parse_resources(args.rollout_resources))
-    if getattr(args, "learner_resources", None):
-        from ..config.placement import Placement, parse_resources
-
-        p = cfg.learner_placement
-        changes["learner_placement"] = Placement(p.num_cpus, p.num_gpus,
-                                                 parse_resources(args.learner_resources, "--learner-resources"))
+            p = getattr(cfg, f"{role}_placement") or Placement()
+            changes[f"{role}_placement"] = Placement(p.num_cpus, p.num_gpus, parse_resources(text, f"--{role}-resources"))
     return cfg.replace(**changes)
 
 
@@ -116,6 +111,9 @@ def add_train_arguments(t) -> None:
                    help="custom Ray resources per rollout actor: sim=1 or '{\"sim\": 1}' (the CPU nodes advertise sim)")
     t.add_argument("--learner-resources", default=None, metavar="RESOURCES",
                    help="custom Ray resources per learner worker: learner=1 (the nodes that should train advertise it)")
+    t.add_argument("--replay-resources", default=None, metavar="RESOURCES",
+                   help="custom Ray resources of the replay actor: replay=1 (needs an s3:// run root; default: the "
+                        "driver's node)")
     t.add_argument("--resume", default=None, metavar="RUN_DIR",
                    help="go on with this stopped run (its config; flags may only extend the budget)")
     t.add_argument("--quiet", action="store_true", help="no progress bars")
