@@ -3,10 +3,10 @@ whole system on tests/multinode.py's three-node cluster (the robot on its node, 
 weights on the head), for a few update groups: every version the learner publishes crosses nodes through the
 object store and the robot acts with it.
 
-    python benchmarks/vla_actor.py [--hidden 4096] [--groups 4] [--store-gb 2]
+    python benchmarks/vla_actor.py [--hidden 7168] [--groups 4] [--store-gb 2]
 
 The actor is the project's flow actor (``Policy`` through the same seam a user's VLA comes in by, the SFT start a
-saved checkpoint) with ``--hidden`` wide residual blocks: 4096 gives 101M parameters, the size of a VLA's action
+saved checkpoint) with ``--hidden`` wide residual blocks: 7168 gives 104M parameters, the size of a VLA's action
 expert (pi0.5's is a few hundred million). The start is untrained: the system, not learning, is measured. Prints
 the trainable parameters, the learner's time per group and per publication (its MLflow metrics ``time/group_s``,
 ``time/publish_s``), the robot's weight-sync latency (``sync/latency_s``), the versions it acted with and where
@@ -52,7 +52,7 @@ def metric(db: Path, name: str) -> list[float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--hidden", type=int, default=4096)
+    ap.add_argument("--hidden", type=int, default=7168)
     ap.add_argument("--groups", type=int, default=4)
     ap.add_argument("--store-gb", type=float, default=2.0, help="object store per node (two versions and room)")
     ap.add_argument("--task", default="pick-banana")
