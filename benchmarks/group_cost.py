@@ -2,6 +2,7 @@
 methods which predict the next action cost several times more per group).
 
     python benchmarks/group_cost.py [--rounds 5] [--task plug-charger] [--preset state] [--variants a,b,...]
+                                    [--device cuda] [--actor-hidden 5120]
 
 Each method's real ``Learner`` at the sizes of a training preset (``state``: the privileged state and a
 256-wide actor; ``default``: the vision features and the 512-wide, 3-block actor of the VLA) (the actor of the policy it trains: the flow
@@ -9,7 +10,11 @@ actor, or HIL-SERL's Gaussian; the preset's critic, or ALOE's five heads), fed s
 column the replay hands out, one group at a time in turn (round-robin, so that the machine's noise falls on
 all alike). Printed: the median wall seconds per group, the robot seconds a group stands for (SPEC §8: 2
 robot s at the preset's pace; the same for every method), and the ratio to rapolicy from the same run.
-Single process, one torch thread: the learner's own cost, not Ray's.
+Single process, one torch thread: the learner's own cost, not Ray's. ``--device cuda`` times the same groups on a
+GPU (what a ``--use-gpu`` train worker runs; benchmarks/gpu_smoke.sh), ``--actor-hidden`` widens the actor (5120:
+about 100M parameters, a VLA's action expert); the ``publish copy`` column is ``actor_numpy_state()``, the host
+copy of the actor the learner hands to the weight store after each group (float32: views on the CPU, no copy), and
+in bfloat16 (``publish_dtype``: rounded where the learner runs, then copied).
 """
 
 from __future__ import annotations
@@ -45,8 +50,11 @@ def batches(rng, n: int, batch: int, f: int, p: int, h: int, a: int) -> dict[str
             "step": rng.integers(0, 100, shape).astype(np.int32), "length": np.full(shape, 120, np.int32)}
 
 
-def learner_of(variant: str, task: str, preset: str):
-    """The variant's Learner at the training preset's sizes, past its critic warm-up."""
+def learner_of(variant: str, task: str, preset: str, device: str = "cpu", actor_hidden: int | None = None):
+    """The variant's Learner at the training preset's sizes (the actor ``actor_hidden`` wide if given) on
+    ``device``, past its critic warm-up."""
+    import dataclasses
+
     import torch
 
     from rapolicy_ray.config.builder import Builder
@@ -61,9 +69,11 @@ def learner_of(variant: str, task: str, preset: str):
     config = cfg.start_preset().policy
     if cfg.start_actor is not None and cfg.start_actor.wraps_flow_base:  # expo-ft: edit and selector around it
         config = wrapped_config(cfg, config)
+    if actor_hidden is not None:
+        config = dataclasses.replace(config, actor=dataclasses.replace(config.actor, hidden=actor_hidden))
     policy = Policy.build(task, probe.chunk_len, config, state_dim=probe.state_dim)
     torch.manual_seed(0)
-    learner = Builder(cfg).learner(policy)
+    learner = Builder(cfg).learner(policy, device=device)
     learner.critic_steps = cfg.learner.critic_warmup  # time the steady state: critic and actor steps
     dims = (policy.feature_dim, PROPRIO_DIM, policy.chunk_len, policy.action_dim)
     return cfg, learner, dims
@@ -75,34 +85,49 @@ def main() -> None:
     ap.add_argument("--task", default="plug-charger")
     ap.add_argument("--preset", default="state", help="training preset whose network sizes are timed")
     ap.add_argument("--variants", default=DEFAULT)
+    ap.add_argument("--device", default="cpu", help="where the learner runs: cpu, or cuda (a --use-gpu worker's)")
+    ap.add_argument("--actor-hidden", type=int, default=None, help="the actor's width (the preset's if not given)")
     args = ap.parse_args()
     import torch
+
+    def clock() -> float:  # a GPU runs ahead of Python: wait for its queue before reading the time
+        if args.device.startswith("cuda"):
+            torch.cuda.synchronize()
+        return time.perf_counter()
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     names = args.variants.split(",")
-    setups = {v: learner_of(v, args.task, args.preset) for v in names}
+    setups = {v: learner_of(v, args.task, args.preset, args.device, args.actor_hidden) for v in names}
     data = {}
     for v, (cfg, learner, dims) in setups.items():
         n = cfg.learner.critic_updates + cfg.learner.actor_updates
         data[v] = batches(rng, n, cfg.learner.batch_size, *dims)
         learner.update_group(data[v])  # untimed: allocations, first-call costs
-    times = {v: [] for v in names}
+    times, copies = {v: [] for v in names}, {v: [] for v in names}
     for r in range(args.rounds):
         for v in names:
-            t0 = time.perf_counter()
+            t0 = clock()
             setups[v][1].update_group(data[v])
-            times[v].append(time.perf_counter() - t0)
+            t1 = clock()
+            setups[v][1].actor_numpy_state()
+            t2 = clock()
+            setups[v][1].actor_numpy_state("bfloat16")
+            times[v].append(t1 - t0)
+            copies[v].append((t2 - t1, clock() - t2))
         print(f"round {r + 1}/{args.rounds}: " + ", ".join(f"{v} {times[v][-1]:.2f} s" for v in names), flush=True)
     base = float(np.median(times[names[0]]))
-    print(f"\n{args.task}, {args.preset} preset, one torch thread, median of {args.rounds} groups:\n")
-    print(f"| method | critic steps x batch | actor steps | chunk | s per group | x {names[0]} |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    actor = sum(p.numel() for p in setups[names[0]][1].actor.parameters())
+    print(f"\n{args.task}, {args.preset} preset, {actor / 1e6:.1f}M actor parameters, on {args.device}, one torch "
+          f"thread, median of {args.rounds} groups:\n")
+    print(f"| method | critic steps x batch | actor steps | chunk | s per group | x {names[0]} | publish copy s (float32, bfloat16) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for v in names:
         cfg, _, dims = setups[v]
         med = float(np.median(times[v]))
         print(f"| {v} | {cfg.learner.critic_updates if cfg.learner.trains_critic else 0} x {cfg.learner.batch_size} "
-              f"| {cfg.learner.actor_updates} | {dims[2]} | {med:.3f} | {med / base:.2f} |")
+              f"| {cfg.learner.actor_updates} | {dims[2]} | {med:.3f} | {med / base:.2f} | {np.median([c[0] for c in copies[v]]):.3f}, "
+              f"{np.median([c[1] for c in copies[v]]):.3f} |")
 
 
 if __name__ == "__main__":

@@ -2,12 +2,14 @@
 store's memory and the robot's idle time, one node and across nodes, the session-34 path against the Publisher.
 
     python benchmarks/weights.py [--sizes 10,100,300] [--publications 6] [--store-gb 3]
+                                 [--dtypes fp32,bf16] [--where one,across] [--paths blocking,publisher]
 
 One run, every cell side by side (these machines are noisy: read ratios). A
 three-node ``ray.cluster_utils.Cluster`` (tests/multinode.py's: head, robot,
 learner; ``--store-gb`` of object store each). For each actor size (millions
 of parameters, in 4M-parameter arrays as a network's layers are), dtype
-(fp32; bf16 as 2-byte words) and topology (every process on the head; the
+(fp32; bf16 as ``publish_dtype=bfloat16`` sends it: the learner's float32 tensors rounded by
+``core/wire.encode`` at every publication, the robot widening them back in its ``WeightPoller``) and topology (every process on the head; the
 learner on the learner node, the robot on the robot node, the store on the
 head), a learner actor publishes a new version every 2 s (one update group
 on the paced clock, SPEC §8) through the project's ``WeightStore`` actor, by
@@ -45,11 +47,16 @@ DECISION_S = 0.5     # a decision of the robot between two questions to the stor
 LAYER = 4_000_000    # parameters per array
 
 
-def state_of(millions: int, dtype: str, seed: int) -> dict[str, np.ndarray]:
-    n, rng = millions * 1_000_000, np.random.default_rng(seed)
+WIRE = {"fp32": "float32", "bf16": "bfloat16"}  # the table's names of TrainConfig.publish_dtype's
+
+
+def state_of(millions: int, seed: int) -> dict:
+    """A learner's float32 parameters (torch tensors, as an actor's state dict holds them)."""
+    import torch
+
+    n, g = millions * 1_000_000, torch.Generator().manual_seed(seed)
     sizes = [LAYER] * (n // LAYER) + ([n % LAYER] if n % LAYER else [])
-    word = np.float32 if dtype == "fp32" else np.uint16  # bf16 travels as 2-byte words
-    return {f"layer{i}": rng.standard_normal(s, dtype=np.float32).astype(word) for i, s in enumerate(sizes)}
+    return {f"layer{i}": torch.randn(s, generator=g) for i, s in enumerate(sizes)}
 
 
 class BenchLearner:
@@ -59,20 +66,24 @@ class BenchLearner:
         from rapolicy_ray.distributed.weights import Publisher
 
         self.store, self.path, self.publisher = store, path, Publisher(store)
-        self.state = state_of(millions, dtype, 0)
+        self.state, self.wire = state_of(millions, 0), WIRE[dtype]
 
     def run(self, publications: int) -> list[float]:
         import ray
+
+        from rapolicy_ray.core.wire import encode
 
         blocked = []
         for v in range(1, publications + 1):
             t0 = time.perf_counter()
             self.state["layer0"][:1] += 1  # a new version: the update changed the weights in place
             if self.path == "blocking":
-                ray.get(self.store.publish.remote(v, {k: a.copy() for k, a in self.state.items()}))
+                sent = {k: a.copy() for k, a in encode(self.state, self.wire).items()}
+                ray.get(self.store.publish.remote(v, sent))
                 blocked.append(time.perf_counter() - t0)
-            else:
-                blocked.append(self.publisher.publish(v, self.state))
+            else:  # as train_loop.py: the state encoded (float32: views, no copy), then the Publisher's one put
+                self.publisher.publish(v, encode(self.state, self.wire))
+                blocked.append(time.perf_counter() - t0)
             time.sleep(max(0.0, GROUP_S - (time.perf_counter() - t0)))
         return blocked
 
@@ -102,11 +113,12 @@ class BenchRobot:
                 "longest": longest}
 
 
-def plasma_mib() -> float:
-    """Object store memory in use over the cluster, MiB (what `ray memory --stats-only` prints; no public call)."""
+def plasma_mib(address: str) -> float:
+    """Object store memory in use over the cluster at ``address``, MiB (what `ray memory --stats-only` prints; no
+    public call). Named: without it Ray reads the newest cluster on this machine, another run's beside this one."""
     from ray._private.internal_api import memory_summary
 
-    m = re.search(r"Plasma memory usage (\d+) MiB", memory_summary(stats_only=True))
+    m = re.search(r"Plasma memory usage (\d+) MiB", memory_summary(address=address, stats_only=True))
     return float(m.group(1)) if m else float("nan")
 
 
@@ -128,20 +140,20 @@ def update_s(millions: int) -> float:
     return min(times[1:])
 
 
-def cell(cluster_nodes, millions, dtype, across, path, publications, remote) -> dict:
+def cell(cluster, millions, dtype, across, path, publications, remote) -> dict:
     import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy as Affinity
 
     store_cls, learner_cls, robot_cls = remote
-    on = {k: {"scheduling_strategy": Affinity(v, soft=False)} for k, v in cluster_nodes.items()}
+    on = {k: {"scheduling_strategy": Affinity(v, soft=False)} for k, v in cluster.nodes.items()}
     store = store_cls.options(**on["head"]).remote()
     robot = robot_cls.options(**on["robot" if across else "head"]).remote(store)
     learner = learner_cls.options(**on["learner" if across else "head"]).remote(store, millions, dtype, path)
-    before = plasma_mib()
+    before = plasma_mib(cluster.address)
     seen = robot.run.remote(publications, publications * GROUP_S + 120)
     running, held = learner.run.remote(publications), 0.0
     while not ray.wait([running], timeout=0.25)[0]:  # the most the stores hold while versions come and go
-        held = max(held, plasma_mib() - before)
+        held = max(held, plasma_mib(cluster.address) - before)
     blocked = ray.get(running)
     got = ray.get(seen)
     ray.get(learner.flush.remote())
@@ -158,6 +170,9 @@ def main() -> None:
     p.add_argument("--sizes", default="10,100,300", help="actor sizes, millions of parameters")
     p.add_argument("--publications", type=int, default=6)
     p.add_argument("--store-gb", type=float, default=3.0, help="object store per node")
+    p.add_argument("--dtypes", default="fp32,bf16")
+    p.add_argument("--where", default="one,across", help="one node, across nodes, or both")
+    p.add_argument("--paths", default="blocking,publisher")
     args = p.parse_args()
     os.environ["RAPOLICY_TEST_STORE_BYTES"] = str(int(args.store_gb * 2**30))
     import ray
@@ -177,10 +192,10 @@ def main() -> None:
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for millions in (int(s) for s in args.sizes.split(",")):
             upd = update_s(millions)
-            for dtype in ("fp32", "bf16"):
-                for across in (False, True):
-                    for path in ("blocking", "publisher"):
-                        c = cell(cluster.nodes, millions, dtype, across, path, args.publications, remote)
+            for dtype in args.dtypes.split(","):
+                for across in (w == "across" for w in args.where.split(",")):
+                    for path in args.paths.split(","):
+                        c = cell(cluster, millions, dtype, across, path, args.publications, remote)
                         lat = c["lat"] or [float("nan")]
                         print(f"| {millions}M | {dtype} | {'across nodes' if across else 'one node'} | {path} | "
                               f"{c['blocked'] * 1000:.0f} ms | {c['blocked'] / GROUP_S:.1%} | "

@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 #: Each node's resources (logical CPUs are what placements count; this machine has 2 real cores).
 NODES = {"head": {"num_cpus": 2}, "robot": {"num_cpus": 1, "resources": {"sim": 1}},
-         "learner": {"num_cpus": 2, "resources": {"learner": 1}},
+         "learner": {"num_cpus": 2, "resources": {"learner": 1},
+                     # benchmarks/gpu_smoke.sh: the learner node holds the machine's GPU (``--use-gpu`` asks for one)
+                     "num_gpus": int(os.environ.get("RAPOLICY_TEST_LEARNER_GPUS", 0))},
          "replay": {"num_cpus": 1, "resources": {"replay": 1}}}
 #: Object store bytes per node (Ray's minimum is 75 MB; the debug actor's weights are kilobytes;
 #: benchmarks/weights.py asks for more through the environment).

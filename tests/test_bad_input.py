@@ -36,6 +36,8 @@ CASES = [
     ("budget of 0 update groups", TRAIN + ["--groups", "0"], ["--groups: must be an integer >= 1"]),
     ("the replay placed on another node with a local run root", TRAIN + ["--replay-resources", "replay=1"],
      ["--replay-resources places the replay on another node", "s3://bucket/run", "this machine's disk"]),
+    ("weights sent in a type the wire does not carry", TRAIN + ["--set", "publish_dtype=float16"],
+     ["unknown publish_dtype 'float16'", "Valid: float32, bfloat16"]),
     ("a robot given up on at once", TRAIN + ["--set", "robot_lost_after_s=0"], ["robot_lost_after_s=0.0 must be > 0"]),
     ("no learner workers", TRAIN + ["--learner-workers", "0"], ["--learner-workers: must be an integer >= 1"]),
     ("batch not divisible by the workers",

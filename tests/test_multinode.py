@@ -7,8 +7,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from rapolicy_ray.policy.policy import Policy
 from tests.multinode import start_cluster, with_repo_on_path
 
 pytestmark = pytest.mark.slow
@@ -44,7 +46,8 @@ def test_a_run_places_robot_learner_and_replay_on_the_nodes_asked_and_matches_on
     # Both at once (the one-node run on a local Ray of its own): the suite waits for the slower only.
     three = train(tmp_path / "three", cluster.env(),
                   ["--rollout-resources", "sim=1", "--learner-resources", "learner=1"])
-    one_node = train(tmp_path / "one", with_repo_on_path())
+    # The one-node run sends its weights in bfloat16 (publish_dtype): the robot acts with them, the run ends float32.
+    one_node = train(tmp_path / "one", with_repo_on_path(), ["--set", "publish_dtype=bfloat16"])
     summary, where, log = finish(three)
     nodes = cluster.nodes
     assert where["roles"]["rollout-0"] == [nodes["robot"]]
@@ -61,3 +64,7 @@ def test_a_run_places_robot_learner_and_replay_on_the_nodes_asked_and_matches_on
     # update groups.
     assert summary["sft_success"] == one["sft_success"]
     assert summary["groups"] == one["groups"] == 10
+    assert max(one["policy_versions_used"]) > 0 and one["final_version"] > 0
+    final = Policy.load(tmp_path / "one" / "run" / "final_policy")
+    words = np.concatenate([p.detach().numpy().ravel() for p in final.actor.parameters()]).view(np.uint32)
+    assert (words & 0xFFFF).any()  # not the bfloat16 copy the robot had: the learner's float32 weights

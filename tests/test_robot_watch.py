@@ -80,7 +80,7 @@ def test_a_first_start_is_waited_for_longer_than_a_lost_robot(ray_local):
     watch.poll()
     now[0] += FIRST_START_S + 1
     watch.poll()  # reported, not given up on: robot_lost_after_s is for a robot that was there
-    assert "robot 0 (not started yet)" in lines[0] and f"{FIRST_START_GIVE_UP_S:g} s (a first start)" in lines[0]
+    assert "robot 0 has not started after" in lines[0] and f"{FIRST_START_GIVE_UP_S:g} s (a first start)" in lines[0]
     now[0] += FIRST_START_GIVE_UP_S
     with pytest.raises(RobotLost, match="past 600 s"):
         watch.poll()

@@ -80,3 +80,41 @@ def test_a_flushed_version_outlives_its_learner_and_a_lost_one_is_skipped(ray_lo
             break
         time.sleep(0.05)
     assert [v for v, _ in poll.lost] == [2]
+
+
+def test_a_bfloat16_publication_is_half_the_bytes_and_reaches_the_robot_as_float32(ray_local):
+    import torch
+
+    from rapolicy_ray.core.wire import encode
+
+    s = store(ray_local)
+    ray_local.get(s.current_version.remote())  # the store is up (its start is not the poller's latency)
+    poll = WeightPoller(s)
+    live = {"w": torch.randn(200_000) * 3, "steps": torch.arange(4)}  # a float tensor and an integer buffer
+    sent = encode(live, "bfloat16")
+    assert sum(a.nbytes for a in sent.values()) == 200_000 * 2 + 4 * 8  # floats halved, the integers as they are
+    pub = Publisher(s)
+    pub.publish(1, sent)
+    got, deadline = None, time.time() + 30
+    while got is None and time.time() < deadline:
+        got = poll(0)
+        time.sleep(0.01)
+    w = got[1]["w"]
+    assert got[0] == 1 and set(got[1]) == {"w", "steps"} and w.dtype == np.float32
+    assert np.array_equal(w, live["w"].to(torch.bfloat16).float().numpy())  # torch's rounding, widened exactly
+    assert not np.array_equal(w, live["w"].numpy()) and np.allclose(w, live["w"].numpy(), rtol=2 ** -8)
+    assert np.array_equal(got[1]["steps"], np.arange(4))
+    # The run's end: the same version again at full precision, for the driver's final policy.
+    pub.flush(encode(live))
+    _, refs, _ = ray_local.get(s.latest.remote(0))
+    assert np.array_equal(ray_local.get(refs[0])["w"], live["w"].numpy())
+
+
+def test_an_unknown_wire_dtype_is_refused_with_the_valid_ones():
+    import pytest
+    import torch
+
+    from rapolicy_ray.core.wire import encode
+
+    with pytest.raises(ValueError, match="publish_dtype 'float16': must be one of float32, bfloat16"):
+        encode({"w": torch.zeros(2)}, "float16")

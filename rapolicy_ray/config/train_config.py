@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from ..core.choices import pick, unknown
 from ..core.numbers import MAX_SEED
+from ..core.wire import WIRE_DTYPES
 from ..experts.operator import OperatorConfig
 from ..learner.learner import LearnerConfig
 from ..policy.critic import CriticConfig
@@ -124,6 +125,10 @@ class TrainConfig:
     #: Seconds a robot's actor may go unanswered (its node gone, no other offers its resources) before the run ends
     #: as a budget would, its records kept for a resume (None: wait for ever).
     robot_lost_after_s: float | None = 600.0
+    #: How each group's actor is sent to the robots (core/wire.py): "float32" as trained, or "bfloat16", half the
+    #: bytes (a VLA's actor of hundreds of millions of parameters; the robot then acts with rounded weights, the run's
+    #: final policy and checkpoints stay float32). docs/DEPARTURES.md.
+    publish_dtype: str = "float32"
     #: Times Ray restarts a crashed rollout actor (its unfinished episode is dropped and counted).
     rollout_max_restarts: int = 3
     #: Times Ray restarts a crashed ReplayActor (it rebuilds its buffers from the shards on disk).
@@ -202,6 +207,8 @@ class TrainConfig:
                                   "robot_lost_after_s")
                      if (v := getattr(self, n)) is not None]
 
+        if self.publish_dtype not in WIRE_DTYPES:
+            raise unknown("publish_dtype", self.publish_dtype, WIRE_DTYPES)
         bad = [f"{n}={v}" for n, v in positive if not v > 0]
         if bad:
             raise ValueError(f"TrainConfig: {', '.join(bad)} must be > 0")

@@ -21,6 +21,7 @@ from ..config.train_config import TrainConfig
 from ..core.clock import RobotClock, simulated_wall_s
 from ..core.storage import RunRoot
 from ..core.metrics import INTERVENTION_RATE, SUCCESS_RATE, RunLog, Window
+from ..core.wire import decode
 from ..envs import PROPRIO_DIM
 from ..replay.schema import Dims
 from . import services
@@ -310,7 +311,7 @@ class OnlineRun:
         if got is None:
             return 0, None
         version, refs, _ = got
-        return version, ray.get(refs[0])
+        return version, decode(ray.get(refs[0]))  # float32 (the last group's, unless it went bad: then as sent)
 
     def shutdown(self) -> None:
         import ray

@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 
 from ..core.metrics import RunLog
+from ..core.wire import decode
 from ..core.stats import rate_text, wilson
 from ..workflows.evaluate import PeriodicEval
 
@@ -35,7 +36,7 @@ class Evaluator:
 
         t0 = time.perf_counter()
         if state is not None:
-            self.policy.load_actor_state_dict(state)
+            self.policy.load_actor_state_dict(decode(state))
         result = evaluate(self.policy, self.task, self.trials, steps=self.flow_steps, progress=False,
                           make_env=self.builder.env)
         return {"version": version, "successes": result.successes, "trials": result.trials,

@@ -62,7 +62,8 @@ class RobotWatch:
         if r in self.missing:
             self.missing.discard(r)
             self.log(f"robot {r} is back on node {node[:8]} after {waited:.0f} s (its actor restarted there; the "
-                     "unfinished episode is dropped, the next one has a fresh seed)")
+                     "unfinished episode is dropped, the next one has a fresh seed)" if r in self.node else
+                     f"robot {r} started on node {node[:8]} after {waited:.0f} s")
         self.node[r] = node
 
     def _unanswered(self, r: int, waited: float) -> None:
@@ -73,10 +74,10 @@ class RobotWatch:
         wants = self.wants or "nothing named"
         if waited > report_after and r not in self.missing:
             self.missing.add(r)
-            was = f"on node {self.node[r][:8]}" if seen else "not started yet"
-            self.log(f"robot {r} ({was}) has not answered for {waited:.0f} s: its node left the cluster or no node "
-                     f"offers what it asks for ({wants}); the learner waits on the robot clock; waiting {limit} "
-                     "for a node with those resources")
+            why = (f"(on node {self.node[r][:8]}) has not answered for {waited:.0f} s: its node left the cluster or"
+                   if seen else f"has not started after {waited:.0f} s: slow to load, or")
+            self.log(f"robot {r} {why} no node offers what it asks for ({wants}); the learner waits on the robot "
+                     f"clock; waiting {limit} for a node with those resources")
         if give_up is not None and waited > give_up:
             raise RobotLost(f"robot {r} has not answered for {waited:.0f} s, past {limit}: no node offers what it "
                             f"asks for ({wants}); the run stopped with its records kept: start a node with those "

@@ -189,7 +189,7 @@ def train_loop_per_worker(config: dict) -> None:
                 coordinator.stop.remote()
             break
         if rank == 0 and metrics["learner/actor_updated"]:
-            publisher.publish(learner.groups, learner.actor_numpy_state())
+            publisher.publish(learner.groups, learner.actor_numpy_state(config["publish_dtype"]))
         if slowdown:
             time.sleep(slowdown)  # a slower machine, on purpose (the pacing test and benchmark)
         t4 = time.perf_counter()
@@ -203,7 +203,9 @@ def train_loop_per_worker(config: dict) -> None:
             coordinator.push_learner.remote(metrics)
         if learner.groups % every == 0:
             _report(learner, {"groups": learner.groups}, rank, with_checkpoint=True, run_id=config.get("mlflow_run_id"))
-    publisher.flush()  # the last version is the store's before the driver reads it
+    # The last version is the store's before the driver reads it, in float32 (the run's policy as trained) unless
+    # the last group went bad (then the last good publication, as it was sent).
+    publisher.flush(None if bad else learner.actor_numpy_state())
     # A last checkpoint of the final weights, unless the last group was already saved (or was bad).
     _report(learner, {"groups": learner.groups}, rank,
             with_checkpoint=bool(metrics) and not bad and learner.groups % every != 0,
@@ -219,7 +221,7 @@ def torch_trainer(online):
     loop_config = {"policy_dir": str(online.policy_dir), "builder": online.builder,
                    "replay": online.replay, "store": online.store, "coordinator": online.coordinator,
                    "checkpoint_every": cfg.checkpoint_every, "max_groups": cfg.budget.groups,
-                   "slowdown_s": cfg.learner_slowdown_s,
+                   "slowdown_s": cfg.learner_slowdown_s, "publish_dtype": cfg.publish_dtype,
                    "mlflow_run_id": online.tracker.run_id if online.tracker else None}
     # The same name and storage path on every job of a run: fit() then restores the last checkpoint
     # (Ray Train v2 restore), and a killed worker restarts the group from it (FailureConfig). On a store's

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import time
 
+from ..core.wire import decode
+
 
 class Publisher:
     """The learner's publications to a WeightStore actor: one ``ray.put`` each, the store handed the reference."""
@@ -49,9 +51,10 @@ class Publisher:
         self._pending = self.store.publish_ref.remote(int(version), [ref])
         return time.perf_counter() - t0
 
-    def flush(self) -> None:
+    def flush(self, state: dict | None = None) -> None:
         """The newest version again, by value, so that the store owns it when this worker exits (a run's end: the
-        driver reads the final weights after the worker group is gone)."""
+        driver reads the final weights after the worker group is gone): as ``state`` (the same weights, in float32
+        where they were sent rounded), or as published."""
         import ray
 
         if self._pending is not None:
@@ -59,7 +62,7 @@ class Publisher:
             self._pending = None
         if self._last is not None:
             version, ref = self._last
-            ray.get(self.store.publish.remote(version, ray.get(ref)))
+            ray.get(self.store.publish.remote(version, ray.get(ref) if state is None else state))
 
 
 class WeightPoller:
@@ -94,7 +97,7 @@ class WeightPoller:
             if ray.wait([ref], timeout=0, fetch_local=True)[0]:
                 self._incoming = None
                 try:
-                    out = version, ray.get(ref)  # a zero-copy view of this node's copy
+                    out = version, decode(ray.get(ref))  # float32: a zero-copy view of this node's copy
                     self.latencies.append(time.time() - published_at)
                 except ray.exceptions.RayError:  # lost with its learner: keep the weights in use
                     self.lost.add((version, published_at))

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from ..core.choices import unknown
+from ..core.wire import encode
 from ..policy.critic import Critic, CriticConfig, make_target
 from ..method.instruments import latent_spread, valid_steps
 from ..method.losses import Behaviour, LossConfig, ema_update, q_loss, v_loss
@@ -277,12 +278,13 @@ class Learner:
                     "learner/actor_updated": float(acted)})
         return out
 
-    def actor_numpy_state(self) -> dict[str, np.ndarray]:
-        """The published actor's weights (the average's, where kept) as numpy (not torch: RESEARCH.md): on the CPU
-        views of the live parameters, which the caller must copy before the next update (Ray's ``.remote()``
-        serialises its arguments as it is called); on a GPU, host copies."""
+    def actor_numpy_state(self, dtype: str = "float32") -> dict[str, np.ndarray]:
+        """The published actor's weights (the average's, where kept) as numpy (not torch: RESEARCH.md), sent as
+        ``dtype`` (core/wire.py): in float32 on the CPU views of the live parameters, which the caller must copy
+        before the next update (Ray's ``.remote()`` serialises its arguments as it is called); host copies
+        otherwise."""
         published = self.average.model if self.average is not None else self.actor
-        return {k: v.detach().cpu().numpy() for k, v in published.state_dict().items()}
+        return encode(published.state_dict(), dtype)
 
     # -- checkpoints ----------------------------------------------------------------
     def state_dict(self) -> dict:
