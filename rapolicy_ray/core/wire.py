@@ -32,9 +32,20 @@ def encode(tensors: dict, dtype: str = "float32") -> dict[str, np.ndarray]:
 
 
 def decode(state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """``state`` as float32 where it was sent as bfloat16 words (new arrays); as it is otherwise."""
+    """``state`` as float32 where it was sent as bfloat16 words (new arrays); as it is otherwise. Widened by torch in
+    one pass (numpy's shift through uint32 took five times as long at 100M parameters, and the robot waits on it)."""
     if not any(name.endswith(BF16) for name in state):
         return state
-    return {(name[: -len(BF16)] if name.endswith(BF16) else name):
-            ((np.asarray(a).view(np.uint16).astype(np.uint32) << 16).view(np.float32) if name.endswith(BF16) else a)
-            for name, a in state.items()}
+    import warnings
+
+    import torch
+
+    out = {}
+    with warnings.catch_warnings():  # the object store's arrays are read-only: only read here, into a new array
+        warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+        for name, a in state.items():
+            if name.endswith(BF16):
+                out[name[: -len(BF16)]] = torch.from_numpy(np.asarray(a)).view(torch.bfloat16).float().numpy()
+            else:
+                out[name] = a
+    return out
