@@ -80,10 +80,9 @@ class BenchLearner:
             if self.path == "blocking":
                 sent = {k: a.copy() for k, a in encode(self.state, self.wire).items()}
                 ray.get(self.store.publish.remote(v, sent))
-                blocked.append(time.perf_counter() - t0)
             else:  # as train_loop.py: the state encoded (float32: views, no copy), then the Publisher's one put
                 self.publisher.publish(v, encode(self.state, self.wire))
-                blocked.append(time.perf_counter() - t0)
+            blocked.append(time.perf_counter() - t0)
             time.sleep(max(0.0, GROUP_S - (time.perf_counter() - t0)))
         return blocked
 
@@ -95,6 +94,8 @@ class BenchRobot:
     """Asks the store at every decision, as a rollout does, until it holds ``last``."""
 
     def __init__(self, store):
+        import torch  # noqa: F401  (a rollout's policy has it loaded: its first import is no cost of the weights)
+
         from rapolicy_ray.distributed.weights import WeightPoller
 
         self.poller = WeightPoller(store)

@@ -4,6 +4,7 @@ project's WeightStore actor."""
 import time
 
 import numpy as np
+import pytest
 
 from rapolicy_ray.distributed.remote import ray_actors
 from rapolicy_ray.distributed.weights import Publisher, WeightPoller
@@ -111,7 +112,6 @@ def test_a_bfloat16_publication_is_half_the_bytes_and_reaches_the_robot_as_float
 
 
 def test_an_unknown_wire_dtype_is_refused_with_the_valid_ones():
-    import pytest
     import torch
 
     from rapolicy_ray.core.wire import encode
