@@ -49,10 +49,12 @@ class Experiment:
         return ROOT / "docs" / "images" / "results" / self.name
 
 
-def on_h5_start(name: str, jobs: str, figure: str) -> Experiment:
-    """An experiment on pick-banana's `state-rel` 10-demo start with the actor's chunk of 5 (h5_jobs.txt's)."""
+def on_h5_start(name: str, jobs: str, figure: str, task: str = "pick-banana") -> Experiment:
+    """An experiment on the `state-rel` starts with the actor's chunk of 5 (h5_jobs.txt's): pick-banana's from 10
+    demos, stack-blocks' from 30 (Table I's stack start, stack_h5_jobs.txt)."""
+    demos = ("--demos", "30") if task == "stack-blocks" else ()
     return Experiment(name, jobs, "runs/results/starts/state-rel-h5", (figure,), sft_preset="state-rel",
-                      sft_args=(("pick-banana", ("--trials", "50", "--set", "policy.actor.chunk_len=5")),))
+                      sft_args=((task, (*demos, "--trials", "50", "--set", "policy.actor.chunk_len=5")),))
 
 
 EXPERIMENTS = {
@@ -119,9 +121,8 @@ EXPERIMENTS = {
     # Issue 43, session 35: h5's cells with a demo row at every step the operator acted (rollout.operator_stride=1).
     "orows": on_h5_start("orows", "orows_jobs.txt", "orows-rc-rapolicy-banana-s0"),
     # Issue 43, session 36: pick-banana's chunk-of-5 recipe on stack-blocks (30 demos), the person-like operator.
-    "stack-h5": Experiment("stack-h5", "stack_h5_jobs.txt", "runs/results/starts/state-rel-h5", ("stack-h5-rapolicy-s0",),
-                           sft_preset="state-rel", sft_args=(("stack-blocks", (
-                               "--demos", "30", "--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    "stack-h5": on_h5_start("stack-h5", "stack_h5_jobs.txt", "stack-h5-rapolicy-s0", "stack-blocks"),
+    "stack-od": on_h5_start("stack-od", "stack_od_jobs.txt", "stack-od-rapolicy-s0", "stack-blocks"),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

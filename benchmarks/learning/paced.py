@@ -42,7 +42,7 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
     return out
 
 
-def run_missing(exp: Experiment) -> None:
+def run_missing(exp: Experiment, concurrent: int = 2) -> None:
     """The cells with neither a run nor a record, through the package's runner; first the SFT starts they need."""
     missing = {t for name, t, _ in jobs(exp) if not records.path_of(exp.name, name).exists()
                and not (ROOT / exp.runs / name / "run" / "summary.json").exists()}
@@ -55,12 +55,12 @@ def run_missing(exp: Experiment) -> None:
     if not missing:
         return
     # The package's runner (rapolicy sweep --jobs): the state preset unless a line names another, the experiment's
-    # SFT starts, two cells at once, each finished cell's record written where the renderers read it.
+    # SFT starts, two cells at once unless told, each finished cell's record written where the renderers read it.
     subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sweep", "--jobs", str(HERE / exp.jobs), "--preset", "state",
                     "--robot-minutes", str(exp.robot_minutes), "--budget-minutes", str(max(90, 3 * exp.robot_minutes)),
                     "--run-root", str(ROOT / exp.runs), "--starts", str(ROOT / exp.sft),
-                    "--records", str(records.RECORDS), "--experiment", exp.name, "--concurrent", "2"], cwd=ROOT,
-                   check=True)
+                    "--records", str(records.RECORDS), "--experiment", exp.name, "--concurrent", str(concurrent)],
+                   cwd=ROOT, check=True)
 
 
 def row_of(name: str) -> str:
@@ -242,11 +242,13 @@ def main() -> None:
     ap.add_argument("--render-only", action="store_true", help="render from the runs as they are")
     ap.add_argument("--experiment", choices=sorted(EXPERIMENTS), action="append",
                     help="which experiment (repeatable; default: all)")
+    ap.add_argument("--concurrent", type=int, default=2,
+                    help="cells at once (each about 3.5 GB of memory: six fill this 24 GiB machine)")
     args = ap.parse_args()
     for name in args.experiment or EXPERIMENTS:
         exp = EXPERIMENTS[name]
         if not args.render_only:
-            run_missing(exp)
+            run_missing(exp, args.concurrent)
         render(exp, load(exp))
 
 
