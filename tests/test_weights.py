@@ -118,3 +118,30 @@ def test_an_unknown_wire_dtype_is_refused_with_the_valid_ones():
 
     with pytest.raises(ValueError, match="publish_dtype 'float16': must be one of float32, bfloat16"):
         encode({"w": torch.zeros(2)}, "float16")
+
+
+def test_the_robot_loads_a_version_from_the_stores_read_only_arrays_without_copying_them_first():
+    import tracemalloc
+    import warnings
+
+    import torch
+
+    from rapolicy_ray.policy.config import preset
+    from rapolicy_ray.policy.policy import Policy
+
+    build = lambda seed: Policy.build("plug-charger", 5, preset("state").policy, state_dim=10,
+                                      seed=seed)
+    sent = {k: v.detach().numpy().copy() for k, v in build(1).actor.state_dict().items()}
+    for a in sent.values():
+        a.setflags(write=False)  # as ray.get gives them
+    robot = build(2)
+    tracemalloc.start()  # numpy reports its allocations to it: a copy of each array first would count every byte
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nor may torch's warning on read-only arrays reach the robot's log
+        robot.load_actor_state_dict(sent)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 0.05 * sum(a.nbytes for a in sent.values())
+    got = robot.actor.state_dict()
+    assert all(torch.equal(got[k], torch.from_numpy(sent[k])) for k in sent)
+    assert all(got[k].data_ptr() != torch.from_numpy(sent[k]).data_ptr() for k in sent)  # its own tensors, copied in

@@ -51,8 +51,8 @@ class Experiment:
 
 def on_h5_start(name: str, jobs: str, figure: str, task: str = "pick-banana") -> Experiment:
     """An experiment on the `state-rel` starts with the actor's chunk of 5 (h5_jobs.txt's): pick-banana's from 10
-    demos, stack-blocks' from 30 (Table I's stack start, stack_h5_jobs.txt)."""
-    demos = ("--demos", "30") if task == "stack-blocks" else ()
+    demos, stack-blocks' and wipe-whiteboard's from 30 (Table I's starts of those tasks, stack_h5_jobs.txt)."""
+    demos = ("--demos", "30") if task in ("stack-blocks", "wipe-whiteboard") else ()
     return Experiment(name, jobs, "runs/results/starts/state-rel-h5", (figure,), sft_preset="state-rel",
                       sft_args=((task, (*demos, "--trials", "50", "--set", "policy.actor.chunk_len=5")),))
 

@@ -36,16 +36,25 @@ def decode(state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     one pass (numpy's shift through uint32 took five times as long at 100M parameters, and the robot waits on it)."""
     if not any(name.endswith(BF16) for name in state):
         return state
+    import torch
+
+    out = {}
+    for name, t in tensors_of(state).items():
+        if name.endswith(BF16):
+            out[name[: -len(BF16)]] = t.view(torch.bfloat16).float().numpy()
+        else:
+            out[name] = state[name]
+    return out
+
+
+def tensors_of(state: dict[str, np.ndarray]) -> dict:
+    """torch tensors on a state's numpy arrays, no copy, for a reader that only reads them (``decode``, and
+    ``load_state_dict``, which copies into the module's own tensors): the object store's arrays are read-only, and a
+    copy of each here would be a second copy of the whole actor per version on the robot."""
     import warnings
 
     import torch
 
-    out = {}
-    with warnings.catch_warnings():  # the object store's arrays are read-only: only read here, into a new array
+    with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
-        for name, a in state.items():
-            if name.endswith(BF16):
-                out[name[: -len(BF16)]] = torch.from_numpy(np.asarray(a)).view(torch.bfloat16).float().numpy()
-            else:
-                out[name] = a
-    return out
+        return {name: torch.from_numpy(np.asarray(a)) for name, a in state.items()}

@@ -19,6 +19,7 @@ from safetensors.torch import load_file, save_file
 
 from ..core.paths import read_json_file
 from ..core.spaces import ACTION_DIM, PROPRIO_DIM
+from ..core.wire import tensors_of
 from .actor import FlowActor
 from .expo import ExpoActor
 from .gaussian import GaussianActor
@@ -126,8 +127,8 @@ class Policy:
         return self.actor.state_dict()
 
     def load_actor_state_dict(self, state: dict) -> None:
-        # np.array copies: weights from the object store are read-only views.
-        self.actor.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
+        # load_state_dict copies into the actor's tensors: the store's read-only views are only read (no copy first).
+        self.actor.load_state_dict(tensors_of(state))
 
     # -- checkpoints ----------------------------------------------------------
     def save(self, directory) -> Path:
