@@ -123,6 +123,9 @@ EXPERIMENTS = {
     # Issue 43, session 36: pick-banana's chunk-of-5 recipe on stack-blocks (30 demos), the person-like operator.
     "stack-h5": on_h5_start("stack-h5", "stack_h5_jobs.txt", "stack-h5-rapolicy-s0", "stack-blocks"),
     "stack-od": on_h5_start("stack-od", "stack_od_jobs.txt", "stack-od-rapolicy-s0", "stack-blocks"),
+    "wipe-h5": Experiment("wipe-h5", "wipe_h5_jobs.txt", "runs/results/starts/state-rel-h5-d20", ("wipe-od-rapolicy-s0",),
+                          sft_preset="state-rel", sft_args=(("wipe-whiteboard", (
+                              "--demos", "20", "--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),
