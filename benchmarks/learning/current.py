@@ -19,7 +19,7 @@ from actor_results import (banana_actor, banana_predictions, session_35_predicti
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
-from stack_wipe_results import session_37_predictions, stack_demos
+from stack_wipe_results import session_37_predictions, stack_demos, wipe_recipe
 
 T1 = {task: (f"table1/{p}-rapolicy-person-s*", f"table1/{p}-hgdagger-person-s*")
       for task, p in (("plug-charger", "plug"), ("pick-banana", "banana"), ("stack-blocks", "stack"),
@@ -161,7 +161,7 @@ PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predicti
          RESULTS.parent / "notebook" / "issue-43-session-36.md": {"session36-predictions": session_36_predictions,
                                                                  "stack-actor": stack_actor},
          RESULTS.parent / "notebook" / "issue-43-session-37.md": {"session37-predictions": session_37_predictions,
-                                                                 "stack-demos": stack_demos}}
+                                                                 "stack-demos": stack_demos, "wipe-recipe": wipe_recipe}}
 
 
 def markers(name: str) -> tuple[str, str]:

@@ -1,5 +1,6 @@
 """Issue 43's cells on stack-blocks and wipe-whiteboard from session 37 on (rendered by current.py into the session's
-notebook page): the start's demonstrations in the demo buffer (stack_od_jobs.txt), each registered prediction judged
+notebook page): the start's demonstrations in the demo buffer (stack_od_jobs.txt), the recipe of pick-banana on
+wipe-whiteboard with and without them (wipe_h5_jobs.txt), each registered prediction judged
 from the records, and the stage funnels of the starts and the final policies."""
 
 from __future__ import annotations
@@ -15,7 +16,10 @@ SK5, OD = "stack-blocks, {}" + PL, ", demos in the demo buffer"
 #: stack_h5's cells, and the same with the start's 30 demos in the demo buffer at every step (stack_od_jobs.txt).
 STACK_OD = {SK5.format(n) + OD: f"stack-od/stack-od-{p}-s*" for n, p in (("rapolicy", "rapolicy"),
                                                                       ("hg-dagger", "hgdagger"))}
-CELLS = {**STACK, **STACK_OD}
+WP, WT1 = "wipe-whiteboard, rapolicy" + PL, "wipe-whiteboard, rapolicy, person-like (Table I, chunk of 10)"
+#: wipe-whiteboard with the same recipe from a 20-demo start, with and without the demos (wipe_h5_jobs.txt).
+WIPE = {WT1: "table1/wipe-rapolicy-person-s*", WP: "wipe-h5/wipe-h5-rapolicy-s*", WP + OD: "wipe-h5/wipe-od-rapolicy-s*"}
+CELLS = {**STACK, **STACK_OD, **WIPE}
 
 
 def _mean(h: dict, name: str) -> float:
@@ -40,6 +44,13 @@ SESSION_37 = [
     ("stack_od_jobs.txt, session 37, 14:37", "stack-od-rapolicy's mean is above stack-h5-rapolicy's (1.0) by more "
      "than the larger seed sd of the two. Wrong otherwise.", (SK5.format("rapolicy"), SK5.format("rapolicy") + OD),
      "[0-2]", lambda h: _beyond(h, SK5.format("rapolicy") + OD, SK5.format("rapolicy")) > 1),
+    ("wipe_h5_jobs.txt, session 37, 14:51", "wipe-h5-rapolicy's mean is below the start's 8 of 50 (the online replay "
+     "alone does not hold the start, as on stack-blocks and in Table I). Wrong at 8 or above.", (WP,), "[0-2]",
+     lambda h: _mean(h, WP) < 8),
+    ("wipe_h5_jobs.txt, session 37, 14:51", "wipe-od-rapolicy's mean is at least the start's 8 of 50. Wrong below 8.",
+     (WP + OD,), "[0-2]", lambda h: _mean(h, WP + OD) >= 8),
+    ("wipe_h5_jobs.txt, session 37, 14:51", "wipe-od-rapolicy's mean is above wipe-h5-rapolicy's by more than the "
+     "larger seed sd of the two. Wrong otherwise.", (WP, WP + OD), "[0-2]", lambda h: _beyond(h, WP + OD, WP) > 1),
 ]
 
 
@@ -53,4 +64,12 @@ def stack_demos() -> list[str]:
     rows = [(n, p) for n, p in CELLS.items() if "chunk of 5" in n and runs(p)]
     pairs = [("stack-blocks", SK5.format(a) + OD, STACK_OD[SK5.format(a) + OD], SK5.format(a), STACK[SK5.format(a)])
              for a in ("rapolicy", "hg-dagger") if len(runs(STACK_OD[SK5.format(a) + OD])) >= 3]
+    return table(rows) + [""] + compare(pairs)
+
+
+def wipe_recipe() -> list[str]:
+    """wipe-whiteboard with the recipe, with and without the demos, beside Table I's wipe cell."""
+    rows = [(n, p) for n, p in WIPE.items() if runs(p)]
+    pairs = [("wipe-whiteboard", WP + OD, WIPE[WP + OD], WP, WIPE[WP])] if all(
+        len(runs(WIPE[n])) >= 3 for n in (WP, WP + OD)) else []
     return table(rows) + [""] + compare(pairs)
