@@ -53,9 +53,24 @@ def test_a_jobs_file_runs_its_cells_skips_them_on_a_rerun_and_its_records_render
     rc, out = sweep(*[str(tmp_path / "elsewhere") if a == str(tmp_path / "runs") else a for a in args])
     assert rc == 0 and "0 finished, 2 skipped, 0 failed" in out and "its record is" in out, out
     assert not (tmp_path / "elsewhere").exists()
+    # --cells runs only the cells it names: a-s0, unfinished again, is not started for a-s1's glob.
+    (tmp_path / "runs" / "a-s0" / "run" / "summary.json").unlink()
+    (tmp_path / "records" / "debugexp" / "a-s0.json").unlink()
+    rc, out = sweep(*args, "--cells", "a-s1")
+    assert rc == 0 and "0 finished, 1 skipped, 0 failed" in out and "a-s0" not in out, out
     # The records render as the committed ones do: a cell of two seeds is a reading, and says so.
     mean, _, seeds = headline.cell(headline.runs("debugexp/a-s*", tmp_path / "records"))
     assert seeds == 2 and headline.text((mean, 0.0, seeds)).endswith(": a reading)")
+
+
+def test_cells_that_match_nothing_are_refused_with_the_files_cells(tmp_path):
+    jobs = tmp_path / "debugexp.txt"
+    jobs.write_text(JOBS)
+    rc, out = sweep("--jobs", str(jobs), "--run-root", str(tmp_path / "runs"), "--preset", "debug", "--cells", "b-*")
+    assert rc == 2 and "--cells 'b-*' matches no cell of" in out and "its cells are a-s0, a-s1" in out, out
+    assert not (tmp_path / "runs").exists()
+    rc, out = sweep("--tasks", "plug-charger", "--cells", "a-*")
+    assert rc == 2 and "--cells picks a jobs file's cells: give --jobs FILE, or drop --cells" in out, out
 
 
 def test_a_bad_line_is_refused_by_number_before_any_cell_runs(tmp_path):

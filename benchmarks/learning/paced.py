@@ -16,6 +16,7 @@ suffix is its row in the table.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import re
 import shutil
 import subprocess
@@ -42,9 +43,10 @@ def jobs(exp: Experiment) -> list[tuple[str, str, int]]:
     return out
 
 
-def run_missing(exp: Experiment, concurrent: int = 2) -> None:
+def run_missing(exp: Experiment, concurrent: int = 2, cells: str | None = None) -> None:
     """The cells with neither a run nor a record, through the package's runner; first the SFT starts they need."""
-    missing = {t for name, t, _ in jobs(exp) if not records.path_of(exp.name, name).exists()
+    missing = {t for name, t, _ in jobs(exp) if (cells is None or fnmatch.fnmatchcase(name, cells))
+               and not records.path_of(exp.name, name).exists()
                and not (ROOT / exp.runs / name / "run" / "summary.json").exists()}
     for sft, sft_preset in ((exp.sft, exp.sft_preset), *exp.more_starts):
         for task in sorted(missing):
@@ -59,8 +61,8 @@ def run_missing(exp: Experiment, concurrent: int = 2) -> None:
     subprocess.run([str(ROOT / ".venv/bin/rapolicy"), "sweep", "--jobs", str(HERE / exp.jobs), "--preset", "state",
                     "--robot-minutes", str(exp.robot_minutes), "--budget-minutes", str(max(90, 3 * exp.robot_minutes)),
                     "--run-root", str(ROOT / exp.runs), "--starts", str(ROOT / exp.sft),
-                    "--records", str(records.RECORDS), "--experiment", exp.name, "--concurrent", str(concurrent)],
-                   cwd=ROOT, check=True)
+                    "--records", str(records.RECORDS), "--experiment", exp.name, "--concurrent", str(concurrent),
+                    *(("--cells", cells) if cells else ())], cwd=ROOT, check=True)
 
 
 def row_of(name: str) -> str:
@@ -244,11 +246,12 @@ def main() -> None:
                     help="which experiment (repeatable; default: all)")
     ap.add_argument("--concurrent", type=int, default=2,
                     help="cells at once (each about 3.5 GB of memory: six fill this 24 GiB machine)")
+    ap.add_argument("--cells", default=None, metavar="GLOB", help="only the cells whose names match (rapolicy sweep's)")
     args = ap.parse_args()
     for name in args.experiment or EXPERIMENTS:
         exp = EXPERIMENTS[name]
         if not args.render_only:
-            run_missing(exp, args.concurrent)
+            run_missing(exp, args.concurrent, args.cells)
         render(exp, load(exp))
 
 

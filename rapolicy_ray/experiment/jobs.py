@@ -18,6 +18,7 @@ run as processes of their own (each with its own local Ray, or joining ``RAY_ADD
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import shlex
 import subprocess
@@ -57,6 +58,9 @@ class JobsRun:
     #: The experiment's name: its records' folder and its cells' MLflow experiment (None: the file's stem, less a
     #: ``_jobs`` suffix).
     name: str | None = None
+    #: Only the cells whose names match this glob (``fnmatch``; None: every cell), e.g. one variant's seeds when the
+    #: machine holds fewer cells at once than the file has; every line is still checked.
+    cells: str | None = None
 
     @property
     def experiment(self) -> str:
@@ -123,6 +127,11 @@ def run_jobs(run: JobsRun, log=print) -> dict[str, list[str]]:
     Returns the names ``finished`` (this call), ``skipped`` (finished before) and ``failed``."""
     _, jobs = read_jobs(run.jobs)
     commands = {j.name: train_argv(run, j) for j in jobs}  # every line checked before any runs
+    if run.cells is not None:
+        jobs = [j for j in jobs if fnmatch.fnmatchcase(j.name, run.cells)]
+        if not jobs:
+            raise ValueError(f"--cells {run.cells!r} matches no cell of {run.jobs}: its cells are "
+                             f"{', '.join(commands)}")
     records = (run.records or run.run_root / "records") / run.experiment
     out: dict[str, list[str]] = {"finished": [], "skipped": [], "failed": []}
     recorded = {j.name for j in jobs if (records / f"{j.name}.json").exists()}

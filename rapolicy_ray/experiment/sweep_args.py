@@ -22,6 +22,8 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    "committed ones: benchmarks/learning/records)")
     p.add_argument("--starts", default=None, help="with --jobs: SFT starts STARTS/<task>/policy for the cells that "
                    "start from one and name none")
+    p.add_argument("--cells", default=None, metavar="GLOB", help="with --jobs: only the cells whose names match, e.g. "
+                   "'wipe-od-*' (every line still checked)")
     p.add_argument("--tasks", default=None, help="comma-separated tasks, e.g. plug-charger,pick-banana")
     p.add_argument("--variants", default="rapolicy", help="comma-separated SPEC §5 variants (rapolicy_ray.config.variants)")
     p.add_argument("--seeds", default="0", help="comma-separated rollout seeds, e.g. 0,1,2")
@@ -81,6 +83,8 @@ def sweep_config_from_args(args, root: Path = Path("runs")):
 
     if not args.tasks:
         raise ValueError("a sweep needs --tasks (or --jobs FILE)")
+    if args.cells:
+        raise ValueError("--cells picks a jobs file's cells: give --jobs FILE, or drop --cells")
     seeds = []
     for s in split(args.seeds):
         try:
@@ -111,4 +115,4 @@ def jobs_run_from_args(args, root: Path = Path("runs")):
     return JobsRun(jobs=jobs, run_root=Path(args.run_root or root / f"jobs-{jobs.stem}"),
                    records=Path(args.records) if args.records else None, concurrent=args.concurrent,
                    defaults=tuple(defaults), starts=Path(args.starts) if args.starts else None,
-                   name=None if args.experiment == DEFAULT_EXPERIMENT else args.experiment)
+                   name=None if args.experiment == DEFAULT_EXPERIMENT else args.experiment, cells=args.cells)
