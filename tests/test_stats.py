@@ -2,7 +2,7 @@
 
 import pytest
 
-from rapolicy_ray.core.stats import ci_text, paired_t, rate_text, student_t_sf, wilson
+from rapolicy_ray.core.stats import ci_text, mean_interval, paired_t, rate_text, student_t_sf, t_quantile, wilson
 
 
 @pytest.mark.parametrize("s, n, lo, hi", [(0, 20, 0.0, 0.1611), (10, 20, 0.2993, 0.7007), (20, 20, 0.8389, 1.0),
@@ -35,3 +35,16 @@ def test_paired_t_is_one_sided_on_the_pairs_differences():
     assert paired_t([30, 45, 38], [29, 44, 36])[1] < paired_t([30, 45, 38], [36, 29, 44])[1]
     with pytest.raises(ValueError, match="two equal lists"):
         paired_t([1, 2], [1])
+
+
+@pytest.mark.parametrize("df, q", [(1, 12.706), (2, 4.303), (4, 2.776), (10, 2.228)])
+def test_the_t_quantile_is_the_printed_tables_975_value(df, q):
+    assert t_quantile(0.975, df) == pytest.approx(q, abs=1e-3)
+
+
+def test_the_interval_of_a_cells_mean_over_seeds():
+    lo, hi = mean_interval([26, 23, 17, 17, 19])  # h5-person-rapolicy's five seeds: 20.4 +/- 2.776 * 3.975 / sqrt 5
+    assert (lo + hi) / 2 == pytest.approx(20.4) and hi - lo == pytest.approx(2 * 2.776 * 3.97492 / 5 ** 0.5, rel=1e-3)
+    assert mean_interval([1, 1, 1]) == (1.0, 1.0)  # no spread, no width
+    with pytest.raises(ValueError, match="at least 2 values"):
+        mean_interval([3])

@@ -18,7 +18,7 @@ from actor_results import (banana_actor, banana_predictions, session_35_predicti
                            sft_ceiling_block, sft_predictions, stack_actor, wide_actor)
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
-from result_blocks import RESULTS, compare, mean_of, notebook_block, prediction, runs, table
+from result_blocks import INTERVAL, RESULTS, compare, mean_of, notebook_block, prediction, runs, table
 from stack_wipe_results import session_37_predictions, stack_demos, wipe_recipe
 
 T1 = {task: (f"table1/{p}-rapolicy-person-s*", f"table1/{p}-hgdagger-person-s*")
@@ -32,7 +32,8 @@ PLUG = {(m, op): f"{folder}/plug-{m}-{op}-s*" for m in ("rapolicy", "w1", "hgdag
 def table_one() -> list[str]:
     rows = [(f"{task}, {m}", pat) for task, pats in T1.items() for m, pat in zip(("rapolicy", "hg-dagger"), pats)]
     held = all(mean_of(T1[t][1]) < mean_of(T1[t][0]) for t in ("pick-banana", "wipe-whiteboard"))
-    return table(rows) + [""] + compare([(t, "rapolicy", r, "hg-dagger", h) for t, (r, h) in T1.items()]) + [""] + prediction(
+    return table(rows, [INTERVAL]) + [""] + compare([(t, "rapolicy", r, "hg-dagger", h) for t, (r, h) in T1.items()]) + [
+        ""] + prediction(
         "table1_jobs.txt, session 16", "Wrong if hg-dagger's mean is at or above rapolicy's on pick-banana or "
         "wipe-whiteboard.", held)
 
@@ -46,7 +47,8 @@ def table_two() -> list[str]:
             ("hg-dagger, no operator", "table2/five-hgdagger-nooperator-s*"),
             ("hg-dagger, demos only (no fastest successes)", "table2/five-hgdagger-demosonly-s*")]
     r, h = mean_of(T2["rapolicy"]), mean_of(T2["hg-dagger"])
-    return table(rows) + [""] + compare([("five-task", "rapolicy", T2["rapolicy"], "hg-dagger", T2["hg-dagger"])]) + [""] + \
+    return table(rows, [INTERVAL]) + [""] + compare([("five-task", "rapolicy", T2["rapolicy"], "hg-dagger",
+                                                        T2["hg-dagger"])]) + [""] + \
         prediction("table2_jobs.txt, session 16", "Wrong if rapolicy's mean is at or below hg-dagger's, or at or "
                    "below 25.", not (r <= h or r <= 25))
 

@@ -10,6 +10,8 @@ import headline
 from headline import cell, text, verdict
 from records import table_rows
 
+from rapolicy_ray.core.stats import mean_interval
+
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE.parents[1] / "docs" / "RESULTS.md"
 #: The history; its generated tables hold the only trace of the runs made before runs kept their records.
@@ -85,6 +87,20 @@ def table(rows: list[tuple[str, str]], extra: list[tuple[str, str]] = ()) -> lis
         out.append(line + "".join(f" {instrument(pattern, key) if isinstance(key, str) else key(got)} |"
                                   for _, key in extra))
     return out
+
+
+def interval(got: list[dict]) -> str:
+    """The 95% t-interval of a cell's mean over its seeds (core.stats.mean_interval), clipped to 0 and the trials:
+    a table column (`INTERVAL`)."""
+    if len(got) < 2:
+        return "—"
+    lo, hi = mean_interval([float(r["final_success"][0]) for r in got])
+    trials = got[0]["final_success"][1]
+    return f"{max(lo, 0.0):.1f}-{min(hi, trials):.1f}"
+
+
+#: The column ``table(rows, [INTERVAL])`` adds.
+INTERVAL = ("95% interval of the mean (t, seeds)", interval)
 
 
 def compare(pairs: list[tuple[str, str, str, str, str]]) -> list[str]:

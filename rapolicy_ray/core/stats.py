@@ -85,3 +85,26 @@ def paired_t(a: list[float], b: list[float]) -> tuple[float, float]:
         return (math.inf if mean > 0 else -math.inf if mean < 0 else 0.0), (0.0 if mean > 0 else 1.0 if mean < 0 else 0.5)
     t = mean / (sd / math.sqrt(len(d)))
     return t, student_t_sf(t, len(d) - 1)
+
+
+def t_quantile(p: float, df: int) -> float:
+    """The t with P(T > t) = 1 - p for Student's t with ``df`` degrees of freedom (p in (0.5, 1)): by bisection on
+    ``student_t_sf``, which falls monotonically in t."""
+    if not 0.5 < p < 1.0:
+        raise ValueError(f"t_quantile: p must be in (0.5, 1), got {p}")
+    lo, hi = 0.0, 1e3
+    for _ in range(200):
+        mid = (lo + hi) / 2.0
+        lo, hi = (mid, hi) if student_t_sf(mid, df) > 1.0 - p else (lo, mid)
+    return (lo + hi) / 2.0
+
+
+def mean_interval(values: list[float], level: float = 0.95) -> tuple[float, float]:
+    """The two-sided t-interval of the mean of ``values`` (seeds' results): mean -/+ t * sd / sqrt(n). Needs 2+."""
+    if len(values) < 2:
+        raise ValueError(f"mean_interval needs at least 2 values, got {len(values)}")
+    n = len(values)
+    mean = sum(values) / n
+    sd = math.sqrt(sum((x - mean) ** 2 for x in values) / (n - 1))
+    half = t_quantile(0.5 + level / 2.0, n - 1) * sd / math.sqrt(n)
+    return mean - half, mean + half
