@@ -19,6 +19,7 @@ from actor_results import (banana_actor, banana_predictions, session_35_predicti
 from critic_results import critic, critic_banana, critic_predictions, critic_rel, figures
 from headline import cell, text, verdict
 from result_blocks import INTERVAL, RESULTS, compare, mean_of, notebook_block, prediction, runs, table
+import funnels
 from stack_wipe_results import session_37_predictions, stack_demos, wipe_recipe
 
 T1 = {task: (f"table1/{p}-rapolicy-person-s*", f"table1/{p}-hgdagger-person-s*")
@@ -35,7 +36,7 @@ def table_one() -> list[str]:
     return table(rows, [INTERVAL]) + [""] + compare([(t, "rapolicy", r, "hg-dagger", h) for t, (r, h) in T1.items()]) + [
         ""] + prediction(
         "table1_jobs.txt, session 16", "Wrong if hg-dagger's mean is at or above rapolicy's on pick-banana or "
-        "wipe-whiteboard.", held)
+        "wipe-whiteboard.", held) + ["", *funnels.links()]
 
 
 def table_two() -> list[str]:
@@ -163,7 +164,8 @@ PAGES = {RESULTS: BLOCKS, PREDICTIONS_42: {"critic-predictions": critic_predicti
          RESULTS.parent / "notebook" / "issue-43-session-36.md": {"session36-predictions": session_36_predictions,
                                                                  "stack-actor": stack_actor},
          RESULTS.parent / "notebook" / "issue-43-session-37.md": {"session37-predictions": session_37_predictions,
-                                                                 "stack-demos": stack_demos, "wipe-recipe": wipe_recipe}}
+                                                                 "stack-demos": stack_demos, "wipe-recipe": wipe_recipe,
+                                                                 "funnel-counts": funnels.block}}
 
 
 def markers(name: str) -> tuple[str, str]:
@@ -196,6 +198,7 @@ def main(argv: list[str]) -> int:
             print(f"{', '.join(stale)}: not what the records give: run python benchmarks/learning/current.py")
         return 1 if stale else 0
     figures()
+    funnels.draw_all()
     return 0
 
 
