@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -225,15 +226,15 @@ def draw(task: str, rows: list[dict], path: str) -> None:
     import matplotlib.pyplot as plt
 
     stages = list(rows[0]["counts"]) + ["success"]
-    fig, ax = plt.subplots(figsize=(10, 3.6))
+    fig, ax = plt.subplots(figsize=(10, 4.2 + 0.2 * len(rows)))
     width = 0.8 / len(rows)
     for j, r in enumerate(rows):
         vals = [r["counts"][s] for s in stages[:-1]] + [r["success"]]
         ax.bar(np.arange(len(stages)) + j * width, np.array(vals) / r["trials"], width, label=label(r["policy"]))
-    ax.set_xticks(np.arange(len(stages)) + 0.4 - width / 2, stages, fontsize=8)
+    ax.set_xticks(np.arange(len(stages)) + 0.4 - width / 2, [textwrap.fill(s, 14) for s in stages], fontsize=8)
     ax.set_ylabel("share of episodes reaching the stage")
     ax.set_title(f"{task}: the stages each episode reaches ({rows[0]['trials']} evaluation seeds)")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
