@@ -53,14 +53,14 @@ def test_a_jobs_file_runs_its_cells_skips_them_on_a_rerun_and_its_records_render
     rc, out = sweep(*[str(tmp_path / "elsewhere") if a == str(tmp_path / "runs") else a for a in args])
     assert rc == 0 and "0 finished, 2 skipped, 0 failed" in out and "its record is" in out, out
     assert not (tmp_path / "elsewhere").exists()
+    # The records render as the committed ones do: a cell of two seeds is a reading, and says so.
+    mean, _, seeds = headline.cell(headline.runs("debugexp/a-s*", tmp_path / "records"))
+    assert seeds == 2 and headline.text((mean, 0.0, seeds)).endswith(": a reading)")
     # --cells runs only the cells it names: a-s0, unfinished again, is not started for a-s1's glob.
     (tmp_path / "runs" / "a-s0" / "run" / "summary.json").unlink()
     (tmp_path / "records" / "debugexp" / "a-s0.json").unlink()
     rc, out = sweep(*args, "--cells", "a-s1")
     assert rc == 0 and "0 finished, 1 skipped, 0 failed" in out and "a-s0" not in out, out
-    # The records render as the committed ones do: a cell of two seeds is a reading, and says so.
-    mean, _, seeds = headline.cell(headline.runs("debugexp/a-s*", tmp_path / "records"))
-    assert seeds == 2 and headline.text((mean, 0.0, seeds)).endswith(": a reading)")
 
 
 def test_cells_that_match_nothing_are_refused_with_the_files_cells(tmp_path):
