@@ -220,7 +220,8 @@ def main() -> None:
                     for path, load in ((p, ld) for p in args.paths.split(",") for ld in args.robot_load.split(",")):
                         c = cell(cluster, millions, dtype, across, path, load, args.publications, remote)
                         lat = c["lat"] or [float("nan")]
-                        print(f"| {millions}M | {dtype} | {'across nodes' if across else 'one node'} | {path} | {load} | "
+                        where = "across nodes" if across else "one node"
+                        print(f"| {millions}M | {dtype} | {where} | {path} | {load} | "
                               f"{c['blocked'] * 1000:.0f} ms | {c['blocked'] / GROUP_S:.1%} | "
                               f"{np.median(lat) * 1000:.0f} / {np.max(lat) * 1000:.0f} ms | {c['idle']:.2%} "
                               f"({c['longest'] * 1000:.0f} ms) | "

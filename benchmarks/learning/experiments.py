@@ -49,13 +49,13 @@ class Experiment:
         return ROOT / "docs" / "images" / "results" / self.name
 
 
-def on_h5_start(name: str, jobs: str, figure: str, task: str = "pick-banana") -> Experiment:
-    """An experiment on the `state-rel` starts with the actor's chunk of 5 (h5_jobs.txt's): pick-banana's from 10
-    demos, stack-blocks' and wipe-whiteboard's from 30 (Table I's starts of those tasks, stack_h5_jobs.txt)."""
-    demos = ("--demos", "30") if task in ("stack-blocks", "wipe-whiteboard") else ()
-    return Experiment(name, jobs, "runs/results/starts/state-rel-h5", (figure,), sft_preset="state-rel",
-                      sft_args=((task, (*demos, "--trials", "50", "--set", "policy.actor.chunk_len=5")),))
-
+def on_h5_start(name: str, jobs: str, figure: str, task: str = "pick-banana", demos: int | None = None,
+                sft: str = "runs/results/starts/state-rel-h5") -> Experiment:
+    """An experiment on a `state-rel` start with the actor's chunk of 5 (h5_jobs.txt's): pick-banana's from the
+    recipe's 10 demos, ``demos`` where named (stack-blocks' 30, Table I's; wipe-whiteboard's 20, wipe_h5_jobs.txt)."""
+    count = ("--demos", str(demos)) if demos is not None else ()
+    return Experiment(name, jobs, sft, (figure,), sft_preset="state-rel",
+                      sft_args=((task, (*count, "--trials", "50", "--set", "policy.actor.chunk_len=5")),))
 
 EXPERIMENTS = {
     "paced": Experiment("paced", "paced_jobs.txt", "runs/results/starts/state",
@@ -121,11 +121,10 @@ EXPERIMENTS = {
     # Issue 43, session 35: h5's cells with a demo row at every step the operator acted (rollout.operator_stride=1).
     "orows": on_h5_start("orows", "orows_jobs.txt", "orows-rc-rapolicy-banana-s0"),
     # Issue 43, session 36: pick-banana's chunk-of-5 recipe on stack-blocks (30 demos), the person-like operator.
-    "stack-h5": on_h5_start("stack-h5", "stack_h5_jobs.txt", "stack-h5-rapolicy-s0", "stack-blocks"),
-    "stack-od": on_h5_start("stack-od", "stack_od_jobs.txt", "stack-od-rapolicy-s0", "stack-blocks"),
-    "wipe-h5": Experiment("wipe-h5", "wipe_h5_jobs.txt", "runs/results/starts/state-rel-h5-d20", ("wipe-od-rapolicy-s0",),
-                          sft_preset="state-rel", sft_args=(("wipe-whiteboard", (
-                              "--demos", "20", "--trials", "50", "--set", "policy.actor.chunk_len=5")),)),
+    "stack-h5": on_h5_start("stack-h5", "stack_h5_jobs.txt", "stack-h5-rapolicy-s0", "stack-blocks", 30),
+    "stack-od": on_h5_start("stack-od", "stack_od_jobs.txt", "stack-od-rapolicy-s0", "stack-blocks", 30),
+    "wipe-h5": on_h5_start("wipe-h5", "wipe_h5_jobs.txt", "wipe-od-rapolicy-s0", "wipe-whiteboard", 20,
+                           "runs/results/starts/state-rel-h5-d20"),
     "readonly": Experiment("readonly", "vision_readout_only_jobs.txt", "runs/results/starts/readonly",
                            ("readonly-plug-s0",), sft_preset="default",
                            sft_args=(("plug-charger", ("--trials", "20", "--set", "policy.readout_only=true")),)),

@@ -24,7 +24,8 @@ FUNNELS = {
                      [("rapolicy, perfect operator", "critic/funnel/rapolicy-plug-s[0-4].json"),
                       ("actor-reset + fastest-autonomous + offline demos", "critic/funnel/areset3-plug-s[0-4].json")]),
     "pick-banana": (("h5/funnel/start-and-finals-s0-2.json", "runs/results/starts/state-rel-h5/pick-banana/policy"),
-                    [("rapolicy, catching operator, chunk of 5", "h5/funnel/start-and-finals-s0-2.json#h5-rc-rapolicy-banana"),
+                    [("rapolicy, catching operator, chunk of 5",
+                      "h5/funnel/start-and-finals-s0-2.json#h5-rc-rapolicy-banana"),
                      ("hg-dagger, catching operator, chunk of 5",
                       "h5/funnel/start-and-finals-s0-2.json#h5-rc-hgdagger-banana")]),
     "stack-blocks": (("funnel/stack-h5.jsonl", "runs/results/starts/state-rel-h5/stack-blocks/policy"),
@@ -33,8 +34,9 @@ FUNNELS = {
                        "stack-od/funnel/stack-od-rapolicy-s[0-2].json"),
                       ("hg-dagger, person-like, chunk of 5, demos in the demo buffer",
                        "stack-od/funnel/stack-od-hgdagger-s[0-2].json")]),
-    "wipe-whiteboard": (("wipe-h5/funnel/start.json", None), [("rapolicy, person-like, chunk of 5, demos in the demo "
-                                                               "buffer", "wipe-h5/funnel/wipe-od-rapolicy-s[0-2].json")]),
+    "wipe-whiteboard": (("wipe-h5/funnel/start.json", None),
+                        [("rapolicy, person-like, chunk of 5, demos in the demo buffer",
+                          "wipe-h5/funnel/wipe-od-rapolicy-s[0-2].json")]),
 }
 
 
@@ -50,8 +52,8 @@ def _mean_row(label: str, got: list[dict]) -> dict:
     """One bar group: ``got``'s stage counts and successes averaged over its policies."""
     counts = {k: statistics.mean(r["counts"][k] for r in got) for k in got[0]["counts"]}
     n = len(got)
-    return {"policy": f"{label} ({n} polic{'y' if n == 1 else 'ies'})", "counts": counts, "success": statistics.mean(r["success"] for r in got),
-            "trials": got[0]["trials"]}
+    return {"policy": f"{label} ({n} polic{'y' if n == 1 else 'ies'})", "counts": counts,
+            "success": statistics.mean(r["success"] for r in got), "trials": got[0]["trials"]}
 
 
 def rows_of(task: str) -> list[dict] | None:
@@ -63,7 +65,8 @@ def rows_of(task: str) -> list[dict] | None:
 
 
 def block() -> list[str]:
-    """The funnel counts, a line per task: its PNG, its stages, each row's counts; or what is missing."""
+    """The funnel counts, a line per task: its PNG, its stages, each row's counts; or what is missing (for a page
+    under docs/notebook/: its links go up one folder)."""
     out = []
     for task in FUNNELS:
         rows = rows_of(task)
@@ -74,7 +77,7 @@ def block() -> list[str]:
         stages = list(rows[0]["counts"])
         counts = "; ".join(f"{r['policy']}: " + ", ".join(f"{r['counts'][s]:.0f}" for s in stages)
                            + f", {r['success']:.0f}" for r in rows)
-        out.append(f"- {task} ([PNG](images/results/funnel/{task}-start-and-finals.png)), {', '.join(stages)}, "
+        out.append(f"- {task} ([PNG](../images/results/funnel/{task}-start-and-finals.png)), {', '.join(stages)}, "
                    f"success, of {rows[0]['trials']} (mean over each cell's final policies): {counts}")
     out.append("- five-task: no funnel (stage_funnel.py has a probe per single task, none for the five prompts)")
     return out
@@ -83,9 +86,10 @@ def block() -> list[str]:
 def links() -> list[str]:
     """Table I's line: each task's PNG, or that it has none (the counts: the issue-43 notebook page's block)."""
     have = [t for t in FUNNELS if rows_of(t) is not None]
+    pngs = ", ".join(f"[{t}](images/results/funnel/{t}-start-and-finals.png)" for t in have)
+    missing = ", ".join([t for t in FUNNELS if t not in have] + ["five-task"])
     return ["Where episodes stop (`stage_funnel.py`, no operator or noise; each start beside the finals `funnels.py` "
-            "names; counts: [notebook](notebook/issue-43-session-37.md)): " + ", ".join(f"[{t}](images/results/funnel/{t}-start-and-finals.png)" for t in have)
-            + f"; none yet: {', '.join([t for t in FUNNELS if t not in have] + ['five-task'])}."]
+            f"names; counts: [notebook](notebook/issue-43-session-37.md)): {pngs}; none yet: {missing}."]
 
 
 def draw_all() -> None:

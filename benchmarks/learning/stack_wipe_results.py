@@ -1,7 +1,7 @@
 """Issue 43's cells on stack-blocks and wipe-whiteboard from session 37 on (rendered by current.py into the session's
 notebook page): the start's demonstrations in the demo buffer (stack_od_jobs.txt), the recipe of pick-banana on
-wipe-whiteboard with and without them (wipe_h5_jobs.txt), each registered prediction judged
-from the records, and the stage funnels of the starts and the final policies."""
+wipe-whiteboard with and without them (wipe_h5_jobs.txt), and each registered prediction judged from the records
+(the funnels' PNGs and counts: funnels.py)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ STACK_OD = {SK5.format(n) + OD: f"stack-od/stack-od-{p}-s*" for n, p in (("rapol
                                                                       ("hg-dagger", "hgdagger"))}
 WP, WT1 = "wipe-whiteboard, rapolicy" + PL, "wipe-whiteboard, rapolicy, person-like (Table I, chunk of 10)"
 #: wipe-whiteboard with the same recipe from a 20-demo start, with and without the demos (wipe_h5_jobs.txt).
-WIPE = {WT1: "table1/wipe-rapolicy-person-s*", WP: "wipe-h5/wipe-h5-rapolicy-s*", WP + OD: "wipe-h5/wipe-od-rapolicy-s*"}
+WIPE = {WT1: "table1/wipe-rapolicy-person-s*", WP: "wipe-h5/wipe-h5-rapolicy-s*",
+        WP + OD: "wipe-h5/wipe-od-rapolicy-s*"}
 CELLS = {**STACK, **STACK_OD, **WIPE}
 
 

@@ -7,6 +7,7 @@ read 39-78%. A rate without its interval invites reading seed noise as a finding
 from __future__ import annotations
 
 import math
+import statistics
 
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
@@ -103,8 +104,6 @@ def mean_interval(values: list[float], level: float = 0.95) -> tuple[float, floa
     """The two-sided t-interval of the mean of ``values`` (seeds' results): mean -/+ t * sd / sqrt(n). Needs 2+."""
     if len(values) < 2:
         raise ValueError(f"mean_interval needs at least 2 values, got {len(values)}")
-    n = len(values)
-    mean = sum(values) / n
-    sd = math.sqrt(sum((x - mean) ** 2 for x in values) / (n - 1))
-    half = t_quantile(0.5 + level / 2.0, n - 1) * sd / math.sqrt(n)
+    n, mean = len(values), statistics.mean(values)
+    half = t_quantile(0.5 + level / 2.0, n - 1) * statistics.stdev(values) / math.sqrt(n)
     return mean - half, mean + half
